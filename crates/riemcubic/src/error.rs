@@ -1,0 +1,119 @@
+//! The one error type of the crate.
+
+use std::fmt;
+
+/// Everything that can go wrong when building or evaluating a spline.
+///
+/// Input errors name the offending argument and, where there is one, its index;
+/// solver errors name the knot interval (or knot) and the residual reached.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Error {
+    /// Fewer keyframes than the problem needs.
+    TooFewKeyframes {
+        /// How many were given.
+        got: usize,
+        /// How many are needed.
+        needed: usize,
+    },
+    /// An argument's length does not match the number of keyframes.
+    LengthMismatch {
+        /// The argument's name.
+        argument: &'static str,
+        /// The expected length.
+        expected: usize,
+        /// The length given.
+        got: usize,
+    },
+    /// A NaN or infinite value.
+    NonFinite {
+        /// The argument's name.
+        argument: &'static str,
+        /// The index of the offending item.
+        index: usize,
+    },
+    /// `times[index] <= times[index - 1]`.
+    TimesNotIncreasing {
+        /// The index of the first time that does not exceed its predecessor.
+        index: usize,
+    },
+    /// A quaternion of zero (or subnormal) norm.
+    ZeroQuaternion {
+        /// The index of the offending keyframe.
+        index: usize,
+    },
+    /// A query time outside the spline's time span.
+    OutOfRange {
+        /// The index of the offending query.
+        index: usize,
+        /// Its value.
+        time: f64,
+        /// The first knot time.
+        start: f64,
+        /// The last knot time.
+        end: f64,
+    },
+    /// A periodic spline whose first and last keyframes differ.
+    NotPeriodic {
+        /// The angle between the first and last keyframes, in radians.
+        angle: f64,
+    },
+    /// The Hermite (two-point) problem on one knot interval did not converge.
+    HermiteFailed {
+        /// The interval index `k` (between knots `k` and `k + 1`).
+        interval: usize,
+        /// The residual reached (max-norm, scaled velocity and rotation in radians).
+        residual: f64,
+    },
+    /// The C2 conditions of an interpolating spline did not converge.
+    SplineFailed {
+        /// The knot with the largest C2 residual.
+        knot: usize,
+        /// That residual (jump of the angular acceleration, rad/s^2).
+        residual: f64,
+    },
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Error::TooFewKeyframes { got, needed } => {
+                write!(f, "need at least {needed} keyframes, got {got}")
+            }
+            Error::LengthMismatch { argument, expected, got } => {
+                write!(f, "`{argument}` has length {got}, expected {expected}")
+            }
+            Error::NonFinite { argument, index } => {
+                write!(f, "`{argument}[{index}]` is not finite")
+            }
+            Error::TimesNotIncreasing { index } => write!(
+                f,
+                "`times` must be strictly increasing: times[{index}] <= times[{}]",
+                index - 1
+            ),
+            Error::ZeroQuaternion { index } => {
+                write!(f, "`rotations[{index}]` is a zero quaternion")
+            }
+            Error::OutOfRange { index, time, start, end } => write!(
+                f,
+                "query time `t[{index}]` = {time} is outside the spline's span [{start}, {end}]"
+            ),
+            Error::NotPeriodic { angle } => write!(
+                f,
+                "periodic ends need rotations[0] == rotations[-1]; they differ by {angle:e} rad"
+            ),
+            Error::HermiteFailed { interval, residual } => write!(
+                f,
+                "the Hermite solve on interval {interval} did not converge (residual {residual:e})"
+            ),
+            Error::SplineFailed { knot, residual } => write!(
+                f,
+                "the C2 conditions did not converge at knot {knot} (residual {residual:e})"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for Error {}
+
+/// The crate's result type.
+pub type Result<T> = std::result::Result<T, Error>;

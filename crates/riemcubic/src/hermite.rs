@@ -1,0 +1,255 @@
+//! The two-point Hermite problem on one knot interval (the paper's "type I" piece).
+//!
+//! In scaled time `s` in `[0, 1]`, given the end rotations `x0`, `x1` and the scaled body
+//! velocities `W0`, `W1`, find `A0 = W'(0)` and the constant `C` of `W'' = W' x W + C` such that
+//! `W(1) = W1` and `x(1) = x1`. Newton shooting with the Jacobian from the variational
+//! equations, started at the Lie-algebra cubic; damped by backtracking, and if that fails,
+//! continued in the data from the trivial problem.
+
+use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
+
+use crate::piece::Piece;
+use crate::so3;
+use crate::taylor::{self, Segment, State, Variation};
+
+/// Residuals below this (times the data's velocity scale) end the iteration.
+const TARGET: f64 = 1e-14;
+/// Residuals below this (times the data's velocity scale) count as converged.
+pub(crate) const ACCEPT: f64 = 1e-12;
+const MAX_ITERATIONS: usize = 40;
+const MIN_DAMPING: f64 = 1.0 / 1024.0;
+const MIN_CONTINUATION_STEP: f64 = 1e-3;
+
+/// The data of one interval, in scaled time.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct HermiteData {
+    pub x0: UnitQuaternion<f64>,
+    pub x1: UnitQuaternion<f64>,
+    pub w0: Vector3<f64>,
+    pub w1: Vector3<f64>,
+}
+
+/// The unknowns: `A0 = W'(0)` and `C`.
+pub(crate) type Unknowns = SVector<f64, 6>;
+
+impl HermiteData {
+    fn velocity_scale(&self) -> f64 {
+        1.0_f64.max(self.w0.amax()).max(self.w1.amax())
+    }
+
+    /// The relative rotation `log(x0^-1 x1)` in the body frame of `x0`.
+    pub fn chord(&self) -> Vector3<f64> {
+        so3::log(&(self.x0.inverse() * self.x1))
+    }
+
+    /// The cubic of the linearised (Lie-algebra) problem: the first guess.
+    pub fn lie_algebra_guess(&self) -> Unknowns {
+        let r = self.chord();
+        let a0 = 6.0 * r - 4.0 * self.w0 - 2.0 * self.w1;
+        let c = 6.0 * (self.w0 + self.w1) - 12.0 * r;
+        Unknowns::new(a0.x, a0.y, a0.z, c.x, c.y, c.z)
+    }
+
+    fn start(&self, p: &Unknowns) -> (State, Vector3<f64>) {
+        let state = State { q: *self.x0.quaternion(), w: self.w0, a: p.fixed_rows::<3>(0).into() };
+        (state, p.fixed_rows::<3>(3).into())
+    }
+}
+
+/// The result of one shot: the residual, its Jacobian with respect to all `D` parameters
+/// (the last six are `A0`, `C`; with `D = 9` the first three are `W0`), and `W'(1)` with its
+/// derivatives.
+pub(crate) struct Shot<const D: usize> {
+    pub residual: SVector<f64, 6>,
+    pub jacobian: SMatrix<f64, 6, D>,
+    pub end_acceleration: Vector3<f64>,
+    pub end_acceleration_jacobian: SMatrix<f64, 3, D>,
+}
+
+impl<const D: usize> Shot<D> {
+    fn unknowns_jacobian(&self) -> SMatrix<f64, 6, 6> {
+        self.jacobian.fixed_columns::<6>(D - 6).into()
+    }
+}
+
+/// Integrates from the unknowns `p` and forms the residual and its derivatives.
+pub(crate) fn shoot<const D: usize>(
+    data: &HermiteData,
+    p: &Unknowns,
+    record: Option<&mut Vec<Segment>>,
+) -> Option<Shot<D>> {
+    let (start, c) = data.start(p);
+    let mut variation = Variation::<D> {
+        dw: SMatrix::zeros(),
+        da: SMatrix::zeros(),
+        xi: SMatrix::zeros(),
+    };
+    let mut dc = SMatrix::<f64, 3, D>::zeros();
+    if D == 9 {
+        variation.dw.fixed_view_mut::<3, 3>(0, 0).fill_with_identity();
+    }
+    variation.da.fixed_view_mut::<3, 3>(0, D - 6).fill_with_identity();
+    dc.fixed_view_mut::<3, 3>(0, D - 3).fill_with_identity();
+    let (end, var) = taylor::flow_with_variation(&start, &c, 1.0, variation, &dc, record)?;
+    let x_end = UnitQuaternion::new_normalize(end.q);
+    // The rotation residual in the body frame at the end: e = log(x(1)^-1 x1). Moving x(1) to
+    // x(1) exp(xi) changes e by -J_l^-1(e) xi.
+    let e = so3::log(&(x_end.inverse() * data.x1));
+    let mut residual = SVector::<f64, 6>::zeros();
+    residual.fixed_rows_mut::<3>(0).copy_from(&(end.w - data.w1));
+    residual.fixed_rows_mut::<3>(3).copy_from(&e);
+    let mut jacobian = SMatrix::<f64, 6, D>::zeros();
+    jacobian.fixed_rows_mut::<3>(0).copy_from(&var.dw);
+    jacobian.fixed_rows_mut::<3>(3).copy_from(&(-so3::left_jacobian_inverse(&e) * var.xi));
+    if !(residual.iter().all(|v| v.is_finite()) && jacobian.iter().all(|v| v.is_finite())) {
+        return None;
+    }
+    Some(Shot { residual, jacobian, end_acceleration: end.a, end_acceleration_jacobian: var.da })
+}
+
+/// A converged interval.
+pub(crate) struct HermiteSolution<const D: usize> {
+    pub unknowns: Unknowns,
+    pub shot: Shot<D>,
+}
+
+/// Damped Newton from `guess`; `Err` carries the smallest residual reached.
+fn newton<const D: usize>(data: &HermiteData, guess: Unknowns) -> Result<HermiteSolution<D>, f64> {
+    let scale = data.velocity_scale();
+    let mut p = guess;
+    let mut shot = shoot::<D>(data, &p, None).ok_or(f64::INFINITY)?;
+    let mut norm = shot.residual.amax();
+    for _ in 0..MAX_ITERATIONS {
+        if norm <= TARGET * scale {
+            break;
+        }
+        let step = match shot.unknowns_jacobian().lu().solve(&-shot.residual) {
+            Some(step) => step,
+            None => return Err(norm),
+        };
+        let mut damping = 1.0;
+        loop {
+            let trial = p + step * damping;
+            if let Some(next) = shoot::<D>(data, &trial, None) {
+                let next_norm = next.residual.amax();
+                if next_norm < norm {
+                    p = trial;
+                    shot = next;
+                    norm = next_norm;
+                    break;
+                }
+            }
+            damping *= 0.5;
+            if damping < MIN_DAMPING {
+                // No further progress: converged to rounding, or stuck.
+                return if norm <= ACCEPT * scale { Ok(HermiteSolution { unknowns: p, shot }) } else { Err(norm) };
+            }
+        }
+    }
+    if norm <= ACCEPT * scale {
+        Ok(HermiteSolution { unknowns: p, shot })
+    } else {
+        Err(norm)
+    }
+}
+
+/// Continuation in the data: from the trivial problem (`lambda = 0`: rest at `x0`) to the
+/// given one (`lambda = 1`), each solve started from the extrapolated previous solutions.
+fn continuation<const D: usize>(data: &HermiteData) -> Result<HermiteSolution<D>, f64> {
+    let chord = data.chord();
+    let scaled = |lambda: f64| HermiteData {
+        x0: data.x0,
+        x1: data.x0 * so3::exp(&(chord * lambda)),
+        w0: data.w0 * lambda,
+        w1: data.w1 * lambda,
+    };
+    let (mut lambda, mut previous) = (0.0, (0.0, Unknowns::zeros()));
+    let mut current = Unknowns::zeros();
+    let mut step: f64 = 0.125;
+    let mut best = f64::INFINITY;
+    loop {
+        let next = (lambda + step).min(1.0);
+        let slope = (current - previous.1) / (lambda - previous.0).max(f64::MIN_POSITIVE);
+        let guess = if lambda > 0.0 { current + slope * (next - lambda) } else { scaled(next).lie_algebra_guess() };
+        match newton::<D>(&scaled(next), guess) {
+            Ok(solution) => {
+                if next >= 1.0 {
+                    return Ok(solution);
+                }
+                previous = (lambda, current);
+                lambda = next;
+                current = solution.unknowns;
+                step = (step * 2.0).min(0.5);
+            }
+            Err(residual) => {
+                best = best.min(residual);
+                step *= 0.25;
+                if step < MIN_CONTINUATION_STEP {
+                    return Err(best);
+                }
+            }
+        }
+    }
+}
+
+/// Solves the Hermite problem from `guess` (the Lie-algebra cubic if `None`); `Err` carries
+/// the smallest residual reached.
+pub(crate) fn solve<const D: usize>(
+    data: &HermiteData,
+    guess: Option<Unknowns>,
+) -> Result<HermiteSolution<D>, f64> {
+    let guess = guess.unwrap_or_else(|| data.lie_algebra_guess());
+    newton::<D>(data, guess).or_else(|first| continuation::<D>(data).map_err(|second| first.min(second)))
+}
+
+/// The dense output of a solved interval.
+pub(crate) fn piece(data: &HermiteData, unknowns: &Unknowns) -> Piece {
+    let (start, c) = data.start(unknowns);
+    // The solve already integrated this flow; it cannot fail now.
+    Piece::new(taylor::record(&start, &c, 1.0).expect("a converged flow integrates again"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn random_data(seed: u64, max_angle: f64, max_speed: f64) -> HermiteData {
+        let mut state = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        let mut uniform = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((state >> 11) as f64) / ((1u64 << 53) as f64)
+        };
+        let mut direction = || {
+            let v = Vector3::new(uniform() - 0.5, uniform() - 0.5, uniform() - 0.5);
+            v.normalize()
+        };
+        let (d0, d1, d2) = (direction(), direction(), direction());
+        let mut u = uniform;
+        HermiteData {
+            x0: so3::exp(&(d0 * 2.0)),
+            x1: so3::exp(&(d0 * 2.0)) * so3::exp(&(d1 * max_angle * u())),
+            w0: d2 * max_speed * u(),
+            w1: d1.cross(&d2).normalize() * max_speed * u(),
+        }
+    }
+
+    #[test]
+    fn converges_on_hard_intervals() {
+        // Relative rotations up to just below pi and |W| up to 2 pi.
+        for seed in 0..200 {
+            let data = random_data(seed, 3.1, 2.0 * std::f64::consts::PI * 0.999);
+            let solution = solve::<6>(&data, None)
+                .unwrap_or_else(|r| panic!("seed {seed}: residual {r:e}, data {data:?}"));
+            assert!(solution.shot.residual.amax() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn small_motion_is_close_to_the_lie_algebra_cubic() {
+        let mut data = random_data(7, 1e-4, 1e-4);
+        data.x1 = data.x0 * so3::exp(&Vector3::new(1e-4, 0.0, 0.0));
+        let guess = data.lie_algebra_guess();
+        let solution = solve::<6>(&data, None).unwrap();
+        assert!((solution.unknowns - guess).amax() < 1e-7);
+    }
+}

@@ -1,0 +1,49 @@
+//! Exact Riemannian cubic splines on SO(3).
+//!
+//! A Riemannian cubic is a critical point of the mean squared covariant acceleration
+//! `Phi(x) = integral <D_t x', D_t x'> dt`; its Euler-Lagrange equation is
+//! `D_t^3 x' + R(D_t x', x') x' = 0` (Noakes, Heinzinger and Paden, 1989). On SO(3) with the
+//! bi-invariant metric `<A, B> = tr(A^T B) / 2` and the body angular velocity `w`
+//! (`x' = x hat(w)`), it reduces to `w'' = w' x w + c` with a constant `c`.
+//!
+//! This crate solves that equation to solver tolerance (Taylor series of order 20 with step
+//! control, dense output) and builds interpolating splines from it:
+//!
+//! - [`RotationSpline::hermite`]: rotations and angular velocities given at every knot (the
+//!   paper's problem), C1;
+//! - [`RotationSpline::interpolate`]: rotations only, C2 with natural, clamped or periodic ends:
+//!   the minimiser of `Phi` over C1 interpolants;
+//! - [`integrate_reduced`]: the reduced equation (4.2) of the paper on its own.
+//!
+//! Units are radians and seconds; angular velocities are in the body frame unless a
+//! [`Frame`] argument says otherwise.
+//!
+//! ```
+//! use nalgebra::{UnitQuaternion, Vector3};
+//! use riemcubic::{EndConditions, Frame, RotationSpline};
+//!
+//! let times = [0.0, 1.0, 2.5, 3.0];
+//! let rotations: Vec<_> = [[0.0, 0.0, 0.0], [0.5, 0.2, 0.0], [0.4, 1.0, -0.3], [0.0, 1.2, 0.2]]
+//!     .iter()
+//!     .map(|v| UnitQuaternion::from_scaled_axis(Vector3::from(*v)))
+//!     .collect();
+//! let spline = RotationSpline::interpolate(&times, &rotations, EndConditions::Natural).unwrap();
+//! assert!(spline.rotation(2.5).unwrap().angle_to(&rotations[2]) < 1e-12);
+//! assert!(spline.angular_acceleration(0.0, Frame::Body).unwrap().norm() < 1e-9);
+//! println!("Phi = {}", spline.energy());
+//! ```
+#![deny(missing_docs)]
+
+mod block_tridiagonal;
+mod error;
+mod hermite;
+mod piece;
+mod reduced;
+pub mod so3;
+mod spline;
+mod taylor;
+mod validate;
+
+pub use error::{Error, Result};
+pub use reduced::{integrate_reduced, ReducedSample};
+pub use spline::{EndConditions, Frame, Quantity, RotationSpline};

@@ -1,0 +1,458 @@
+//! Riemannian cubic splines on SO(3): Hermite (C1, velocities given) and C2 interpolation.
+
+use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector3};
+
+use crate::block_tridiagonal::BlockTridiagonal;
+use crate::error::{Error, Result};
+use crate::hermite::{self, HermiteData, HermiteSolution, Unknowns};
+use crate::piece::Piece;
+use crate::so3;
+use crate::validate;
+
+/// Frame in which angular velocities and accelerations are expressed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Frame {
+    /// Body frame: `x' = x hat(w)`.
+    #[default]
+    Body,
+    /// Spatial (world) frame: `x' = hat(s) x`, `s = x w`.
+    Spatial,
+}
+
+/// End conditions of a C2 interpolating spline.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum EndConditions {
+    /// Zero covariant acceleration at both ends.
+    Natural,
+    /// Given body angular velocities at the first and last knots (rad/s).
+    Clamped {
+        /// Body angular velocity at the first knot.
+        start: Vector3<f64>,
+        /// Body angular velocity at the last knot.
+        end: Vector3<f64>,
+    },
+    /// A closed motion: the first and last rotations agree and the motion is C2 across them.
+    Periodic,
+}
+
+/// What to evaluate.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Quantity {
+    /// The rotation, as a quaternion `(x, y, z, w)` (four values).
+    Rotation,
+    /// The angular velocity `w` (rad/s).
+    AngularVelocity,
+    /// The covariant acceleration `D_t x'`: the derivative `w'` of the angular velocity (rad/s^2).
+    AngularAcceleration,
+    /// The covariant jerk `D_t^2 x'`: `w'' + w x w' / 2` in the body frame (rad/s^3).
+    AngularJerk,
+}
+
+impl Quantity {
+    /// How many values one sample of this quantity has.
+    pub fn width(self) -> usize {
+        match self {
+            Quantity::Rotation => 4,
+            _ => 3,
+        }
+    }
+}
+
+/// C2 residuals relative to this (with a floor of 1 rad/s^2) end the iteration.
+const C2_TARGET: f64 = 1e-13;
+/// C2 residuals relative to this count as converged.
+const C2_ACCEPT: f64 = 1e-10;
+const MAX_ITERATIONS: usize = 50;
+const MIN_DAMPING: f64 = 1.0 / 1024.0;
+
+/// A Riemannian cubic spline on SO(3) with the bi-invariant metric `<A, B> = tr(A^T B) / 2`.
+///
+/// On each knot interval the curve is a Riemannian cubic: a critical point of
+/// `Phi = integral |D_t x'|^2 dt = integral |w'|^2 dt`, with `w` the body angular velocity.
+/// Evaluating is O(1) per query after locating the interval: each interval stores the Taylor
+/// coefficients of the integrator's steps.
+#[derive(Clone, Debug)]
+pub struct RotationSpline {
+    times: Vec<f64>,
+    knot_velocities: Vec<Vector3<f64>>,
+    pieces: Vec<Piece>,
+}
+
+/// One interval's solution linearised in the knot velocities (unscaled units).
+#[derive(Clone, Copy)]
+struct Linearisation {
+    /// `w'` at the start and the end of the interval.
+    start: Vector3<f64>,
+    end: Vector3<f64>,
+    /// Their derivatives with respect to the velocities at the first and second knot.
+    start_first: Matrix3<f64>,
+    start_second: Matrix3<f64>,
+    end_first: Matrix3<f64>,
+    end_second: Matrix3<f64>,
+}
+
+/// One solved interval of the C2 iteration.
+struct Interval {
+    unknowns: Unknowns,
+    /// Derivatives of the unknowns with respect to the scaled knot velocities.
+    unknowns_first: SMatrix<f64, 6, 3>,
+    unknowns_second: SMatrix<f64, 6, 3>,
+    linearisation: Linearisation,
+}
+
+impl Interval {
+    /// By the implicit function theorem from the shot's Jacobian.
+    fn new(solution: HermiteSolution<9>, h: f64) -> Option<Self> {
+        let shot = &solution.shot;
+        let lu = shot.jacobian.fixed_columns::<6>(3).into_owned().lu();
+        let residual_first: SMatrix<f64, 6, 3> = shot.jacobian.fixed_columns::<3>(0).into();
+        let mut residual_second = SMatrix::<f64, 6, 3>::zeros();
+        residual_second.fixed_rows_mut::<3>(0).copy_from(&-Matrix3::identity());
+        let unknowns_first = -lu.solve(&residual_first)?;
+        let unknowns_second = -lu.solve(&residual_second)?;
+        let end_jac = &shot.end_acceleration_jacobian;
+        let end_unknowns = end_jac.fixed_columns::<6>(3);
+        let a0 = solution.unknowns.fixed_rows::<3>(0);
+        let linearisation = Linearisation {
+            start: a0 / (h * h),
+            end: shot.end_acceleration / (h * h),
+            start_first: unknowns_first.fixed_rows::<3>(0) / h,
+            start_second: unknowns_second.fixed_rows::<3>(0) / h,
+            end_first: (end_jac.fixed_columns::<3>(0) + end_unknowns * unknowns_first) / h,
+            end_second: (end_unknowns * unknowns_second) / h,
+        };
+        Some(Self { unknowns: solution.unknowns, unknowns_first, unknowns_second, linearisation })
+    }
+}
+
+impl Linearisation {
+    /// The linearised (Lie-algebra) cubic at the knot velocities `v0`, `v1`.
+    fn lie_algebra(chord: &Vector3<f64>, v0: &Vector3<f64>, v1: &Vector3<f64>, h: f64) -> Self {
+        let i = Matrix3::identity();
+        Self {
+            start: (6.0 * chord - 4.0 * h * v0 - 2.0 * h * v1) / (h * h),
+            end: (-6.0 * chord + 2.0 * h * v0 + 4.0 * h * v1) / (h * h),
+            start_first: -4.0 * i / h,
+            start_second: -2.0 * i / h,
+            end_first: 2.0 * i / h,
+            end_second: 4.0 * i / h,
+        }
+    }
+}
+
+/// Which knot velocities are unknown, and which C2 conditions hold, for each end condition.
+struct Layout {
+    ends: EndConditions,
+    intervals: usize,
+}
+
+impl Layout {
+    /// The knots whose velocities are unknown (one block row each).
+    fn unknown_knots(&self) -> std::ops::Range<usize> {
+        match self.ends {
+            EndConditions::Natural => 0..self.intervals + 1,
+            EndConditions::Clamped { .. } => 1..self.intervals,
+            EndConditions::Periodic => 0..self.intervals,
+        }
+    }
+
+    /// The C2 residuals at the unknown knots and their block tridiagonal Jacobian.
+    fn assemble(&self, lin: &[Linearisation]) -> (Vec<Vector3<f64>>, BlockTridiagonal, Vec<f64>) {
+        let n = self.intervals;
+        let knots = self.unknown_knots();
+        let mut residuals = Vec::with_capacity(knots.len());
+        let mut scales = Vec::with_capacity(knots.len());
+        let mut system = BlockTridiagonal::default();
+        for k in knots {
+            // The interval ending at knot k and the one starting there (cyclically if periodic).
+            let before = match (k, self.ends) {
+                (0, EndConditions::Periodic) => Some(n - 1),
+                (0, _) => None,
+                _ => Some(k - 1),
+            };
+            let after = if k < n { Some(k) } else { None };
+            let (mut lower, mut diag, mut upper) = (Matrix3::zeros(), Matrix3::zeros(), Matrix3::zeros());
+            let mut residual = Vector3::zeros();
+            let mut scale: f64 = 1.0;
+            if let Some(b) = before {
+                residual += lin[b].end;
+                lower += lin[b].end_first;
+                diag += lin[b].end_second;
+                scale = scale.max(lin[b].end.amax());
+            }
+            if let Some(a) = after {
+                residual -= lin[a].start;
+                diag -= lin[a].start_first;
+                upper -= lin[a].start_second;
+                scale = scale.max(lin[a].start.amax());
+            }
+            residuals.push(residual);
+            scales.push(scale);
+            system.lower.push(lower);
+            system.diag.push(diag);
+            system.upper.push(upper);
+        }
+        (residuals, system, scales)
+    }
+
+    fn solve(&self, system: &BlockTridiagonal, rhs: &[Vector3<f64>]) -> Option<Vec<Vector3<f64>>> {
+        match self.ends {
+            EndConditions::Periodic => system.solve_cyclic(rhs),
+            _ => system.solve(rhs),
+        }
+    }
+
+    /// Adds `step` (one entry per unknown knot) to the knot velocities.
+    fn apply(&self, velocities: &[Vector3<f64>], step: &[Vector3<f64>], scale: f64) -> Vec<Vector3<f64>> {
+        let mut v = velocities.to_vec();
+        for (k, dv) in self.unknown_knots().zip(step) {
+            v[k] += dv * scale;
+        }
+        if self.ends == EndConditions::Periodic {
+            v[self.intervals] = v[0];
+        }
+        v
+    }
+}
+
+fn interval_data(times: &[f64], rotations: &[UnitQuaternion<f64>], v: &[Vector3<f64>], k: usize) -> HermiteData {
+    let h = times[k + 1] - times[k];
+    HermiteData { x0: rotations[k], x1: rotations[k + 1], w0: v[k] * h, w1: v[k + 1] * h }
+}
+
+fn hermite_failure(interval: usize) -> impl Fn(f64) -> Error {
+    move |residual| Error::HermiteFailed { interval, residual }
+}
+
+impl RotationSpline {
+    /// The Hermite spline of the paper: on each interval the Riemannian cubic with the given
+    /// rotations and body angular velocities (rad/s) at its ends; C1 at the knots.
+    pub fn hermite(
+        times: &[f64],
+        rotations: &[UnitQuaternion<f64>],
+        angular_velocities: &[Vector3<f64>],
+    ) -> Result<Self> {
+        validate::keyframes(times, rotations.len())?;
+        validate::vectors("angular_velocities", angular_velocities, times.len())?;
+        let pieces = (0..times.len() - 1)
+            .map(|k| {
+                let data = interval_data(times, rotations, angular_velocities, k);
+                let solution = hermite::solve::<6>(&data, None).map_err(hermite_failure(k))?;
+                Ok(hermite::piece(&data, &solution.unknowns))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Self { times: times.to_vec(), knot_velocities: angular_velocities.to_vec(), pieces })
+    }
+
+    /// The C2 interpolating spline: the minimiser of `Phi` over C1 interpolants of the rotations,
+    /// with the given end conditions. Newton's method on the C2 conditions, with the Hermite
+    /// solves inside and a block tridiagonal (cyclic if periodic) Jacobian solved in O(N).
+    pub fn interpolate(times: &[f64], rotations: &[UnitQuaternion<f64>], ends: EndConditions) -> Result<Self> {
+        validate::keyframes(times, rotations.len())?;
+        let n = times.len() - 1;
+        let mut velocities = vec![Vector3::zeros(); n + 1];
+        match ends {
+            EndConditions::Clamped { start, end } => {
+                validate::vectors("end_angular_velocities", &[start, end], 2)?;
+                velocities[0] = start;
+                velocities[n] = end;
+            }
+            EndConditions::Periodic => {
+                let angle = so3::log(&(rotations[0].inverse() * rotations[n])).norm();
+                if angle > 1e-12 {
+                    return Err(Error::NotPeriodic { angle });
+                }
+            }
+            EndConditions::Natural => {}
+        }
+        let layout = Layout { ends, intervals: n };
+        let h: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).collect();
+        if layout.unknown_knots().is_empty() {
+            return Self::hermite(times, rotations, &velocities);
+        }
+
+        // First guess: the Euclidean cubic spline of the chords, i.e. one Newton step on the
+        // linearised problem.
+        let chords: Vec<Vector3<f64>> = (0..n).map(|k| so3::log(&(rotations[k].inverse() * rotations[k + 1]))).collect();
+        let lie: Vec<Linearisation> =
+            (0..n).map(|k| Linearisation::lie_algebra(&chords[k], &velocities[k], &velocities[k + 1], h[k])).collect();
+        let (residuals, system, _) = layout.assemble(&lie);
+        let rhs: Vec<Vector3<f64>> = residuals.iter().map(|r| -r).collect();
+        let step = layout.solve(&system, &rhs).ok_or(Error::SplineFailed { knot: 0, residual: f64::NAN })?;
+        velocities = layout.apply(&velocities, &step, 1.0);
+
+        let solve_all = |v: &[Vector3<f64>], guesses: Option<Vec<Unknowns>>| -> Result<Vec<Interval>> {
+            (0..n)
+                .map(|k| {
+                    let data = interval_data(times, rotations, v, k);
+                    let guess = guesses.as_ref().map(|g| g[k]);
+                    let solution = hermite::solve::<9>(&data, guess).map_err(hermite_failure(k))?;
+                    Interval::new(solution, h[k]).ok_or(Error::HermiteFailed { interval: k, residual: f64::NAN })
+                })
+                .collect()
+        };
+        let measure = |intervals: &[Interval]| {
+            let lin: Vec<Linearisation> = intervals.iter().map(|i| i.linearisation).collect();
+            let (residuals, system, scales) = layout.assemble(&lin);
+            let norm2: f64 = residuals.iter().map(|r| r.norm_squared()).sum();
+            let (worst, relative) = residuals
+                .iter()
+                .zip(&scales)
+                .map(|(r, s)| r.amax() / s)
+                .enumerate()
+                .fold((0, 0.0), |best, (i, x)| if x > best.1 { (i, x) } else { best });
+            (residuals, system, norm2, worst, relative)
+        };
+
+        let mut intervals = solve_all(&velocities, None)?;
+        let (mut residuals, mut system, mut norm2, mut worst, mut relative) = measure(&intervals);
+        let knot_of = |row: usize| layout.unknown_knots().start + row;
+        for _ in 0..MAX_ITERATIONS {
+            if relative <= C2_TARGET {
+                break;
+            }
+            let rhs: Vec<Vector3<f64>> = residuals.iter().map(|r| -r).collect();
+            let Some(step) = layout.solve(&system, &rhs) else {
+                return Err(Error::SplineFailed { knot: knot_of(worst), residual: residuals[worst].amax() });
+            };
+            let full_step = layout.apply(&vec![Vector3::zeros(); n + 1], &step, 1.0);
+            let mut damping = 1.0;
+            loop {
+                let trial = layout.apply(&velocities, &step, damping);
+                // First-order prediction of each interval's unknowns from its sensitivities.
+                let guesses: Vec<Unknowns> = (0..n)
+                    .map(|k| {
+                        let i = &intervals[k];
+                        i.unknowns
+                            + i.unknowns_first * (full_step[k] * h[k] * damping)
+                            + i.unknowns_second * (full_step[k + 1] * h[k] * damping)
+                    })
+                    .collect();
+                if let Ok(next) = solve_all(&trial, Some(guesses)) {
+                    let m = measure(&next);
+                    if m.2 < norm2 {
+                        velocities = trial;
+                        intervals = next;
+                        (residuals, system, norm2, worst, relative) = m;
+                        break;
+                    }
+                }
+                damping *= 0.5;
+                if damping < MIN_DAMPING {
+                    break;
+                }
+            }
+            if damping < MIN_DAMPING {
+                break;
+            }
+        }
+        if relative > C2_ACCEPT {
+            return Err(Error::SplineFailed { knot: knot_of(worst), residual: residuals[worst].amax() });
+        }
+        let pieces = (0..n)
+            .map(|k| hermite::piece(&interval_data(times, rotations, &velocities, k), &intervals[k].unknowns))
+            .collect();
+        Ok(Self { times: times.to_vec(), knot_velocities: velocities, pieces })
+    }
+
+    /// The knot times (s).
+    pub fn times(&self) -> &[f64] {
+        &self.times
+    }
+
+    /// The body angular velocities at the knots (rad/s): given or solved for.
+    pub fn knot_angular_velocities(&self) -> &[Vector3<f64>] {
+        &self.knot_velocities
+    }
+
+    /// The interval holding `t` (at a knot, the one starting there; at the last knot, the last)
+    /// and the scaled time in it.
+    fn locate(&self, t: f64, index: usize) -> Result<(usize, f64)> {
+        let (start, end) = (self.times[0], self.times[self.times.len() - 1]);
+        if !(t >= start && t <= end) {
+            return Err(Error::OutOfRange { index, time: t, start, end });
+        }
+        let k = self.times.partition_point(|&x| x <= t).saturating_sub(1).min(self.pieces.len() - 1);
+        let h = self.times[k + 1] - self.times[k];
+        Ok((k, (t - self.times[k]) / h))
+    }
+
+    fn sample(&self, t: f64, index: usize, quantity: Quantity, frame: Frame, out: &mut [f64]) -> Result<()> {
+        let (k, s) = self.locate(t, index)?;
+        let piece = &self.pieces[k];
+        let h = self.times[k + 1] - self.times[k];
+        if quantity == Quantity::Rotation {
+            out.copy_from_slice(piece.rotation(s).coords.as_slice());
+            return Ok(());
+        }
+        let body = match quantity {
+            Quantity::AngularVelocity => piece.velocity_derivative(s, 0) / h,
+            Quantity::AngularAcceleration => piece.velocity_derivative(s, 1) / (h * h),
+            _ => {
+                let w = piece.velocity_derivative(s, 0) / h;
+                let dw = piece.velocity_derivative(s, 1) / (h * h);
+                piece.velocity_derivative(s, 2) / (h * h * h) + 0.5 * w.cross(&dw)
+            }
+        };
+        let value = match frame {
+            Frame::Body => body,
+            Frame::Spatial => piece.rotation(s) * body,
+        };
+        out.copy_from_slice(value.as_slice());
+        Ok(())
+    }
+
+    /// Evaluates `quantity` at every time in `times`, writing `quantity.width()` values per
+    /// time into `out` (rotations as `(x, y, z, w)`). Times must lie in `[t_0, t_N]`.
+    pub fn evaluate_into(&self, times: &[f64], quantity: Quantity, frame: Frame, out: &mut [f64]) -> Result<()> {
+        let width = quantity.width();
+        if out.len() != width * times.len() {
+            return Err(Error::LengthMismatch { argument: "out", expected: width * times.len(), got: out.len() });
+        }
+        for (i, (&t, chunk)) in times.iter().zip(out.chunks_exact_mut(width)).enumerate() {
+            self.sample(t, i, quantity, frame, chunk)?;
+        }
+        Ok(())
+    }
+
+    /// The rotation at `t`.
+    pub fn rotation(&self, t: f64) -> Result<UnitQuaternion<f64>> {
+        let (k, s) = self.locate(t, 0)?;
+        Ok(self.pieces[k].rotation(s))
+    }
+
+    fn vector(&self, t: f64, quantity: Quantity, frame: Frame) -> Result<Vector3<f64>> {
+        let mut out = Vector3::zeros();
+        self.sample(t, 0, quantity, frame, out.as_mut_slice())?;
+        Ok(out)
+    }
+
+    /// The angular velocity at `t` (rad/s).
+    pub fn angular_velocity(&self, t: f64, frame: Frame) -> Result<Vector3<f64>> {
+        self.vector(t, Quantity::AngularVelocity, frame)
+    }
+
+    /// The covariant acceleration `D_t x'` at `t`, as the vector `w'` (rad/s^2).
+    pub fn angular_acceleration(&self, t: f64, frame: Frame) -> Result<Vector3<f64>> {
+        self.vector(t, Quantity::AngularAcceleration, frame)
+    }
+
+    /// The covariant jerk `D_t^2 x'` at `t` (rad/s^3): `w'' + w x w' / 2` in the body frame.
+    pub fn angular_jerk(&self, t: f64, frame: Frame) -> Result<Vector3<f64>> {
+        self.vector(t, Quantity::AngularJerk, frame)
+    }
+
+    /// `Phi` on each interval: `integral |w'|^2 dt` (rad^2/s^3).
+    pub fn interval_energies(&self) -> Vec<f64> {
+        self.pieces
+            .iter()
+            .zip(self.times.windows(2))
+            .map(|(p, w)| p.acceleration_energy() / (w[1] - w[0]).powi(3))
+            .collect()
+    }
+
+    /// `Phi = integral |w'|^2 dt` over `[t_0, t_N]` (rad^2/s^3).
+    pub fn energy(&self) -> f64 {
+        self.interval_energies().iter().sum()
+    }
+}

@@ -1,0 +1,393 @@
+//! Taylor-series integration of the reduced SO(3) equation and of its variational equations.
+//!
+//! In scaled time the body angular velocity `W` of a Riemannian cubic obeys `W'' = W' x W + C`
+//! and the rotation (a unit quaternion) `q' = q (0, W) / 2`. Both right-hand sides are
+//! polynomial, so Taylor coefficients follow from Cauchy products to any order; the step is
+//! chosen from the decay of the last two coefficients (Jorba and Zou, 2005). The truncated
+//! series of each step is kept as the dense output, so evaluation never re-integrates.
+
+use nalgebra::{Matrix3, Quaternion, SMatrix, Vector3};
+
+/// Order of the Taylor series of each step.
+pub(crate) const ORDER: usize = 20;
+/// Local truncation tolerance, relative to the size of the state.
+const TOLERANCE: f64 = 1e-16;
+/// More steps than this on one unit interval means the data are far outside any sensible range.
+const MAX_STEPS: usize = 20_000;
+
+/// Position, velocity and acceleration of the reduced system at one instant (scaled time).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct State {
+    /// Rotation as a (nearly) unit quaternion.
+    pub q: Quaternion<f64>,
+    /// Body angular velocity `W`.
+    pub w: Vector3<f64>,
+    /// Its derivative `W'`.
+    pub a: Vector3<f64>,
+}
+
+/// Taylor coefficients of one step, in powers of the time elapsed since the step's start.
+pub(crate) struct Expansion {
+    pub q: [Quaternion<f64>; ORDER + 1],
+    pub w: [Vector3<f64>; ORDER + 1],
+}
+
+impl Expansion {
+    /// The coefficients of the solution through `start` with constant `c`.
+    pub fn new(start: &State, c: &Vector3<f64>) -> Self {
+        let mut q = [Quaternion::identity(); ORDER + 1];
+        let mut w = [Vector3::zeros(); ORDER + 1];
+        q[0] = start.q;
+        w[0] = start.w;
+        w[1] = start.a;
+        for k in 0..ORDER {
+            let mut dq = Quaternion::new(0.0, 0.0, 0.0, 0.0);
+            for j in 0..=k {
+                dq += q[j] * Quaternion::from_imag(w[k - j]);
+            }
+            q[k + 1] = dq * (0.5 / (k + 1) as f64);
+            if k + 2 <= ORDER {
+                let mut ddw = if k == 0 { *c } else { Vector3::zeros() };
+                for j in 0..=k {
+                    ddw += ((j + 1) as f64) * w[j + 1].cross(&w[k - j]);
+                }
+                w[k + 2] = ddw / ((k + 1) * (k + 2)) as f64;
+            }
+        }
+        Self { q, w }
+    }
+
+    /// The largest step whose truncation error stays below the tolerance.
+    fn step_bound(&self, velocity_scale: f64) -> f64 {
+        let mut bound = f64::INFINITY;
+        for k in [ORDER - 1, ORDER] {
+            let size_q = self.q[k].coords.amax();
+            let size_w = self.w[k].amax() / velocity_scale;
+            let size = size_q.max(size_w);
+            if size > 0.0 {
+                bound = bound.min((TOLERANCE / size).powf(1.0 / k as f64));
+            }
+        }
+        bound
+    }
+
+    /// The state after a time `h` (the quaternion renormalised).
+    fn state_at(&self, h: f64) -> State {
+        let mut q = self.q[ORDER];
+        let mut w = self.w[ORDER];
+        let mut a = self.w[ORDER] * ORDER as f64;
+        for k in (0..ORDER).rev() {
+            q = q * h + self.q[k];
+            w = w * h + self.w[k];
+            if k > 0 {
+                a = a * h + self.w[k] * k as f64;
+            }
+        }
+        State { q: q / q.norm(), w, a }
+    }
+}
+
+/// Derivatives of the state with respect to `D` parameters, one column each: `dw`, `da` for `W`
+/// and `W'`, and `xi`, the body-frame perturbation of the rotation (`x -> x exp(hat(xi))`).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Variation<const D: usize> {
+    pub dw: SMatrix<f64, 3, D>,
+    pub da: SMatrix<f64, 3, D>,
+    pub xi: SMatrix<f64, 3, D>,
+}
+
+impl<const D: usize> Variation<D> {
+    /// Carries the variation across one step of the expansion `e` of length `h`; `dc` is the
+    /// derivative of the constant `C` with respect to the parameters.
+    ///
+    /// The variational equations are `dW'' = dW' x W + W' x dW + dC` and `xi' = xi x W + dW`.
+    fn advance(&self, e: &Expansion, h: f64, dc: &SMatrix<f64, 3, D>) -> Self {
+        let hat: [Matrix3<f64>; ORDER + 1] = std::array::from_fn(|k| e.w[k].cross_matrix());
+        let mut dw = [SMatrix::<f64, 3, D>::zeros(); ORDER + 1];
+        let mut xi = [SMatrix::<f64, 3, D>::zeros(); ORDER + 1];
+        dw[0] = self.dw;
+        dw[1] = self.da;
+        xi[0] = self.xi;
+        for k in 0..ORDER {
+            let mut dxi = dw[k];
+            for j in 0..=k {
+                dxi -= hat[k - j] * xi[j];
+            }
+            xi[k + 1] = dxi / (k + 1) as f64;
+            if k + 2 <= ORDER {
+                let mut ddw = if k == 0 { *dc } else { SMatrix::zeros() };
+                for j in 0..=k {
+                    ddw += (hat[j + 1] * dw[k - j] - hat[k - j] * dw[j + 1]) * (j + 1) as f64;
+                }
+                dw[k + 2] = ddw / ((k + 1) * (k + 2)) as f64;
+            }
+        }
+        let mut out_w = dw[ORDER];
+        let mut out_a = dw[ORDER] * ORDER as f64;
+        let mut out_xi = xi[ORDER];
+        for k in (0..ORDER).rev() {
+            out_w = out_w * h + dw[k];
+            out_xi = out_xi * h + xi[k];
+            if k > 0 {
+                out_a = out_a * h + dw[k] * k as f64;
+            }
+        }
+        Self { dw: out_w, da: out_a, xi: out_xi }
+    }
+}
+
+/// One step of the dense output: the Taylor coefficients scaled to the local variable
+/// `u = (s - start) / length` in `[0, 1]`.
+#[derive(Clone, Debug)]
+pub(crate) struct Segment {
+    pub start: f64,
+    pub length: f64,
+    q: [Quaternion<f64>; ORDER + 1],
+    w: [Vector3<f64>; ORDER + 1],
+}
+
+impl Segment {
+    fn new(e: &Expansion, start: f64, length: f64) -> Self {
+        let mut scale = 1.0;
+        let mut q = e.q;
+        let mut w = e.w;
+        for k in 0..=ORDER {
+            q[k] *= scale;
+            w[k] *= scale;
+            scale *= length;
+        }
+        Self { start, length, q, w }
+    }
+
+    /// The (unnormalised) rotation quaternion at `u`.
+    pub fn quaternion(&self, u: f64) -> Quaternion<f64> {
+        let mut q = self.q[ORDER];
+        for k in (0..ORDER).rev() {
+            q = q * u + self.q[k];
+        }
+        q
+    }
+
+    /// The `n`-th derivative (0, 1 or 2) of `W` with respect to the scaled time `s`, at `u`.
+    pub fn velocity_derivative(&self, u: f64, n: usize) -> Vector3<f64> {
+        let falling = |k: usize| (0..n).map(|i| (k - i) as f64).product::<f64>();
+        let mut v = self.w[ORDER] * falling(ORDER);
+        for k in (n..ORDER).rev() {
+            v = v * u + self.w[k] * falling(k);
+        }
+        v / self.length.powi(n as i32)
+    }
+
+    /// `integral |W'(s)|^2 ds` over the segment.
+    pub fn acceleration_energy(&self) -> f64 {
+        // W'(s) = sum_k k w_k u^(k-1) / length, ds = length du.
+        let mut total = 0.0;
+        for k in 1..=ORDER {
+            for l in 1..=ORDER {
+                total += (k * l) as f64 * self.w[k].dot(&self.w[l]) / (k + l - 1) as f64;
+            }
+        }
+        total / self.length.abs()
+    }
+}
+
+/// Integrates from `start` over a scaled time `span` (either sign), calling `each_step` with the
+/// expansion, start and length of every step. `None` if the solution needs an absurd number of
+/// steps (data or iterates far outside any sensible range) or stops being finite.
+pub(crate) fn flow(
+    start: &State,
+    c: &Vector3<f64>,
+    span: f64,
+    mut each_step: impl FnMut(&Expansion, f64, f64),
+) -> Option<State> {
+    let velocity_scale = 1.0_f64.max(start.w.amax()).max(start.a.amax()).max(c.amax());
+    let direction = span.signum();
+    let mut state = *start;
+    let mut s = 0.0;
+    for _ in 0..MAX_STEPS {
+        let e = Expansion::new(&state, c);
+        let bound = e.step_bound(velocity_scale);
+        if !(bound.is_finite() && bound > 0.0) {
+            return None;
+        }
+        let remaining = (span - s).abs();
+        let last = remaining <= bound;
+        let h = direction * if last { remaining } else { bound };
+        each_step(&e, s, h);
+        state = e.state_at(h);
+        if last {
+            return Some(state);
+        }
+        s += h;
+    }
+    None
+}
+
+/// [`flow`] carrying a variation along.
+pub(crate) fn flow_with_variation<const D: usize>(
+    start: &State,
+    c: &Vector3<f64>,
+    span: f64,
+    variation: Variation<D>,
+    dc: &SMatrix<f64, 3, D>,
+    mut record: Option<&mut Vec<Segment>>,
+) -> Option<(State, Variation<D>)> {
+    let mut variation = variation;
+    let end = flow(start, c, span, |e, s, h| {
+        variation = variation.advance(e, h, dc);
+        if let Some(segments) = record.as_deref_mut() {
+            segments.push(Segment::new(e, s, h));
+        }
+    })?;
+    Some((end, variation))
+}
+
+/// The dense output of the flow from `start` over `span`.
+pub(crate) fn record(start: &State, c: &Vector3<f64>, span: f64) -> Option<Vec<Segment>> {
+    let mut segments = Vec::new();
+    flow(start, c, span, |e, s, h| segments.push(Segment::new(e, s, h)))?;
+    Some(segments)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn start(w: [f64; 3], a: [f64; 3]) -> State {
+        State { q: Quaternion::identity(), w: Vector3::from(w), a: Vector3::from(a) }
+    }
+
+    /// Fixed-step classical RK4 on the same system, for the convergence-order check.
+    fn rk4(s: &State, c: &Vector3<f64>, steps: usize) -> State {
+        let f = |y: &State| State {
+            q: y.q * Quaternion::from_imag(y.w) * 0.5,
+            w: y.a,
+            a: y.a.cross(&y.w) + c,
+        };
+        let add = |y: &State, k: &State, h: f64| State {
+            q: y.q + k.q * h,
+            w: y.w + k.w * h,
+            a: y.a + k.a * h,
+        };
+        let h = 1.0 / steps as f64;
+        let mut y = *s;
+        for _ in 0..steps {
+            let k1 = f(&y);
+            let k2 = f(&add(&y, &k1, h / 2.0));
+            let k3 = f(&add(&y, &k2, h / 2.0));
+            let k4 = f(&add(&y, &k3, h));
+            y = State {
+                q: y.q + (k1.q + k2.q * 2.0 + k3.q * 2.0 + k4.q) * (h / 6.0),
+                w: y.w + (k1.w + k2.w * 2.0 + k3.w * 2.0 + k4.w) * (h / 6.0),
+                a: y.a + (k1.a + k2.a * 2.0 + k3.a * 2.0 + k4.a) * (h / 6.0),
+            };
+        }
+        y
+    }
+
+    fn distance(a: &State, b: &State) -> f64 {
+        let qa = a.q / a.q.norm();
+        let qb = b.q / b.q.norm();
+        let dq = (qa - qb).norm().min((qa + qb).norm());
+        dq.max((a.w - b.w).amax()).max((a.a - b.a).amax())
+    }
+
+    #[test]
+    fn rk4_converges_to_the_taylor_solution_at_fourth_order() {
+        // Independent check of the Taylor integrator: RK4's error against it falls as h^4.
+        let s = start([2.0, -1.0, 3.0], [5.0, 4.0, -7.0]);
+        let c = Vector3::new(-10.0, 20.0, 5.0);
+        let exact = flow(&s, &c, 1.0, |_, _, _| {}).unwrap();
+        let errors: Vec<f64> =
+            [200, 400, 800].iter().map(|&n| distance(&rk4(&s, &c, n), &exact)).collect();
+        for pair in errors.windows(2) {
+            let order = (pair[0] / pair[1]).log2();
+            assert!((order - 4.0).abs() < 0.15, "observed order {order}, errors {errors:?}");
+        }
+    }
+
+    #[test]
+    fn invariants_hold_at_the_extremes_of_the_range() {
+        // |W| = 2 pi, |W'| = |C| = 50: |W''| and the spatial W'' are constant,
+        // and so is |W'|^2 / 2 - C.W.
+        let w0 = Vector3::new(1.0, 2.0, -1.5).normalize() * 2.0 * std::f64::consts::PI;
+        let a0 = Vector3::new(-3.0, 1.0, 2.0).normalize() * 50.0;
+        let c = Vector3::new(2.0, 2.0, 1.0).normalize() * 50.0;
+        let s = State { q: Quaternion::identity(), w: w0, a: a0 };
+        let segments = record(&s, &c, 1.0).unwrap();
+        let jerk0 = a0.cross(&w0) + c;
+        let energy0 = a0.norm_squared() / 2.0 - c.dot(&w0);
+        for seg in &segments {
+            for u in [0.0, 0.3, 0.7, 1.0] {
+                let w = seg.velocity_derivative(u, 0);
+                let a = seg.velocity_derivative(u, 1);
+                let jerk = seg.velocity_derivative(u, 2);
+                let q = seg.quaternion(u);
+                let x = nalgebra::UnitQuaternion::new_normalize(q);
+                assert!((jerk.norm() - jerk0.norm()).abs() < 1e-9 * jerk0.norm());
+                assert!((x * jerk - jerk0).norm() < 1e-9 * jerk0.norm());
+                let energy = a.norm_squared() / 2.0 - c.dot(&w);
+                assert!((energy - energy0).abs() < 1e-10 * energy0.abs().max(1.0));
+                assert!((q.norm() - 1.0).abs() < 1e-13);
+            }
+        }
+    }
+
+    #[test]
+    fn accurate_to_1e12_in_rotation_over_a_unit_interval() {
+        // Richardson-free check: halving the tolerance-driven step by integrating in two halves
+        // (a different step sequence) must agree to 1e-12.
+        let w0 = Vector3::new(-4.0, 3.0, 2.5);
+        let a0 = Vector3::new(30.0, -40.0, 10.0);
+        let c = Vector3::new(-25.0, 35.0, 20.0);
+        let s = State { q: Quaternion::identity(), w: w0, a: a0 };
+        let whole = flow(&s, &c, 1.0, |_, _, _| {}).unwrap();
+        let mut y = s;
+        for _ in 0..7 {
+            y = flow(&y, &c, 1.0 / 7.0, |_, _, _| {}).unwrap();
+        }
+        assert!(distance(&whole, &y) < 1e-12, "{}", distance(&whole, &y));
+    }
+
+    #[test]
+    fn variation_matches_finite_differences() {
+        let s = start([0.5, -0.3, 1.2], [2.0, 1.0, -1.0]);
+        let c = Vector3::new(3.0, -2.0, 0.5);
+        let mut v = Variation::<9> {
+            dw: SMatrix::zeros(),
+            da: SMatrix::zeros(),
+            xi: SMatrix::zeros(),
+        };
+        v.dw.fixed_view_mut::<3, 3>(0, 0).fill_with_identity();
+        v.da.fixed_view_mut::<3, 3>(0, 3).fill_with_identity();
+        let mut dc = SMatrix::<f64, 3, 9>::zeros();
+        dc.fixed_view_mut::<3, 3>(0, 6).fill_with_identity();
+        let (end, var) = flow_with_variation(&s, &c, 1.0, v, &dc, None).unwrap();
+        let eps = 1e-6;
+        for col in 0..9 {
+            let shifted = |sign: f64| {
+                let mut p = s;
+                let mut cc = c;
+                let d = sign * eps;
+                match col / 3 {
+                    0 => p.w[col % 3] += d,
+                    1 => p.a[col % 3] += d,
+                    _ => cc[col % 3] += d,
+                }
+                flow(&p, &cc, 1.0, |_, _, _| {}).unwrap()
+            };
+            let (plus, minus) = (shifted(1.0), shifted(-1.0));
+            let dw = (plus.w - minus.w) / (2.0 * eps);
+            let da = (plus.a - minus.a) / (2.0 * eps);
+            // xi from q: x_plus = x exp(xi eps) => xi ~ log(x^-1 x_plus) / eps.
+            let x = nalgebra::UnitQuaternion::new_normalize(end.q);
+            let xp = nalgebra::UnitQuaternion::new_normalize(plus.q);
+            let xm = nalgebra::UnitQuaternion::new_normalize(minus.q);
+            let xi = (crate::so3::log(&(x.inverse() * xp)) - crate::so3::log(&(x.inverse() * xm)))
+                / (2.0 * eps);
+            assert!((dw - var.dw.column(col)).norm() < 1e-7);
+            assert!((da - var.da.column(col)).norm() < 1e-7);
+            assert!((xi - var.xi.column(col)).norm() < 1e-7);
+        }
+    }
+}
