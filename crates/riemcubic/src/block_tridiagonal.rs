@@ -82,7 +82,9 @@ mod tests {
         let mut s = seed;
         (0..n)
             .map(|_| {
-                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
                 ((s >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
             })
             .collect()
@@ -90,10 +92,14 @@ mod tests {
 
     fn system(n: usize) -> BlockTridiagonal {
         let r = pseudo_random(27 * n, 3);
-        let block = |i: usize, k: usize| Matrix3::from_iterator(r[27 * i + 9 * k..27 * i + 9 * k + 9].iter().copied());
+        let block = |i: usize, k: usize| {
+            Matrix3::from_iterator(r[27 * i + 9 * k..27 * i + 9 * k + 9].iter().copied())
+        };
         BlockTridiagonal {
             lower: (0..n).map(|i| block(i, 0)).collect(),
-            diag: (0..n).map(|i| block(i, 1) + Matrix3::identity() * 4.0).collect(),
+            diag: (0..n)
+                .map(|i| block(i, 1) + Matrix3::identity() * 4.0)
+                .collect(),
             upper: (0..n).map(|i| block(i, 2)).collect(),
         }
     }
@@ -125,14 +131,22 @@ mod tests {
     fn plain_and_cyclic_solves_match_dense_lu() {
         for n in 1..8 {
             let s = system(n);
-            let b: Vec<Vector3<f64>> =
-                pseudo_random(3 * n, 9).chunks(3).map(|c| Vector3::new(c[0], c[1], c[2])).collect();
-            let flat = nalgebra::DVector::from_iterator(3 * n, b.iter().flat_map(|v| v.iter().copied()));
+            let b: Vec<Vector3<f64>> = pseudo_random(3 * n, 9)
+                .chunks(3)
+                .map(|c| Vector3::new(c[0], c[1], c[2]))
+                .collect();
+            let flat =
+                nalgebra::DVector::from_iterator(3 * n, b.iter().flat_map(|v| v.iter().copied()));
             for cyclic in [false, true] {
-                let x = if cyclic { s.solve_cyclic(&b) } else { s.solve(&b) }.unwrap();
+                let x = if cyclic {
+                    s.solve_cyclic(&b)
+                } else {
+                    s.solve(&b)
+                }
+                .unwrap();
                 let reference = dense(&s, cyclic).lu().solve(&flat).unwrap();
-                for i in 0..n {
-                    let err = (x[i] - reference.fixed_rows::<3>(3 * i)).amax();
+                for (i, xi) in x.iter().enumerate() {
+                    let err = (xi - reference.fixed_rows::<3>(3 * i)).amax();
                     assert!(err < 1e-12, "n = {n}, cyclic = {cyclic}: {err}");
                 }
             }

@@ -79,7 +79,11 @@ impl fmt::Display for Error {
             Error::TooFewKeyframes { got, needed } => {
                 write!(f, "need at least {needed} keyframes, got {got}")
             }
-            Error::LengthMismatch { argument, expected, got } => {
+            Error::LengthMismatch {
+                argument,
+                expected,
+                got,
+            } => {
                 write!(f, "`{argument}` has length {got}, expected {expected}")
             }
             Error::NonFinite { argument, index } => {
@@ -93,7 +97,12 @@ impl fmt::Display for Error {
             Error::ZeroQuaternion { index } => {
                 write!(f, "`rotations[{index}]` is a zero quaternion")
             }
-            Error::OutOfRange { index, time, start, end } => write!(
+            Error::OutOfRange {
+                index,
+                time,
+                start,
+                end,
+            } => write!(
                 f,
                 "query time `t[{index}]` = {time} is outside the spline's span [{start}, {end}]"
             ),

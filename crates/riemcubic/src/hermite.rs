@@ -51,7 +51,11 @@ impl HermiteData {
     }
 
     fn start(&self, p: &Unknowns) -> (State, Vector3<f64>) {
-        let state = State { q: *self.x0.quaternion(), w: self.w0, a: p.fixed_rows::<3>(0).into() };
+        let state = State {
+            q: *self.x0.quaternion(),
+            w: self.w0,
+            a: p.fixed_rows::<3>(0).into(),
+        };
         (state, p.fixed_rows::<3>(3).into())
     }
 }
@@ -86,9 +90,15 @@ pub(crate) fn shoot<const D: usize>(
     };
     let mut dc = SMatrix::<f64, 3, D>::zeros();
     if D == 9 {
-        variation.dw.fixed_view_mut::<3, 3>(0, 0).fill_with_identity();
+        variation
+            .dw
+            .fixed_view_mut::<3, 3>(0, 0)
+            .fill_with_identity();
     }
-    variation.da.fixed_view_mut::<3, 3>(0, D - 6).fill_with_identity();
+    variation
+        .da
+        .fixed_view_mut::<3, 3>(0, D - 6)
+        .fill_with_identity();
     dc.fixed_view_mut::<3, 3>(0, D - 3).fill_with_identity();
     let (end, var) = taylor::flow_with_variation(&start, &c, 1.0, variation, &dc, record)?;
     let x_end = UnitQuaternion::new_normalize(end.q);
@@ -96,15 +106,24 @@ pub(crate) fn shoot<const D: usize>(
     // x(1) exp(xi) changes e by -J_l^-1(e) xi.
     let e = so3::log(&(x_end.inverse() * data.x1));
     let mut residual = SVector::<f64, 6>::zeros();
-    residual.fixed_rows_mut::<3>(0).copy_from(&(end.w - data.w1));
+    residual
+        .fixed_rows_mut::<3>(0)
+        .copy_from(&(end.w - data.w1));
     residual.fixed_rows_mut::<3>(3).copy_from(&e);
     let mut jacobian = SMatrix::<f64, 6, D>::zeros();
     jacobian.fixed_rows_mut::<3>(0).copy_from(&var.dw);
-    jacobian.fixed_rows_mut::<3>(3).copy_from(&(-so3::left_jacobian_inverse(&e) * var.xi));
+    jacobian
+        .fixed_rows_mut::<3>(3)
+        .copy_from(&(-so3::left_jacobian_inverse(&e) * var.xi));
     if !(residual.iter().all(|v| v.is_finite()) && jacobian.iter().all(|v| v.is_finite())) {
         return None;
     }
-    Some(Shot { residual, jacobian, end_acceleration: end.a, end_acceleration_jacobian: var.da })
+    Some(Shot {
+        residual,
+        jacobian,
+        end_acceleration: end.a,
+        end_acceleration_jacobian: var.da,
+    })
 }
 
 /// A converged interval.
@@ -142,7 +161,11 @@ fn newton<const D: usize>(data: &HermiteData, guess: Unknowns) -> Result<Hermite
             damping *= 0.5;
             if damping < MIN_DAMPING {
                 // No further progress: converged to rounding, or stuck.
-                return if norm <= ACCEPT * scale { Ok(HermiteSolution { unknowns: p, shot }) } else { Err(norm) };
+                return if norm <= ACCEPT * scale {
+                    Ok(HermiteSolution { unknowns: p, shot })
+                } else {
+                    Err(norm)
+                };
             }
         }
     }
@@ -170,7 +193,11 @@ fn continuation<const D: usize>(data: &HermiteData) -> Result<HermiteSolution<D>
     loop {
         let next = (lambda + step).min(1.0);
         let slope = (current - previous.1) / (lambda - previous.0).max(f64::MIN_POSITIVE);
-        let guess = if lambda > 0.0 { current + slope * (next - lambda) } else { scaled(next).lie_algebra_guess() };
+        let guess = if lambda > 0.0 {
+            current + slope * (next - lambda)
+        } else {
+            scaled(next).lie_algebra_guess()
+        };
         match newton::<D>(&scaled(next), guess) {
             Ok(solution) => {
                 if next >= 1.0 {
@@ -199,7 +226,8 @@ pub(crate) fn solve<const D: usize>(
     guess: Option<Unknowns>,
 ) -> Result<HermiteSolution<D>, f64> {
     let guess = guess.unwrap_or_else(|| data.lie_algebra_guess());
-    newton::<D>(data, guess).or_else(|first| continuation::<D>(data).map_err(|second| first.min(second)))
+    newton::<D>(data, guess)
+        .or_else(|first| continuation::<D>(data).map_err(|second| first.min(second)))
 }
 
 /// The dense output of a solved interval.
@@ -214,9 +242,13 @@ mod tests {
     use super::*;
 
     fn random_data(seed: u64, max_angle: f64, max_speed: f64) -> HermiteData {
-        let mut state = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        let mut state = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         let mut uniform = move || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((state >> 11) as f64) / ((1u64 << 53) as f64)
         };
         let mut direction = || {

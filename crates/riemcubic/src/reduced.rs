@@ -43,16 +43,25 @@ pub fn integrate_reduced(
         }
     }
     if let Some(index) = times.iter().position(|t| !t.is_finite()) {
-        return Err(Error::NonFinite { argument: "times", index });
+        return Err(Error::NonFinite {
+            argument: "times",
+            index,
+        });
     }
-    let start = State { q: Quaternion::identity(), w: w0, a: dw0 };
+    let start = State {
+        q: Quaternion::identity(),
+        w: w0,
+        a: dw0,
+    };
     let branch = |span: f64| -> Result<Option<Piece>> {
         if span == 0.0 {
             return Ok(None);
         }
         // The solutions grow at most quadratically, so only absurd spans fail.
-        let segments = taylor::record(&start, &c, span)
-            .ok_or(Error::NonFinite { argument: "times", index: 0 })?;
+        let segments = taylor::record(&start, &c, span).ok_or(Error::NonFinite {
+            argument: "times",
+            index: 0,
+        })?;
         Ok(Some(Piece::new(segments)))
     };
     let latest = times.iter().copied().fold(0.0, f64::max);
@@ -61,14 +70,22 @@ pub fn integrate_reduced(
     Ok(times
         .iter()
         .map(|&t| {
-            let piece = if t > 0.0 { forward.as_ref() } else { backward.as_ref() };
+            let piece = if t > 0.0 {
+                forward.as_ref()
+            } else {
+                backward.as_ref()
+            };
             match piece {
                 Some(p) if t != 0.0 => ReducedSample {
                     w: p.velocity_derivative(t, 0),
                     dw: p.velocity_derivative(t, 1),
                     rotation: p.rotation(t),
                 },
-                _ => ReducedSample { w: w0, dw: dw0, rotation: UnitQuaternion::identity() },
+                _ => ReducedSample {
+                    w: w0,
+                    dw: dw0,
+                    rotation: UnitQuaternion::identity(),
+                },
             }
         })
         .collect())

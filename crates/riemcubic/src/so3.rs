@@ -2,6 +2,8 @@
 
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 
+use crate::error::{Error, Result};
+
 /// The rotation `exp(hat(v))`: angle `|v|` about `v / |v|`.
 pub fn exp(v: &Vector3<f64>) -> UnitQuaternion<f64> {
     UnitQuaternion::from_scaled_axis(*v)
@@ -10,7 +12,11 @@ pub fn exp(v: &Vector3<f64>) -> UnitQuaternion<f64> {
 /// The rotation vector of `q`, of angle in `[0, pi]`; accurate for small angles too.
 pub fn log(q: &UnitQuaternion<f64>) -> Vector3<f64> {
     let q = q.quaternion();
-    let (w, v) = if q.w < 0.0 { (-q.w, -q.imag()) } else { (q.w, q.imag()) };
+    let (w, v) = if q.w < 0.0 {
+        (-q.w, -q.imag())
+    } else {
+        (q.w, q.imag())
+    };
     let s = v.norm();
     if s < 1e-300 {
         return 2.0 * v;
@@ -32,14 +38,26 @@ pub fn left_jacobian_inverse(e: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::identity() - 0.5 * k + b * k * k
 }
 
-/// Normalises a quaternion given as `(w, x, y, z)`; `None` for a zero or non-finite one.
-pub fn unit_from_wxyz(q: [f64; 4]) -> Option<UnitQuaternion<f64>> {
-    let q = Quaternion::new(q[0], q[1], q[2], q[3]);
-    let n = q.norm();
-    if !(n.is_finite() && n > 1e-150) {
-        return None;
-    }
-    Some(UnitQuaternion::new_unchecked(q / n))
+/// Unit quaternions from rows `(x, y, z, w)` (scipy's order), each normalised; names the
+/// first row that is not finite or has zero norm.
+pub fn unit_quaternions_xyzw(rows: &[[f64; 4]]) -> Result<Vec<UnitQuaternion<f64>>> {
+    rows.iter()
+        .enumerate()
+        .map(|(index, r)| {
+            if !r.iter().all(|c| c.is_finite()) {
+                return Err(Error::NonFinite {
+                    argument: "rotations",
+                    index,
+                });
+            }
+            let q = Quaternion::new(r[3], r[0], r[1], r[2]);
+            let norm = q.norm();
+            if norm < 1e-150 {
+                return Err(Error::ZeroQuaternion { index });
+            }
+            Ok(UnitQuaternion::new_unchecked(q / norm))
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -62,6 +80,25 @@ mod tests {
         let q = exp(&Vector3::new(0.4, 0.5, -1.2));
         let neg = UnitQuaternion::new_unchecked(-q.into_inner());
         assert!((log(&q) - log(&neg)).norm() < 1e-15);
+    }
+
+    #[test]
+    fn bad_quaternions_are_named() {
+        let rows = [[0.0, 0.0, 0.0, 2.0], [0.0, 0.0, 0.0, 0.0]];
+        assert_eq!(
+            unit_quaternions_xyzw(&rows),
+            Err(Error::ZeroQuaternion { index: 1 })
+        );
+        let rows = [[f64::NAN, 0.0, 0.0, 1.0]];
+        assert_eq!(
+            unit_quaternions_xyzw(&rows),
+            Err(Error::NonFinite {
+                argument: "rotations",
+                index: 0
+            })
+        );
+        let q = unit_quaternions_xyzw(&[[0.0, 0.0, 0.0, 2.0]]).unwrap();
+        assert_eq!(q[0], UnitQuaternion::identity());
     }
 
     #[test]

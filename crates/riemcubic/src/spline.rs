@@ -107,7 +107,9 @@ impl Interval {
         let lu = shot.jacobian.fixed_columns::<6>(3).into_owned().lu();
         let residual_first: SMatrix<f64, 6, 3> = shot.jacobian.fixed_columns::<3>(0).into();
         let mut residual_second = SMatrix::<f64, 6, 3>::zeros();
-        residual_second.fixed_rows_mut::<3>(0).copy_from(&-Matrix3::identity());
+        residual_second
+            .fixed_rows_mut::<3>(0)
+            .copy_from(&-Matrix3::identity());
         let unknowns_first = -lu.solve(&residual_first)?;
         let unknowns_second = -lu.solve(&residual_second)?;
         let end_jac = &shot.end_acceleration_jacobian;
@@ -121,7 +123,12 @@ impl Interval {
             end_first: (end_jac.fixed_columns::<3>(0) + end_unknowns * unknowns_first) / h,
             end_second: (end_unknowns * unknowns_second) / h,
         };
-        Some(Self { unknowns: solution.unknowns, unknowns_first, unknowns_second, linearisation })
+        Some(Self {
+            unknowns: solution.unknowns,
+            unknowns_first,
+            unknowns_second,
+            linearisation,
+        })
     }
 }
 
@@ -171,7 +178,8 @@ impl Layout {
                 _ => Some(k - 1),
             };
             let after = if k < n { Some(k) } else { None };
-            let (mut lower, mut diag, mut upper) = (Matrix3::zeros(), Matrix3::zeros(), Matrix3::zeros());
+            let (mut lower, mut diag, mut upper) =
+                (Matrix3::zeros(), Matrix3::zeros(), Matrix3::zeros());
             let mut residual = Vector3::zeros();
             let mut scale: f64 = 1.0;
             if let Some(b) = before {
@@ -203,7 +211,12 @@ impl Layout {
     }
 
     /// Adds `step` (one entry per unknown knot) to the knot velocities.
-    fn apply(&self, velocities: &[Vector3<f64>], step: &[Vector3<f64>], scale: f64) -> Vec<Vector3<f64>> {
+    fn apply(
+        &self,
+        velocities: &[Vector3<f64>],
+        step: &[Vector3<f64>],
+        scale: f64,
+    ) -> Vec<Vector3<f64>> {
         let mut v = velocities.to_vec();
         for (k, dv) in self.unknown_knots().zip(step) {
             v[k] += dv * scale;
@@ -215,9 +228,19 @@ impl Layout {
     }
 }
 
-fn interval_data(times: &[f64], rotations: &[UnitQuaternion<f64>], v: &[Vector3<f64>], k: usize) -> HermiteData {
+fn interval_data(
+    times: &[f64],
+    rotations: &[UnitQuaternion<f64>],
+    v: &[Vector3<f64>],
+    k: usize,
+) -> HermiteData {
     let h = times[k + 1] - times[k];
-    HermiteData { x0: rotations[k], x1: rotations[k + 1], w0: v[k] * h, w1: v[k + 1] * h }
+    HermiteData {
+        x0: rotations[k],
+        x1: rotations[k + 1],
+        w0: v[k] * h,
+        w1: v[k + 1] * h,
+    }
 }
 
 fn hermite_failure(interval: usize) -> impl Fn(f64) -> Error {
@@ -241,13 +264,21 @@ impl RotationSpline {
                 Ok(hermite::piece(&data, &solution.unknowns))
             })
             .collect::<Result<Vec<_>>>()?;
-        Ok(Self { times: times.to_vec(), knot_velocities: angular_velocities.to_vec(), pieces })
+        Ok(Self {
+            times: times.to_vec(),
+            knot_velocities: angular_velocities.to_vec(),
+            pieces,
+        })
     }
 
     /// The C2 interpolating spline: the minimiser of `Phi` over C1 interpolants of the rotations,
     /// with the given end conditions. Newton's method on the C2 conditions, with the Hermite
     /// solves inside and a block tridiagonal (cyclic if periodic) Jacobian solved in O(N).
-    pub fn interpolate(times: &[f64], rotations: &[UnitQuaternion<f64>], ends: EndConditions) -> Result<Self> {
+    pub fn interpolate(
+        times: &[f64],
+        rotations: &[UnitQuaternion<f64>],
+        ends: EndConditions,
+    ) -> Result<Self> {
         validate::keyframes(times, rotations.len())?;
         let n = times.len() - 1;
         let mut velocities = vec![Vector3::zeros(); n + 1];
@@ -273,21 +304,34 @@ impl RotationSpline {
 
         // First guess: the Euclidean cubic spline of the chords, i.e. one Newton step on the
         // linearised problem.
-        let chords: Vec<Vector3<f64>> = (0..n).map(|k| so3::log(&(rotations[k].inverse() * rotations[k + 1]))).collect();
-        let lie: Vec<Linearisation> =
-            (0..n).map(|k| Linearisation::lie_algebra(&chords[k], &velocities[k], &velocities[k + 1], h[k])).collect();
+        let chords: Vec<Vector3<f64>> = (0..n)
+            .map(|k| so3::log(&(rotations[k].inverse() * rotations[k + 1])))
+            .collect();
+        let lie: Vec<Linearisation> = (0..n)
+            .map(|k| {
+                Linearisation::lie_algebra(&chords[k], &velocities[k], &velocities[k + 1], h[k])
+            })
+            .collect();
         let (residuals, system, _) = layout.assemble(&lie);
         let rhs: Vec<Vector3<f64>> = residuals.iter().map(|r| -r).collect();
-        let step = layout.solve(&system, &rhs).ok_or(Error::SplineFailed { knot: 0, residual: f64::NAN })?;
+        let step = layout.solve(&system, &rhs).ok_or(Error::SplineFailed {
+            knot: 0,
+            residual: f64::NAN,
+        })?;
         velocities = layout.apply(&velocities, &step, 1.0);
 
-        let solve_all = |v: &[Vector3<f64>], guesses: Option<Vec<Unknowns>>| -> Result<Vec<Interval>> {
+        let solve_all = |v: &[Vector3<f64>],
+                         guesses: Option<Vec<Unknowns>>|
+         -> Result<Vec<Interval>> {
             (0..n)
                 .map(|k| {
                     let data = interval_data(times, rotations, v, k);
                     let guess = guesses.as_ref().map(|g| g[k]);
                     let solution = hermite::solve::<9>(&data, guess).map_err(hermite_failure(k))?;
-                    Interval::new(solution, h[k]).ok_or(Error::HermiteFailed { interval: k, residual: f64::NAN })
+                    Interval::new(solution, h[k]).ok_or(Error::HermiteFailed {
+                        interval: k,
+                        residual: f64::NAN,
+                    })
                 })
                 .collect()
         };
@@ -300,7 +344,10 @@ impl RotationSpline {
                 .zip(&scales)
                 .map(|(r, s)| r.amax() / s)
                 .enumerate()
-                .fold((0, 0.0), |best, (i, x)| if x > best.1 { (i, x) } else { best });
+                .fold(
+                    (0, 0.0),
+                    |best, (i, x)| if x > best.1 { (i, x) } else { best },
+                );
             (residuals, system, norm2, worst, relative)
         };
 
@@ -313,7 +360,10 @@ impl RotationSpline {
             }
             let rhs: Vec<Vector3<f64>> = residuals.iter().map(|r| -r).collect();
             let Some(step) = layout.solve(&system, &rhs) else {
-                return Err(Error::SplineFailed { knot: knot_of(worst), residual: residuals[worst].amax() });
+                return Err(Error::SplineFailed {
+                    knot: knot_of(worst),
+                    residual: residuals[worst].amax(),
+                });
             };
             let full_step = layout.apply(&vec![Vector3::zeros(); n + 1], &step, 1.0);
             let mut damping = 1.0;
@@ -347,12 +397,24 @@ impl RotationSpline {
             }
         }
         if relative > C2_ACCEPT {
-            return Err(Error::SplineFailed { knot: knot_of(worst), residual: residuals[worst].amax() });
+            return Err(Error::SplineFailed {
+                knot: knot_of(worst),
+                residual: residuals[worst].amax(),
+            });
         }
         let pieces = (0..n)
-            .map(|k| hermite::piece(&interval_data(times, rotations, &velocities, k), &intervals[k].unknowns))
+            .map(|k| {
+                hermite::piece(
+                    &interval_data(times, rotations, &velocities, k),
+                    &intervals[k].unknowns,
+                )
+            })
             .collect();
-        Ok(Self { times: times.to_vec(), knot_velocities: velocities, pieces })
+        Ok(Self {
+            times: times.to_vec(),
+            knot_velocities: velocities,
+            pieces,
+        })
     }
 
     /// The knot times (s).
@@ -370,14 +432,30 @@ impl RotationSpline {
     fn locate(&self, t: f64, index: usize) -> Result<(usize, f64)> {
         let (start, end) = (self.times[0], self.times[self.times.len() - 1]);
         if !(t >= start && t <= end) {
-            return Err(Error::OutOfRange { index, time: t, start, end });
+            return Err(Error::OutOfRange {
+                index,
+                time: t,
+                start,
+                end,
+            });
         }
-        let k = self.times.partition_point(|&x| x <= t).saturating_sub(1).min(self.pieces.len() - 1);
+        let k = self
+            .times
+            .partition_point(|&x| x <= t)
+            .saturating_sub(1)
+            .min(self.pieces.len() - 1);
         let h = self.times[k + 1] - self.times[k];
         Ok((k, (t - self.times[k]) / h))
     }
 
-    fn sample(&self, t: f64, index: usize, quantity: Quantity, frame: Frame, out: &mut [f64]) -> Result<()> {
+    fn sample(
+        &self,
+        t: f64,
+        index: usize,
+        quantity: Quantity,
+        frame: Frame,
+        out: &mut [f64],
+    ) -> Result<()> {
         let (k, s) = self.locate(t, index)?;
         let piece = &self.pieces[k];
         let h = self.times[k + 1] - self.times[k];
@@ -404,10 +482,20 @@ impl RotationSpline {
 
     /// Evaluates `quantity` at every time in `times`, writing `quantity.width()` values per
     /// time into `out` (rotations as `(x, y, z, w)`). Times must lie in `[t_0, t_N]`.
-    pub fn evaluate_into(&self, times: &[f64], quantity: Quantity, frame: Frame, out: &mut [f64]) -> Result<()> {
+    pub fn evaluate_into(
+        &self,
+        times: &[f64],
+        quantity: Quantity,
+        frame: Frame,
+        out: &mut [f64],
+    ) -> Result<()> {
         let width = quantity.width();
         if out.len() != width * times.len() {
-            return Err(Error::LengthMismatch { argument: "out", expected: width * times.len(), got: out.len() });
+            return Err(Error::LengthMismatch {
+                argument: "out",
+                expected: width * times.len(),
+                got: out.len(),
+            });
         }
         for (i, (&t, chunk)) in times.iter().zip(out.chunks_exact_mut(width)).enumerate() {
             self.sample(t, i, quantity, frame, chunk)?;

@@ -83,7 +83,11 @@ impl Expansion {
                 a = a * h + self.w[k] * k as f64;
             }
         }
-        State { q: q / q.norm(), w, a }
+        State {
+            q: q / q.norm(),
+            w,
+            a,
+        }
     }
 }
 
@@ -132,7 +136,11 @@ impl<const D: usize> Variation<D> {
                 out_a = out_a * h + dw[k] * k as f64;
             }
         }
-        Self { dw: out_w, da: out_a, xi: out_xi }
+        Self {
+            dw: out_w,
+            da: out_a,
+            xi: out_xi,
+        }
     }
 }
 
@@ -156,7 +164,12 @@ impl Segment {
             w[k] *= scale;
             scale *= length;
         }
-        Self { start, length, q, w }
+        Self {
+            start,
+            length,
+            q,
+            w,
+        }
     }
 
     /// The (unnormalised) rotation quaternion at `u`.
@@ -200,7 +213,10 @@ pub(crate) fn flow(
     span: f64,
     mut each_step: impl FnMut(&Expansion, f64, f64),
 ) -> Option<State> {
-    let velocity_scale = 1.0_f64.max(start.w.amax()).max(start.a.amax()).max(c.amax());
+    let velocity_scale = 1.0_f64
+        .max(start.w.amax())
+        .max(start.a.amax())
+        .max(c.amax());
     let direction = span.signum();
     let mut state = *start;
     let mut s = 0.0;
@@ -245,7 +261,9 @@ pub(crate) fn flow_with_variation<const D: usize>(
 /// The dense output of the flow from `start` over `span`.
 pub(crate) fn record(start: &State, c: &Vector3<f64>, span: f64) -> Option<Vec<Segment>> {
     let mut segments = Vec::new();
-    flow(start, c, span, |e, s, h| segments.push(Segment::new(e, s, h)))?;
+    flow(start, c, span, |e, s, h| {
+        segments.push(Segment::new(e, s, h))
+    })?;
     Some(segments)
 }
 
@@ -254,7 +272,11 @@ mod tests {
     use super::*;
 
     fn start(w: [f64; 3], a: [f64; 3]) -> State {
-        State { q: Quaternion::identity(), w: Vector3::from(w), a: Vector3::from(a) }
+        State {
+            q: Quaternion::identity(),
+            w: Vector3::from(w),
+            a: Vector3::from(a),
+        }
     }
 
     /// Fixed-step classical RK4 on the same system, for the convergence-order check.
@@ -298,11 +320,16 @@ mod tests {
         let s = start([2.0, -1.0, 3.0], [5.0, 4.0, -7.0]);
         let c = Vector3::new(-10.0, 20.0, 5.0);
         let exact = flow(&s, &c, 1.0, |_, _, _| {}).unwrap();
-        let errors: Vec<f64> =
-            [200, 400, 800].iter().map(|&n| distance(&rk4(&s, &c, n), &exact)).collect();
+        let errors: Vec<f64> = [200, 400, 800]
+            .iter()
+            .map(|&n| distance(&rk4(&s, &c, n), &exact))
+            .collect();
         for pair in errors.windows(2) {
             let order = (pair[0] / pair[1]).log2();
-            assert!((order - 4.0).abs() < 0.15, "observed order {order}, errors {errors:?}");
+            assert!(
+                (order - 4.0).abs() < 0.15,
+                "observed order {order}, errors {errors:?}"
+            );
         }
     }
 
@@ -313,7 +340,11 @@ mod tests {
         let w0 = Vector3::new(1.0, 2.0, -1.5).normalize() * 2.0 * std::f64::consts::PI;
         let a0 = Vector3::new(-3.0, 1.0, 2.0).normalize() * 50.0;
         let c = Vector3::new(2.0, 2.0, 1.0).normalize() * 50.0;
-        let s = State { q: Quaternion::identity(), w: w0, a: a0 };
+        let s = State {
+            q: Quaternion::identity(),
+            w: w0,
+            a: a0,
+        };
         let segments = record(&s, &c, 1.0).unwrap();
         let jerk0 = a0.cross(&w0) + c;
         let energy0 = a0.norm_squared() / 2.0 - c.dot(&w0);
@@ -340,7 +371,11 @@ mod tests {
         let w0 = Vector3::new(-4.0, 3.0, 2.5);
         let a0 = Vector3::new(30.0, -40.0, 10.0);
         let c = Vector3::new(-25.0, 35.0, 20.0);
-        let s = State { q: Quaternion::identity(), w: w0, a: a0 };
+        let s = State {
+            q: Quaternion::identity(),
+            w: w0,
+            a: a0,
+        };
         let whole = flow(&s, &c, 1.0, |_, _, _| {}).unwrap();
         let mut y = s;
         for _ in 0..7 {

@@ -7,13 +7,23 @@ use crate::error::{Error, Result};
 /// At least two keyframes, as many rotations as times, times finite and strictly increasing.
 pub(crate) fn keyframes(times: &[f64], rotations: usize) -> Result<()> {
     if times.len() < 2 {
-        return Err(Error::TooFewKeyframes { got: times.len(), needed: 2 });
+        return Err(Error::TooFewKeyframes {
+            got: times.len(),
+            needed: 2,
+        });
     }
     if rotations != times.len() {
-        return Err(Error::LengthMismatch { argument: "rotations", expected: times.len(), got: rotations });
+        return Err(Error::LengthMismatch {
+            argument: "rotations",
+            expected: times.len(),
+            got: rotations,
+        });
     }
     if let Some(index) = times.iter().position(|t| !t.is_finite()) {
-        return Err(Error::NonFinite { argument: "times", index });
+        return Err(Error::NonFinite {
+            argument: "times",
+            index,
+        });
     }
     if let Some(i) = times.windows(2).position(|w| w[1] <= w[0]) {
         return Err(Error::TimesNotIncreasing { index: i + 1 });
@@ -24,7 +34,11 @@ pub(crate) fn keyframes(times: &[f64], rotations: usize) -> Result<()> {
 /// `expected` finite vectors.
 pub(crate) fn vectors(argument: &'static str, v: &[Vector3<f64>], expected: usize) -> Result<()> {
     if v.len() != expected {
-        return Err(Error::LengthMismatch { argument, expected, got: v.len() });
+        return Err(Error::LengthMismatch {
+            argument,
+            expected,
+            got: v.len(),
+        });
     }
     if let Some(index) = v.iter().position(|x| !x.iter().all(|c| c.is_finite())) {
         return Err(Error::NonFinite { argument, index });

@@ -1,0 +1,199 @@
+"""Riemannian cubic splines of rotations."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from riemcubic import _validation as check
+from riemcubic._core import RotationSplineCore
+
+BOUNDARY_CONDITIONS = ("natural", "clamped", "periodic")
+
+
+class RotationSpline:
+    """Exact Riemannian cubic spline through rotations: the smoothest motion in SO(3).
+
+    On each knot interval the curve is a Riemannian cubic for the bi-invariant metric of SO(3):
+    a critical point of ``Phi = integral |w'(t)|^2 dt``, where ``w`` is the body angular
+    velocity (``dR/dt = R hat(w)``). It is solved to solver tolerance, not approximated in a
+    chart. Two problems are solved:
+
+    - with ``angular_velocities``, the Hermite spline of Noakes, Heinzinger and Paden (1989):
+      each interval meets the rotations and angular velocities at its ends; C1 at the knots;
+    - without, the C2 interpolating spline: the minimiser of ``Phi`` over C1 interpolants,
+      with ``bc`` end conditions. On rotations about one fixed axis it is scipy's
+      ``CubicSpline`` of the angle.
+
+    Parameters
+    ----------
+    times : array_like, shape (N,)
+        Knot times in seconds, strictly increasing, N >= 2.
+    rotations : scipy.spatial.transform.Rotation, length N
+        Keyframe rotations. The sign of a quaternion does not matter.
+    angular_velocities : array_like, shape (N, 3), optional
+        Angular velocities at the knots in rad/s (body frame unless ``frame="spatial"``).
+    frame : {"body", "spatial"}, optional
+        Frame of ``angular_velocities`` and ``end_angular_velocities``. Default "body".
+    bc : {"natural", "clamped", "periodic"}, optional
+        End conditions without ``angular_velocities``. "natural" (default): zero angular
+        acceleration at both ends. "clamped": the angular velocities at the ends are
+        ``end_angular_velocities``. "periodic": a closed motion, C2 across the wrap; needs
+        ``rotations[0] == rotations[-1]`` to 1e-12 rad.
+    end_angular_velocities : tuple of two array_like of shape (3,), optional
+        ``(w_start, w_end)`` in rad/s, for ``bc="clamped"``.
+
+    Raises
+    ------
+    ValueError
+        For bad input, naming the argument and index.
+    riemcubic.SolverError
+        If a solve fails; the message names the interval or knot and the residual.
+
+    Notes
+    -----
+    The metric is ``<A, B> = trace(A^T B) / 2`` on so(3), so that ``|R hat(w)| = |w|``. The
+    body angular velocity obeys ``w'' = w' x w + c`` on each interval (equation (4.2) of the
+    paper, see `integrate_reduced`). Each interval stores the Taylor coefficients of its
+    integration steps, so evaluation is O(1) per query after locating the interval. At a knot,
+    values are those of the interval starting there (at the last knot, of the last interval).
+    Query times must lie in ``[times[0], times[-1]]``: the spline does not extrapolate.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scipy.spatial.transform import Rotation
+    >>> from riemcubic import RotationSpline
+    >>> times = [0.0, 1.0, 2.5, 3.0]
+    >>> rotations = Rotation.from_rotvec([[0, 0, 0], [0.5, 0.2, 0], [0.4, 1.0, -0.3], [0, 1.2, 0.2]])
+    >>> spline = RotationSpline(times, rotations)
+    >>> spline(1.7)  # a Rotation
+    <scipy.spatial.transform...Rotation object at ...>
+    >>> spline(np.linspace(0, 3, 5), 1).shape  # body angular velocities, as scipy's order=1
+    (5, 3)
+    >>> bool(np.allclose(spline.angular_acceleration(0.0), 0.0, atol=1e-9))
+    True
+    """
+
+    def __init__(
+        self,
+        times,
+        rotations: Rotation,
+        angular_velocities=None,
+        *,
+        frame: str = "body",
+        bc: str | None = None,
+        end_angular_velocities=None,
+    ):
+        t = check.knot_times(times)
+        rots = check.rotations(rotations, t.size)
+        frame = check.frame(frame)
+        quats = np.ascontiguousarray(rots.as_quat())
+        if angular_velocities is not None:
+            if bc is not None or end_angular_velocities is not None:
+                raise ValueError("`bc` and `end_angular_velocities` do not apply when `angular_velocities` are given")
+            w = check.vectors(angular_velocities, t.size, "angular_velocities")
+            if frame == "spatial":
+                w = rots.inv().apply(w)
+            self._core = RotationSplineCore.hermite(t, quats, np.ascontiguousarray(w))
+            self._kind = "hermite"
+            return
+        bc = "natural" if bc is None else bc
+        if bc not in BOUNDARY_CONDITIONS:
+            raise ValueError(f"`bc` must be one of {BOUNDARY_CONDITIONS}, got {bc!r}")
+        if bc == "clamped":
+            if end_angular_velocities is None:
+                raise ValueError("bc='clamped' needs `end_angular_velocities=(w_start, w_end)`")
+            ends = check.vectors(end_angular_velocities, 2, "end_angular_velocities")
+            if frame == "spatial":
+                ends = rots[[0, -1]].inv().apply(ends)
+            self._core = RotationSplineCore.interpolate(t, quats, bc, list(ends[0]), list(ends[1]))
+        else:
+            if end_angular_velocities is not None:
+                raise ValueError(f"`end_angular_velocities` apply only to bc='clamped', not {bc!r}")
+            self._core = RotationSplineCore.interpolate(t, quats, bc)
+        self._kind = bc
+
+    @property
+    def times(self) -> np.ndarray:
+        """Knot times (s), shape (N,)."""
+        return self._core.times()
+
+    @property
+    def kind(self) -> str:
+        """``"hermite"``, ``"natural"``, ``"clamped"`` or ``"periodic"``."""
+        return self._kind
+
+    def _sample(self, t, quantity: str, frame: str):
+        arr, scalar = check.query_times(t)
+        values = self._core.evaluate(arr, quantity, check.frame(frame))
+        return values[0] if scalar else values
+
+    def __call__(self, t, order: int = 0):
+        """Evaluate the spline, as scipy's ``RotationSpline.__call__``.
+
+        Parameters
+        ----------
+        t : float or array_like, shape (M,)
+            Times in ``[times[0], times[-1]]`` (s).
+        order : {0, 1, 2}, optional
+            0: rotations; 1: body angular velocity (rad/s); 2: body angular acceleration
+            (rad/s^2). Default 0.
+
+        Returns
+        -------
+        Rotation or ndarray
+            A ``Rotation`` (a single one for scalar ``t``) for order 0; otherwise an array of
+            shape (3,) or (M, 3).
+        """
+        if order == 0:
+            return Rotation.from_quat(self._sample(t, "rotation", "body"))
+        if order == 1:
+            return self.angular_velocity(t)
+        if order == 2:
+            return self.angular_acceleration(t)
+        raise ValueError(f"`order` must be 0, 1 or 2, got {order!r}")
+
+    def angular_velocity(self, t, frame: str = "body") -> np.ndarray:
+        """Angular velocity ``w`` (rad/s), shape (3,) or (M, 3).
+
+        In the body frame ``dR/dt = R hat(w)``; in the spatial frame ``dR/dt = hat(R w) R``.
+        """
+        return self._sample(t, "angular_velocity", frame)
+
+    def angular_acceleration(self, t, frame: str = "body") -> np.ndarray:
+        """Covariant acceleration ``D_t R'`` as a vector (rad/s^2), shape (3,) or (M, 3).
+
+        In the body frame it is ``dw/dt``: ``D_t R' = R hat(dw/dt)``. In the spatial frame it is
+        ``R dw/dt``, which is also the time derivative of the spatial angular velocity.
+        ``Phi`` is the integral of its squared norm.
+        """
+        return self._sample(t, "angular_acceleration", frame)
+
+    def angular_jerk(self, t, frame: str = "body") -> np.ndarray:
+        """Covariant jerk ``D_t^2 R'`` as a vector (rad/s^3), shape (3,) or (M, 3).
+
+        In the body frame this is ``w'' + (w x w') / 2`` (``w''`` the second time derivative of
+        the body angular velocity); in the spatial frame, ``R`` times that. It may jump at the
+        knots.
+        """
+        return self._sample(t, "angular_jerk", frame)
+
+    def energy(self) -> float:
+        """``Phi = integral |w'(t)|^2 dt`` over ``[times[0], times[-1]]`` (rad^2/s^3)."""
+        return self._core.energy()
+
+    def interval_energies(self) -> np.ndarray:
+        """``Phi`` on each knot interval (rad^2/s^3), shape (N - 1,)."""
+        return self._core.interval_energies()
+
+    def knot_angular_velocities(self, frame: str = "body") -> np.ndarray:
+        """Angular velocities at the knots (rad/s), shape (N, 3): given, or solved for."""
+        w = self._core.knot_angular_velocities()
+        if check.frame(frame) == "spatial":
+            w = self(self.times).apply(w)
+        return w
+
+    def __repr__(self) -> str:
+        t = self.times
+        return f"RotationSpline({self._kind}, {t.size} keyframes on [{float(t[0])!r}, {float(t[-1])!r}] s)"

@@ -1,0 +1,70 @@
+"""Checks of user input that name the offending argument and index."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+FRAMES = ("body", "spatial")
+
+
+def first_bad(mask: np.ndarray) -> int:
+    """Index of the first row where ``mask`` (1-D or 2-D) is true."""
+    rows = mask if mask.ndim == 1 else mask.any(axis=1)
+    return int(np.flatnonzero(rows)[0])
+
+
+def knot_times(times) -> np.ndarray:
+    """Strictly increasing finite times, at least two."""
+    t = np.asarray(times, dtype=float)
+    if t.ndim != 1:
+        raise ValueError(f"`times` must be one-dimensional, got shape {t.shape}")
+    if t.size < 2:
+        raise ValueError(f"need at least 2 keyframes, got {t.size}")
+    if not np.all(np.isfinite(t)):
+        raise ValueError(f"`times[{first_bad(~np.isfinite(t))}]` is not finite")
+    steps = np.diff(t)
+    if np.any(steps <= 0):
+        i = first_bad(steps <= 0) + 1
+        raise ValueError(
+            f"`times` must be strictly increasing: times[{i}] = {float(t[i])!r} <= times[{i - 1}] = {float(t[i - 1])!r}"
+        )
+    return t
+
+
+def rotations(rotations, n: int) -> Rotation:
+    """A scipy ``Rotation`` holding ``n`` rotations."""
+    if not isinstance(rotations, Rotation):
+        raise ValueError(f"`rotations` must be a scipy.spatial.transform.Rotation, got {type(rotations).__name__}")
+    if rotations.single or len(rotations) != n:
+        got = 1 if rotations.single else len(rotations)
+        raise ValueError(f"`rotations` must hold {n} rotations (one per time), got {got}")
+    return rotations
+
+
+def vectors(values, n: int, name: str) -> np.ndarray:
+    """An (n, 3) array of finite vectors."""
+    v = np.asarray(values, dtype=float)
+    if v.shape != (n, 3):
+        raise ValueError(f"`{name}` must have shape ({n}, 3), got {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise ValueError(f"`{name}[{first_bad(~np.isfinite(v))}]` is not finite")
+    return v
+
+
+def frame(value: str) -> str:
+    if value not in FRAMES:
+        raise ValueError(f"`frame` must be 'body' or 'spatial', got {value!r}")
+    return value
+
+
+def query_times(t) -> tuple[np.ndarray, bool]:
+    """Finite query times as a 1-D array, and whether ``t`` was a scalar."""
+    arr = np.asarray(t, dtype=float)
+    scalar = arr.ndim == 0
+    arr = np.atleast_1d(arr)
+    if arr.ndim != 1:
+        raise ValueError(f"`t` must be a scalar or one-dimensional, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"`t[{first_bad(~np.isfinite(arr))}]` is not finite")
+    return np.ascontiguousarray(arr), scalar
