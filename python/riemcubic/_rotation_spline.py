@@ -67,8 +67,8 @@ class RotationSpline:
     >>> times = [0.0, 1.0, 2.5, 3.0]
     >>> rotations = Rotation.from_rotvec([[0, 0, 0], [0.5, 0.2, 0], [0.4, 1.0, -0.3], [0, 1.2, 0.2]])
     >>> spline = RotationSpline(times, rotations)
-    >>> spline(1.7)  # a Rotation
-    <scipy.spatial.transform...Rotation object at ...>
+    >>> spline(1.7).as_rotvec().shape  # a single Rotation
+    (3,)
     >>> spline(np.linspace(0, 3, 5), 1).shape  # body angular velocities, as scipy's order=1
     (5, 3)
     >>> bool(np.allclose(spline.angular_acceleration(0.0), 0.0, atol=1e-9))
