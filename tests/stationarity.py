@@ -62,7 +62,7 @@ def relative_first_variation(
     start: float,
     end: float,
     rng: np.random.Generator,
-    samples: int = 1001,
+    samples: int = 2001,
     trials: int = 3,
 ) -> float:
     """Largest |dPhi/deps| / Phi over a few random variations of ``curve`` on [start, end].

@@ -1,0 +1,106 @@
+"""C2 Riemannian cubic splines from keyframes alone: natural, clamped and periodic ends."""
+
+import numpy as np
+import pytest
+from conftest import random_keyframes
+from scipy.interpolate import CubicSpline
+from scipy.spatial.transform import Rotation
+from scipy.spatial.transform import RotationSpline as ScipyRotationSpline
+from stationarity import relative_first_variation
+
+from riemcubic import RotationSpline
+
+
+def fixed_axis_keyframes(rng, n, periodic=False):
+    times = np.cumsum(np.concatenate([[0.0], rng.uniform(0.2, 2.0, n - 1)]))
+    angles = np.cumsum(rng.uniform(-2.0, 2.0, n))
+    if periodic:
+        angles[-1] = angles[0]
+    return times, angles, Rotation.from_rotvec(np.outer(angles, [0, 0, 1]))
+
+
+def unwrapped_angle(spline, t, knots, angles):
+    k = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, len(knots) - 2)
+    relative = Rotation.from_rotvec(np.outer(angles[k], [0, 0, 1])).inv() * spline(t)
+    rotvec = relative.as_rotvec()
+    assert np.abs(rotvec[:, :2]).max() < 1e-12
+    return angles[k] + rotvec[:, 2]
+
+
+@pytest.mark.parametrize("bc", ["natural", "clamped", "periodic"])
+def test_fixed_axis_angle_is_scipys_cubic_spline(rng, bc):
+    knots, angles, rotations = fixed_axis_keyframes(rng, 9, periodic=bc == "periodic")
+    if bc == "clamped":
+        v0, vn = 0.7, -1.3
+        reference = CubicSpline(knots, angles, bc_type=((1, v0), (1, vn)))
+        spline = RotationSpline(knots, rotations, bc="clamped", end_angular_velocities=[[0, 0, v0], [0, 0, vn]])
+    else:
+        reference = CubicSpline(knots, angles, bc_type=bc)
+        spline = RotationSpline(knots, rotations, bc=bc)
+    t = np.linspace(knots[0], knots[-1], 3001)
+    np.testing.assert_allclose(unwrapped_angle(spline, t, knots, angles), reference(t), rtol=0, atol=1e-10)
+    np.testing.assert_allclose(spline(t, 1), np.outer(reference(t, 1), [0, 0, 1]), rtol=0, atol=1e-10)
+    np.testing.assert_allclose(spline(t, 2), np.outer(reference(t, 2), [0, 0, 1]), rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("bc", ["natural", "clamped", "periodic"])
+def test_covariant_acceleration_is_continuous_at_every_knot(rng, bc):
+    times, rotations = random_keyframes(rng, 15, 2.0)
+    kwargs = {"bc": bc}
+    if bc == "periodic":
+        rotations = Rotation.concatenate([rotations[:-1], rotations[:1]])
+    if bc == "clamped":
+        kwargs["end_angular_velocities"] = rng.normal(size=(2, 3))
+    spline = RotationSpline(times, rotations, **kwargs)
+    assert (rotations.inv() * spline(times)).magnitude().max() < 1e-12
+    right = spline.angular_acceleration(times[1:-1])
+    # One ulp before the knot: the interval that ends there (its change over an ulp is ~1e-15).
+    left = spline.angular_acceleration(np.nextafter(times[1:-1], -np.inf))
+    np.testing.assert_allclose(left, right, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(
+        spline.angular_velocity(np.nextafter(times[1:-1], -np.inf)), spline.angular_velocity(times[1:-1]), atol=1e-12
+    )
+    ends = spline.angular_acceleration(times[[0, -1]])
+    if bc == "natural":
+        np.testing.assert_allclose(ends, 0.0, atol=1e-9)
+    if bc == "clamped":
+        np.testing.assert_allclose(spline.angular_velocity(times[[0, -1]]), kwargs["end_angular_velocities"], atol=1e-10)
+    if bc == "periodic":
+        np.testing.assert_allclose(ends[0], ends[1], atol=1e-9)
+        np.testing.assert_allclose(*spline.angular_velocity(times[[0, -1]]), atol=1e-10)
+
+
+def test_natural_spline_is_stationary_on_every_interval(rng):
+    times, rotations = random_keyframes(rng, 5, 2.0)
+    spline = RotationSpline(times, rotations)
+    for k in range(4):
+        variation = relative_first_variation(spline, times[k], times[k + 1], rng)
+        assert variation < 1e-5, f"interval {k}: relative first variation {variation:.2e}"
+
+
+def scipy_phi(spline, times, nodes_per_interval=24):
+    """Phi of scipy's spline: Gauss-Legendre quadrature of |order-2 output|^2 on each interval."""
+    nodes, weights = np.polynomial.legendre.leggauss(nodes_per_interval)
+    h = np.diff(times)
+    t = (times[:-1, None] + h[:, None] * (nodes + 1) / 2).ravel()
+    squared = np.sum(spline(t, 2) ** 2, axis=1).reshape(len(h), -1)
+    return float(np.sum(squared * weights * h[:, None] / 2))
+
+
+def test_natural_and_clamped_never_exceed_scipys_phi(rng):
+    natural_ratios, clamped_ratios = [], []
+    for _ in range(50):
+        n = rng.integers(4, 12)
+        times, rotations = random_keyframes(rng, n, np.radians(120))
+        peer = ScipyRotationSpline(times, rotations)
+        peer_phi = scipy_phi(peer, times)
+        natural = RotationSpline(times, rotations)
+        ends = peer(times[[0, -1]], 1)
+        clamped = RotationSpline(times, rotations, bc="clamped", end_angular_velocities=ends)
+        natural_ratios.append(natural.energy() / peer_phi)
+        clamped_ratios.append(clamped.energy() / peer_phi)
+    natural_ratios, clamped_ratios = np.array(natural_ratios), np.array(clamped_ratios)
+    print("Phi(natural)/Phi(scipy) quartiles:", np.percentile(natural_ratios, [0, 25, 50, 75, 100]))
+    print("Phi(clamped)/Phi(scipy) quartiles:", np.percentile(clamped_ratios, [0, 25, 50, 75, 100]))
+    assert natural_ratios.max() <= 1.0
+    assert clamped_ratios.max() <= 1.0
