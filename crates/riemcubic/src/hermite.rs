@@ -8,15 +8,18 @@
 
 use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
 
-use crate::piece::Piece;
 use crate::so3;
-use crate::taylor::{self, Segment, State, Variation};
+use crate::taylor::{self, Accuracy, Segment, State, Variation, ACCURATE, ROUGH};
 
 /// Residuals below this (times the data's velocity scale) end the iteration.
 const TARGET: f64 = 1e-14;
 /// Residuals below this (times the data's velocity scale) count as converged.
 pub(crate) const ACCEPT: f64 = 1e-12;
+/// Rough iterations stop here and accurate ones take over.
+const ROUGH_TARGET: f64 = 1e-7;
 const MAX_ITERATIONS: usize = 40;
+/// Accurate iterations with the rough Jacobian (each gains about eight digits).
+const POLISH_ITERATIONS: usize = 3;
 const MIN_DAMPING: f64 = 1.0 / 1024.0;
 const MIN_CONTINUATION_STEP: f64 = 1e-3;
 
@@ -58,30 +61,46 @@ impl HermiteData {
         };
         (state, p.fixed_rows::<3>(3).into())
     }
-}
 
-/// The result of one shot: the residual, its Jacobian with respect to all `D` parameters
-/// (the last six are `A0`, `C`; with `D = 9` the first three are `W0`), and `W'(1)` with its
-/// derivatives.
-pub(crate) struct Shot<const D: usize> {
-    pub residual: SVector<f64, 6>,
-    pub jacobian: SMatrix<f64, 6, D>,
-    pub end_acceleration: Vector3<f64>,
-    pub end_acceleration_jacobian: SMatrix<f64, 3, D>,
-}
-
-impl<const D: usize> Shot<D> {
-    fn unknowns_jacobian(&self) -> SMatrix<f64, 6, 6> {
-        self.jacobian.fixed_columns::<6>(D - 6).into()
+    /// The residual `[W(1) - W1, log(x(1)^-1 x1)]` at the end state, and that rotation error.
+    fn residual(&self, end: &State) -> (SVector<f64, 6>, Vector3<f64>) {
+        let x_end = UnitQuaternion::new_normalize(end.q);
+        let e = so3::log(&(x_end.inverse() * self.x1));
+        let mut residual = SVector::<f64, 6>::zeros();
+        residual
+            .fixed_rows_mut::<3>(0)
+            .copy_from(&(end.w - self.w1));
+        residual.fixed_rows_mut::<3>(3).copy_from(&e);
+        (residual, e)
     }
 }
 
-/// Integrates from the unknowns `p` and forms the residual and its derivatives.
-pub(crate) fn shoot<const D: usize>(
-    data: &HermiteData,
-    p: &Unknowns,
-    record: Option<&mut Vec<Segment>>,
-) -> Option<Shot<D>> {
+/// Derivatives at one point with respect to all `D` parameters (the last six are `A0`, `C`;
+/// with `D = 9` the first three are `W0`): of the residual and of `W'(1)`.
+#[derive(Clone, Copy)]
+pub(crate) struct Derivatives<const D: usize> {
+    pub residual: SMatrix<f64, 6, D>,
+    pub end_acceleration: SMatrix<f64, 3, D>,
+}
+
+impl<const D: usize> Derivatives<D> {
+    fn unknowns(&self) -> SMatrix<f64, 6, 6> {
+        self.residual.fixed_columns::<6>(D - 6).into()
+    }
+}
+
+/// A rough shot: the residual and its derivatives.
+struct Shot<const D: usize> {
+    residual: SVector<f64, 6>,
+    derivatives: Derivatives<D>,
+}
+
+fn finite<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> bool {
+    m.iter().all(|v| v.is_finite())
+}
+
+/// Integrates from the unknowns `p` with the variational equations.
+fn shoot<const D: usize>(data: &HermiteData, p: &Unknowns, accuracy: Accuracy) -> Option<Shot<D>> {
     let (start, c) = data.start(p);
     let mut variation = Variation::<D> {
         dw: SMatrix::zeros(),
@@ -100,77 +119,122 @@ pub(crate) fn shoot<const D: usize>(
         .fixed_view_mut::<3, 3>(0, D - 6)
         .fill_with_identity();
     dc.fixed_view_mut::<3, 3>(0, D - 3).fill_with_identity();
-    let (end, var) = taylor::flow_with_variation(&start, &c, 1.0, variation, &dc, record)?;
-    let x_end = UnitQuaternion::new_normalize(end.q);
-    // The rotation residual in the body frame at the end: e = log(x(1)^-1 x1). Moving x(1) to
-    // x(1) exp(xi) changes e by -J_l^-1(e) xi.
-    let e = so3::log(&(x_end.inverse() * data.x1));
-    let mut residual = SVector::<f64, 6>::zeros();
-    residual
-        .fixed_rows_mut::<3>(0)
-        .copy_from(&(end.w - data.w1));
-    residual.fixed_rows_mut::<3>(3).copy_from(&e);
+    let (end, var) = taylor::flow_with_variation(&start, &c, 1.0, accuracy, variation, &dc)?;
+    // Moving x(1) to x(1) exp(xi) changes e = log(x(1)^-1 x1) by -J_l^-1(e) xi.
+    let (residual, e) = data.residual(&end);
     let mut jacobian = SMatrix::<f64, 6, D>::zeros();
     jacobian.fixed_rows_mut::<3>(0).copy_from(&var.dw);
     jacobian
         .fixed_rows_mut::<3>(3)
         .copy_from(&(-so3::left_jacobian_inverse(&e) * var.xi));
-    if !(residual.iter().all(|v| v.is_finite()) && jacobian.iter().all(|v| v.is_finite())) {
-        return None;
-    }
-    Some(Shot {
+    (finite(&residual) && finite(&jacobian)).then_some(Shot {
         residual,
-        jacobian,
-        end_acceleration: end.a,
-        end_acceleration_jacobian: var.da,
+        derivatives: Derivatives {
+            residual: jacobian,
+            end_acceleration: var.da,
+        },
     })
 }
 
-/// A converged interval.
+/// A converged interval: the unknowns, `W'(1)` and the dense output;
+/// the derivatives are those of a nearby iterate (within about 1e-7), accurate enough for the
+/// Newton iterations that use them.
 pub(crate) struct HermiteSolution<const D: usize> {
     pub unknowns: Unknowns,
-    pub shot: Shot<D>,
+    pub end_acceleration: Vector3<f64>,
+    pub derivatives: Derivatives<D>,
+    pub segments: Vec<Segment>,
 }
 
-/// Damped Newton from `guess`; `Err` carries the smallest residual reached.
-fn newton<const D: usize>(data: &HermiteData, guess: Unknowns) -> Result<HermiteSolution<D>, f64> {
-    let scale = data.velocity_scale();
-    let mut p = guess;
-    let mut shot = shoot::<D>(data, &p, None).ok_or(f64::INFINITY)?;
-    let mut norm = shot.residual.amax();
+/// The accurate flow from `p`: residual, end state and dense output.
+fn accurate(data: &HermiteData, p: &Unknowns) -> Option<(SVector<f64, 6>, State, Vec<Segment>)> {
+    let (start, c) = data.start(p);
+    let (end, segments) = taylor::record(&start, &c, 1.0)?;
+    let (residual, _) = data.residual(&end);
+    finite(&residual).then_some((residual, end, segments))
+}
+
+/// Damped Newton with shots of the given accuracy, from `p` until the residual is below
+/// `target`. Returns the last point and shot, and whether the target was reached.
+fn damped_newton<const D: usize>(
+    data: &HermiteData,
+    mut p: Unknowns,
+    accuracy: Accuracy,
+    target: f64,
+) -> Result<(Unknowns, Shot<D>, bool), f64> {
+    let mut shot = shoot::<D>(data, &p, accuracy).ok_or(f64::INFINITY)?;
     for _ in 0..MAX_ITERATIONS {
-        if norm <= TARGET * scale {
-            break;
+        let norm = shot.residual.amax();
+        if norm <= target {
+            return Ok((p, shot, true));
         }
-        let step = match shot.unknowns_jacobian().lu().solve(&-shot.residual) {
-            Some(step) => step,
-            None => return Err(norm),
-        };
+        let step = shot
+            .derivatives
+            .unknowns()
+            .lu()
+            .solve(&-shot.residual)
+            .ok_or(norm)?;
         let mut damping = 1.0;
         loop {
             let trial = p + step * damping;
-            if let Some(next) = shoot::<D>(data, &trial, None) {
-                let next_norm = next.residual.amax();
-                if next_norm < norm {
+            if let Some(next) = shoot::<D>(data, &trial, accuracy) {
+                if next.residual.amax() < norm {
                     p = trial;
                     shot = next;
-                    norm = next_norm;
                     break;
                 }
             }
             damping *= 0.5;
             if damping < MIN_DAMPING {
-                // No further progress: converged to rounding, or stuck.
-                return if norm <= ACCEPT * scale {
-                    Ok(HermiteSolution { unknowns: p, shot })
-                } else {
-                    Err(norm)
-                };
+                return Ok((p, shot, false));
             }
         }
     }
+    Ok((p, shot, false))
+}
+
+/// Newton from `guess`: rough iterations to about 1e-7, then accurate residuals with the rough
+/// Jacobian; if that stalls, accurate Newton. `Err` carries the smallest residual reached.
+fn newton<const D: usize>(data: &HermiteData, guess: Unknowns) -> Result<HermiteSolution<D>, f64> {
+    let scale = data.velocity_scale();
+    let (mut p, rough, _) = damped_newton::<D>(data, guess, ROUGH, ROUGH_TARGET * scale)?;
+    let solution = |p: Unknowns,
+                    derivatives: Derivatives<D>,
+                    (_, end, segments): (SVector<f64, 6>, State, Vec<Segment>)| {
+        HermiteSolution {
+            unknowns: p,
+            end_acceleration: end.a,
+            derivatives,
+            segments,
+        }
+    };
+    let lu = rough.derivatives.unknowns().lu();
+    let mut current = accurate(data, &p).ok_or(f64::INFINITY)?;
+    for _ in 0..POLISH_ITERATIONS {
+        let norm = current.0.amax();
+        if norm <= TARGET * scale {
+            return Ok(solution(p, rough.derivatives, current));
+        }
+        let Some(step) = lu.solve(&-current.0) else {
+            break;
+        };
+        match accurate(data, &(p + step)) {
+            Some(next) if next.0.amax() < norm => {
+                p += step;
+                current = next;
+            }
+            _ => break,
+        }
+    }
+    if current.0.amax() <= ACCEPT * scale {
+        return Ok(solution(p, rough.derivatives, current));
+    }
+    // The rough phase did not get close enough: accurate Newton from here.
+    let (p, shot, _) = damped_newton::<D>(data, p, ACCURATE, TARGET * scale)?;
+    let current = accurate(data, &p).ok_or(f64::INFINITY)?;
+    let norm = current.0.amax();
     if norm <= ACCEPT * scale {
-        Ok(HermiteSolution { unknowns: p, shot })
+        Ok(solution(p, shot.derivatives, current))
     } else {
         Err(norm)
     }
@@ -230,13 +294,6 @@ pub(crate) fn solve<const D: usize>(
         .or_else(|first| continuation::<D>(data).map_err(|second| first.min(second)))
 }
 
-/// The dense output of a solved interval.
-pub(crate) fn piece(data: &HermiteData, unknowns: &Unknowns) -> Piece {
-    let (start, c) = data.start(unknowns);
-    // The solve already integrated this flow; it cannot fail now.
-    Piece::new(taylor::record(&start, &c, 1.0).expect("a converged flow integrates again"))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -272,7 +329,8 @@ mod tests {
             let data = random_data(seed, 3.1, 2.0 * std::f64::consts::PI * 0.999);
             let solution = solve::<6>(&data, None)
                 .unwrap_or_else(|r| panic!("seed {seed}: residual {r:e}, data {data:?}"));
-            assert!(solution.shot.residual.amax() < 1e-12);
+            let (residual, _, _) = accurate(&data, &solution.unknowns).unwrap();
+            assert!(residual.amax() < 1e-12);
         }
     }
 

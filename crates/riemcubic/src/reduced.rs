@@ -58,7 +58,7 @@ pub fn integrate_reduced(
             return Ok(None);
         }
         // The solutions grow at most quadratically, so only absurd spans fail.
-        let segments = taylor::record(&start, &c, span).ok_or(Error::NonFinite {
+        let (_, segments) = taylor::record(&start, &c, span).ok_or(Error::NonFinite {
             argument: "times",
             index: 0,
         })?;

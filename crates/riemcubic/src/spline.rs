@@ -7,6 +7,7 @@ use crate::error::{Error, Result};
 use crate::hermite::{self, HermiteData, HermiteSolution, Unknowns};
 use crate::piece::Piece;
 use crate::so3;
+use crate::taylor::Segment;
 use crate::validate;
 
 /// Frame in which angular velocities and accelerations are expressed.
@@ -98,26 +99,28 @@ struct Interval {
     unknowns_first: SMatrix<f64, 6, 3>,
     unknowns_second: SMatrix<f64, 6, 3>,
     linearisation: Linearisation,
+    /// The dense output.
+    segments: Vec<Segment>,
 }
 
 impl Interval {
     /// By the implicit function theorem from the shot's Jacobian.
     fn new(solution: HermiteSolution<9>, h: f64) -> Option<Self> {
-        let shot = &solution.shot;
-        let lu = shot.jacobian.fixed_columns::<6>(3).into_owned().lu();
-        let residual_first: SMatrix<f64, 6, 3> = shot.jacobian.fixed_columns::<3>(0).into();
+        let derivatives = &solution.derivatives;
+        let lu = derivatives.residual.fixed_columns::<6>(3).into_owned().lu();
+        let residual_first: SMatrix<f64, 6, 3> = derivatives.residual.fixed_columns::<3>(0).into();
         let mut residual_second = SMatrix::<f64, 6, 3>::zeros();
         residual_second
             .fixed_rows_mut::<3>(0)
             .copy_from(&-Matrix3::identity());
         let unknowns_first = -lu.solve(&residual_first)?;
         let unknowns_second = -lu.solve(&residual_second)?;
-        let end_jac = &shot.end_acceleration_jacobian;
+        let end_jac = &derivatives.end_acceleration;
         let end_unknowns = end_jac.fixed_columns::<6>(3);
         let a0 = solution.unknowns.fixed_rows::<3>(0);
         let linearisation = Linearisation {
             start: a0 / (h * h),
-            end: shot.end_acceleration / (h * h),
+            end: solution.end_acceleration / (h * h),
             start_first: unknowns_first.fixed_rows::<3>(0) / h,
             start_second: unknowns_second.fixed_rows::<3>(0) / h,
             end_first: (end_jac.fixed_columns::<3>(0) + end_unknowns * unknowns_first) / h,
@@ -128,6 +131,7 @@ impl Interval {
             unknowns_first,
             unknowns_second,
             linearisation,
+            segments: solution.segments,
         })
     }
 }
@@ -261,7 +265,7 @@ impl RotationSpline {
             .map(|k| {
                 let data = interval_data(times, rotations, angular_velocities, k);
                 let solution = hermite::solve::<6>(&data, None).map_err(hermite_failure(k))?;
-                Ok(hermite::piece(&data, &solution.unknowns))
+                Ok(Piece::new(solution.segments))
             })
             .collect::<Result<Vec<_>>>()?;
         Ok(Self {
@@ -402,13 +406,9 @@ impl RotationSpline {
                 residual: residuals[worst].amax(),
             });
         }
-        let pieces = (0..n)
-            .map(|k| {
-                hermite::piece(
-                    &interval_data(times, rotations, &velocities, k),
-                    &intervals[k].unknowns,
-                )
-            })
+        let pieces = intervals
+            .into_iter()
+            .map(|i| Piece::new(i.segments))
             .collect();
         Ok(Self {
             times: times.to_vec(),

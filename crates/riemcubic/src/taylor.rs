@@ -6,12 +6,38 @@
 //! chosen from the decay of the last two coefficients (Jorba and Zou, 2005). The truncated
 //! series of each step is kept as the dense output, so evaluation never re-integrates.
 
-use nalgebra::{Matrix3, Quaternion, SMatrix, Vector3};
+use nalgebra::{Quaternion, SMatrix, Vector3};
 
-/// Order of the Taylor series of each step.
+/// Highest order of the Taylor series of a step.
 pub(crate) const ORDER: usize = 20;
-/// Local truncation tolerance, relative to the size of the state.
-const TOLERANCE: f64 = 1e-16;
+/// Lowest order used: below it the coefficient-decay estimate of the error is not trusted.
+const MIN_ORDER: usize = 6;
+
+/// How accurately to integrate.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Accuracy {
+    /// Local truncation tolerance, relative to the size of the state.
+    tolerance: f64,
+    /// Truncation tolerance of the variational equations.
+    variation_tolerance: f64,
+    /// Highest order; about `-ln(tolerance) / 2` minimises the work per unit time when the
+    /// step is limited by the radius of convergence (Jorba and Zou, 2005).
+    max_order: usize,
+}
+
+/// Solver tolerance: the dense output and every accepted residual.
+pub(crate) const ACCURATE: Accuracy = Accuracy {
+    tolerance: 1e-16,
+    variation_tolerance: 1e-10,
+    max_order: ORDER,
+};
+/// For the first Newton iterations, whose only job is to get within about 1e-8 of the solution:
+/// roughly a quarter of the work of [`ACCURATE`].
+pub(crate) const ROUGH: Accuracy = Accuracy {
+    tolerance: 1e-10,
+    variation_tolerance: 1e-10,
+    max_order: 12,
+};
 /// More steps than this on one unit interval means the data are far outside any sensible range.
 const MAX_STEPS: usize = 20_000;
 
@@ -26,21 +52,48 @@ pub(crate) struct State {
     pub a: Vector3<f64>,
 }
 
-/// Taylor coefficients of one step, in powers of the time elapsed since the step's start.
+/// Taylor coefficients of one step, in powers of the time elapsed since the step's start,
+/// up to `order`.
 pub(crate) struct Expansion {
+    pub order: usize,
     pub q: [Quaternion<f64>; ORDER + 1],
     pub w: [Vector3<f64>; ORDER + 1],
 }
 
+/// `hat(v) m`, column by column: the cross product of `v` with each column of `m`.
+#[inline(always)]
+fn cross_columns<const D: usize>(v: &Vector3<f64>, m: &SMatrix<f64, 3, D>) -> SMatrix<f64, 3, D> {
+    let mut out = SMatrix::<f64, 3, D>::zeros();
+    for j in 0..D {
+        let (x, y, z) = (m[(0, j)], m[(1, j)], m[(2, j)]);
+        out[(0, j)] = v.y * z - v.z * y;
+        out[(1, j)] = v.z * x - v.x * z;
+        out[(2, j)] = v.x * y - v.y * x;
+    }
+    out
+}
+
 impl Expansion {
-    /// The coefficients of the solution through `start` with constant `c`.
-    pub fn new(start: &State, c: &Vector3<f64>) -> Self {
+    /// The coefficients of the solution through `start` with constant `c`, to the lowest order
+    /// that covers a step of `target` within the tolerance (at most [`ORDER`]), and the step
+    /// length that order allows (at most `target`).
+    fn new(
+        start: &State,
+        c: &Vector3<f64>,
+        target: f64,
+        velocity_scale: f64,
+        accuracy: Accuracy,
+    ) -> (Self, f64) {
+        let tolerance = accuracy.tolerance;
         let mut q = [Quaternion::identity(); ORDER + 1];
         let mut w = [Vector3::zeros(); ORDER + 1];
         q[0] = start.q;
         w[0] = start.w;
         w[1] = start.a;
-        for k in 0..ORDER {
+        let size =
+            |q: &Quaternion<f64>, w: &Vector3<f64>| q.coords.amax().max(w.amax() / velocity_scale);
+        for k in 0..accuracy.max_order {
+            // q' = q (0, W) / 2 and W'' = W' x W + C, order by order.
             let mut dq = Quaternion::new(0.0, 0.0, 0.0, 0.0);
             for j in 0..=k {
                 dq += q[j] * Quaternion::from_imag(w[k - j]);
@@ -53,30 +106,38 @@ impl Expansion {
                 }
                 w[k + 2] = ddw / ((k + 1) * (k + 2)) as f64;
             }
-        }
-        Self { q, w }
-    }
-
-    /// The largest step whose truncation error stays below the tolerance.
-    fn step_bound(&self, velocity_scale: f64) -> f64 {
-        let mut bound = f64::INFINITY;
-        for k in [ORDER - 1, ORDER] {
-            let size_q = self.q[k].coords.amax();
-            let size_w = self.w[k].amax() / velocity_scale;
-            let size = size_q.max(size_w);
-            if size > 0.0 {
-                bound = bound.min((TOLERANCE / size).powf(1.0 / k as f64));
+            let order = k + 1;
+            if order >= MIN_ORDER {
+                let last = size(&q[order], &w[order]);
+                let before = size(&q[order - 1], &w[order - 1]);
+                let fits = |h: f64| {
+                    before * h.powi(order as i32 - 1) <= tolerance
+                        && last * h.powi(order as i32) <= tolerance
+                };
+                if fits(target) {
+                    return (Self { order, q, w }, target);
+                }
+                if order == accuracy.max_order {
+                    let mut bound = f64::INFINITY;
+                    for (m, size) in [(order - 1, before), (order, last)] {
+                        if size > 0.0 {
+                            bound = bound.min((tolerance / size).powf(1.0 / m as f64));
+                        }
+                    }
+                    return (Self { order, q, w }, bound.min(target));
+                }
             }
         }
-        bound
+        unreachable!("the loop returns at the highest order")
     }
 
     /// The state after a time `h` (the quaternion renormalised).
     fn state_at(&self, h: f64) -> State {
-        let mut q = self.q[ORDER];
-        let mut w = self.w[ORDER];
-        let mut a = self.w[ORDER] * ORDER as f64;
-        for k in (0..ORDER).rev() {
+        let n = self.order;
+        let mut q = self.q[n];
+        let mut w = self.w[n];
+        let mut a = self.w[n] * n as f64;
+        for k in (0..n).rev() {
             q = q * h + self.q[k];
             w = w * h + self.w[k];
             if k > 0 {
@@ -104,32 +165,60 @@ impl<const D: usize> Variation<D> {
     /// Carries the variation across one step of the expansion `e` of length `h`; `dc` is the
     /// derivative of the constant `C` with respect to the parameters.
     ///
-    /// The variational equations are `dW'' = dW' x W + W' x dW + dC` and `xi' = xi x W + dW`.
-    fn advance(&self, e: &Expansion, h: f64, dc: &SMatrix<f64, 3, D>) -> Self {
-        let hat: [Matrix3<f64>; ORDER + 1] = std::array::from_fn(|k| e.w[k].cross_matrix());
+    /// The variational equations are `dW'' = dW' x W + W' x dW + dC` and `xi' = xi x W + dW`;
+    /// their series stops once two successive terms fall below the variation tolerance.
+    fn advance(&self, e: &Expansion, h: f64, dc: &SMatrix<f64, 3, D>, tolerance: f64) -> Self {
         let mut dw = [SMatrix::<f64, 3, D>::zeros(); ORDER + 1];
         let mut xi = [SMatrix::<f64, 3, D>::zeros(); ORDER + 1];
+        // Coefficients of the derivatives W' and dW' (a[m] = (m + 1) w[m + 1]).
+        let a: [Vector3<f64>; ORDER] =
+            std::array::from_fn(|m| e.w[(m + 1).min(ORDER)] * (m + 1) as f64);
+        let mut da = [SMatrix::<f64, 3, D>::zeros(); ORDER];
         dw[0] = self.dw;
         dw[1] = self.da;
+        da[0] = self.da;
         xi[0] = self.xi;
-        for k in 0..ORDER {
+        let scale = 1.0_f64
+            .max(self.dw.amax())
+            .max(self.da.amax())
+            .max(self.xi.amax())
+            .max(dc.amax());
+        let mut order = e.order;
+        let mut small_terms = 0;
+        let mut power = 1.0;
+        for k in 0..e.order {
             let mut dxi = dw[k];
             for j in 0..=k {
-                dxi -= hat[k - j] * xi[j];
+                dxi -= cross_columns(&e.w[k - j], &xi[j]);
             }
             xi[k + 1] = dxi / (k + 1) as f64;
-            if k + 2 <= ORDER {
+            if k + 2 <= e.order {
                 let mut ddw = if k == 0 { *dc } else { SMatrix::zeros() };
                 for j in 0..=k {
-                    ddw += (hat[j + 1] * dw[k - j] - hat[k - j] * dw[j + 1]) * (j + 1) as f64;
+                    ddw += cross_columns(&a[j], &dw[k - j]) - cross_columns(&e.w[k - j], &da[j]);
                 }
                 dw[k + 2] = ddw / ((k + 1) * (k + 2)) as f64;
+                da[k + 1] = dw[k + 2] * (k + 2) as f64;
+            }
+            power *= h.abs();
+            let term = xi[k + 1]
+                .amax()
+                .max(dw[(k + 2).min(e.order)].amax() * h.abs())
+                * power;
+            small_terms = if term <= tolerance * scale {
+                small_terms + 1
+            } else {
+                0
+            };
+            if small_terms == 2 && k + 2 <= e.order {
+                order = k + 2;
+                break;
             }
         }
-        let mut out_w = dw[ORDER];
-        let mut out_a = dw[ORDER] * ORDER as f64;
-        let mut out_xi = xi[ORDER];
-        for k in (0..ORDER).rev() {
+        let mut out_w = dw[order];
+        let mut out_a = dw[order] * order as f64;
+        let mut out_xi = xi[order];
+        for k in (0..order).rev() {
             out_w = out_w * h + dw[k];
             out_xi = out_xi * h + xi[k];
             if k > 0 {
@@ -150,6 +239,7 @@ impl<const D: usize> Variation<D> {
 pub(crate) struct Segment {
     pub start: f64,
     pub length: f64,
+    order: usize,
     q: [Quaternion<f64>; ORDER + 1],
     w: [Vector3<f64>; ORDER + 1],
 }
@@ -159,7 +249,7 @@ impl Segment {
         let mut scale = 1.0;
         let mut q = e.q;
         let mut w = e.w;
-        for k in 0..=ORDER {
+        for k in 0..=e.order {
             q[k] *= scale;
             w[k] *= scale;
             scale *= length;
@@ -167,6 +257,7 @@ impl Segment {
         Self {
             start,
             length,
+            order: e.order,
             q,
             w,
         }
@@ -174,8 +265,8 @@ impl Segment {
 
     /// The (unnormalised) rotation quaternion at `u`.
     pub fn quaternion(&self, u: f64) -> Quaternion<f64> {
-        let mut q = self.q[ORDER];
-        for k in (0..ORDER).rev() {
+        let mut q = self.q[self.order];
+        for k in (0..self.order).rev() {
             q = q * u + self.q[k];
         }
         q
@@ -184,8 +275,8 @@ impl Segment {
     /// The `n`-th derivative (0, 1 or 2) of `W` with respect to the scaled time `s`, at `u`.
     pub fn velocity_derivative(&self, u: f64, n: usize) -> Vector3<f64> {
         let falling = |k: usize| (0..n).map(|i| (k - i) as f64).product::<f64>();
-        let mut v = self.w[ORDER] * falling(ORDER);
-        for k in (n..ORDER).rev() {
+        let mut v = self.w[self.order] * falling(self.order);
+        for k in (n..self.order).rev() {
             v = v * u + self.w[k] * falling(k);
         }
         v / self.length.powi(n as i32)
@@ -195,8 +286,8 @@ impl Segment {
     pub fn acceleration_energy(&self) -> f64 {
         // W'(s) = sum_k k w_k u^(k-1) / length, ds = length du.
         let mut total = 0.0;
-        for k in 1..=ORDER {
-            for l in 1..=ORDER {
+        for k in 1..=self.order {
+            for l in 1..=self.order {
                 total += (k * l) as f64 * self.w[k].dot(&self.w[l]) / (k + l - 1) as f64;
             }
         }
@@ -211,6 +302,7 @@ pub(crate) fn flow(
     start: &State,
     c: &Vector3<f64>,
     span: f64,
+    accuracy: Accuracy,
     mut each_step: impl FnMut(&Expansion, f64, f64),
 ) -> Option<State> {
     let velocity_scale = 1.0_f64
@@ -221,14 +313,13 @@ pub(crate) fn flow(
     let mut state = *start;
     let mut s = 0.0;
     for _ in 0..MAX_STEPS {
-        let e = Expansion::new(&state, c);
-        let bound = e.step_bound(velocity_scale);
-        if !(bound.is_finite() && bound > 0.0) {
+        let remaining = (span - s).abs();
+        let (e, step) = Expansion::new(&state, c, remaining, velocity_scale, accuracy);
+        if !(step.is_finite() && step > 0.0) {
             return None;
         }
-        let remaining = (span - s).abs();
-        let last = remaining <= bound;
-        let h = direction * if last { remaining } else { bound };
+        let last = step >= remaining;
+        let h = direction * if last { remaining } else { step };
         each_step(&e, s, h);
         state = e.state_at(h);
         if last {
@@ -244,27 +335,24 @@ pub(crate) fn flow_with_variation<const D: usize>(
     start: &State,
     c: &Vector3<f64>,
     span: f64,
+    accuracy: Accuracy,
     variation: Variation<D>,
     dc: &SMatrix<f64, 3, D>,
-    mut record: Option<&mut Vec<Segment>>,
 ) -> Option<(State, Variation<D>)> {
     let mut variation = variation;
-    let end = flow(start, c, span, |e, s, h| {
-        variation = variation.advance(e, h, dc);
-        if let Some(segments) = record.as_deref_mut() {
-            segments.push(Segment::new(e, s, h));
-        }
+    let end = flow(start, c, span, accuracy, |e, _, h| {
+        variation = variation.advance(e, h, dc, accuracy.variation_tolerance);
     })?;
     Some((end, variation))
 }
 
-/// The dense output of the flow from `start` over `span`.
-pub(crate) fn record(start: &State, c: &Vector3<f64>, span: f64) -> Option<Vec<Segment>> {
+/// The accurate flow from `start` over `span` with its dense output.
+pub(crate) fn record(start: &State, c: &Vector3<f64>, span: f64) -> Option<(State, Vec<Segment>)> {
     let mut segments = Vec::new();
-    flow(start, c, span, |e, s, h| {
+    let end = flow(start, c, span, ACCURATE, |e, s, h| {
         segments.push(Segment::new(e, s, h))
     })?;
-    Some(segments)
+    Some((end, segments))
 }
 
 #[cfg(test)]
@@ -319,7 +407,7 @@ mod tests {
         // Independent check of the Taylor integrator: RK4's error against it falls as h^4.
         let s = start([2.0, -1.0, 3.0], [5.0, 4.0, -7.0]);
         let c = Vector3::new(-10.0, 20.0, 5.0);
-        let exact = flow(&s, &c, 1.0, |_, _, _| {}).unwrap();
+        let exact = flow(&s, &c, 1.0, ACCURATE, |_, _, _| {}).unwrap();
         let errors: Vec<f64> = [200, 400, 800]
             .iter()
             .map(|&n| distance(&rk4(&s, &c, n), &exact))
@@ -345,7 +433,7 @@ mod tests {
             w: w0,
             a: a0,
         };
-        let segments = record(&s, &c, 1.0).unwrap();
+        let (_, segments) = record(&s, &c, 1.0).unwrap();
         let jerk0 = a0.cross(&w0) + c;
         let energy0 = a0.norm_squared() / 2.0 - c.dot(&w0);
         for seg in &segments {
@@ -376,10 +464,10 @@ mod tests {
             w: w0,
             a: a0,
         };
-        let whole = flow(&s, &c, 1.0, |_, _, _| {}).unwrap();
+        let whole = flow(&s, &c, 1.0, ACCURATE, |_, _, _| {}).unwrap();
         let mut y = s;
         for _ in 0..7 {
-            y = flow(&y, &c, 1.0 / 7.0, |_, _, _| {}).unwrap();
+            y = flow(&y, &c, 1.0 / 7.0, ACCURATE, |_, _, _| {}).unwrap();
         }
         assert!(distance(&whole, &y) < 1e-12, "{}", distance(&whole, &y));
     }
@@ -397,7 +485,7 @@ mod tests {
         v.da.fixed_view_mut::<3, 3>(0, 3).fill_with_identity();
         let mut dc = SMatrix::<f64, 3, 9>::zeros();
         dc.fixed_view_mut::<3, 3>(0, 6).fill_with_identity();
-        let (end, var) = flow_with_variation(&s, &c, 1.0, v, &dc, None).unwrap();
+        let (end, var) = flow_with_variation(&s, &c, 1.0, ACCURATE, v, &dc).unwrap();
         let eps = 1e-6;
         for col in 0..9 {
             let shifted = |sign: f64| {
@@ -409,7 +497,7 @@ mod tests {
                     1 => p.a[col % 3] += d,
                     _ => cc[col % 3] += d,
                 }
-                flow(&p, &cc, 1.0, |_, _, _| {}).unwrap()
+                flow(&p, &cc, 1.0, ACCURATE, |_, _, _| {}).unwrap()
             };
             let (plus, minus) = (shifted(1.0), shifted(-1.0));
             let dw = (plus.w - minus.w) / (2.0 * eps);
