@@ -12,11 +12,11 @@ use crate::so3;
 use crate::taylor::{self, Accuracy, Segment, State, Variation, ACCURATE, ROUGH};
 
 /// Residuals below this (times the data's velocity scale) end the iteration.
-const TARGET: f64 = 1e-14;
+pub(crate) const TARGET: f64 = 1e-14;
 /// Residuals below this (times the data's velocity scale) count as converged.
 pub(crate) const ACCEPT: f64 = 1e-12;
 /// Rough iterations stop here and accurate ones take over.
-const ROUGH_TARGET: f64 = 1e-7;
+pub(crate) const ROUGH_TARGET: f64 = 1e-6;
 const MAX_ITERATIONS: usize = 40;
 /// Accurate iterations with the rough Jacobian (each gains about eight digits).
 const POLISH_ITERATIONS: usize = 3;
@@ -36,7 +36,7 @@ pub(crate) struct HermiteData {
 pub(crate) type Unknowns = SVector<f64, 6>;
 
 impl HermiteData {
-    fn velocity_scale(&self) -> f64 {
+    pub fn velocity_scale(&self) -> f64 {
         1.0_f64.max(self.w0.amax()).max(self.w1.amax())
     }
 
@@ -45,12 +45,39 @@ impl HermiteData {
         so3::log(&(self.x0.inverse() * self.x1))
     }
 
-    /// The cubic of the linearised (Lie-algebra) problem: the first guess.
-    pub fn lie_algebra_guess(&self) -> Unknowns {
+    /// The cubic of the linearised (Lie-algebra) problem corrected to second order in the data:
+    /// `(W'(0), C, g)`.
+    ///
+    /// With `x = x0 exp(phi)`, `W = phi' - phi x phi' / 2 + O(3)`, and the equation becomes
+    /// `phi''' = C + g` with `g = A x W0 / 2` constant to second order (`A` the first-order
+    /// `W'(0)`), while `W(1) = W1` asks `phi'(1) = W1 + r x W1 / 2`. So the Lie-algebra cubic of
+    /// the shifted data `r - g / 6`, `W1 + r x W1 / 2 - g / 2` solves it to third order.
+    fn second_order(&self) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+        let cubic = |r: Vector3<f64>, w1: Vector3<f64>| {
+            (
+                6.0 * r - 4.0 * self.w0 - 2.0 * w1,
+                6.0 * (self.w0 + w1) - 12.0 * r,
+            )
+        };
         let r = self.chord();
-        let a0 = 6.0 * r - 4.0 * self.w0 - 2.0 * self.w1;
-        let c = 6.0 * (self.w0 + self.w1) - 12.0 * r;
+        let (a, _) = cubic(r, self.w1);
+        let g = 0.5 * a.cross(&self.w0);
+        let (a0, c) = cubic(r - g / 6.0, self.w1 + 0.5 * r.cross(&self.w1) - g / 2.0);
+        (a0, c, g)
+    }
+
+    /// The first guess of the unknowns: the second-order cubic.
+    pub fn first_guess(&self) -> Unknowns {
+        let (a0, c, _) = self.second_order();
         Unknowns::new(a0.x, a0.y, a0.z, c.x, c.y, c.z)
+    }
+
+    /// `W'(0)` and `W'(1)` of the second-order cubic: `W' = phi'' - phi x phi'' / 2`, with
+    /// `phi''(1) = A0 + C + g`.
+    pub fn second_order_accelerations(&self) -> (Vector3<f64>, Vector3<f64>) {
+        let (a0, c, g) = self.second_order();
+        let end = a0 + c + g;
+        (a0, end - 0.5 * self.chord().cross(&end))
     }
 
     fn start(&self, p: &Unknowns) -> (State, Vector3<f64>) {
@@ -90,9 +117,10 @@ impl<const D: usize> Derivatives<D> {
 }
 
 /// A rough shot: the residual and its derivatives.
-struct Shot<const D: usize> {
-    residual: SVector<f64, 6>,
-    derivatives: Derivatives<D>,
+pub(crate) struct Shot<const D: usize> {
+    pub residual: SVector<f64, 6>,
+    pub end_acceleration: Vector3<f64>,
+    pub derivatives: Derivatives<D>,
 }
 
 fn finite<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> bool {
@@ -100,7 +128,11 @@ fn finite<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> bool {
 }
 
 /// Integrates from the unknowns `p` with the variational equations.
-fn shoot<const D: usize>(data: &HermiteData, p: &Unknowns, accuracy: Accuracy) -> Option<Shot<D>> {
+pub(crate) fn shoot<const D: usize>(
+    data: &HermiteData,
+    p: &Unknowns,
+    accuracy: Accuracy,
+) -> Option<Shot<D>> {
     let (start, c) = data.start(p);
     let mut variation = Variation::<D> {
         dw: SMatrix::zeros(),
@@ -129,6 +161,7 @@ fn shoot<const D: usize>(data: &HermiteData, p: &Unknowns, accuracy: Accuracy) -
         .copy_from(&(-so3::left_jacobian_inverse(&e) * var.xi));
     (finite(&residual) && finite(&jacobian)).then_some(Shot {
         residual,
+        end_acceleration: end.a,
         derivatives: Derivatives {
             residual: jacobian,
             end_acceleration: var.da,
@@ -147,7 +180,10 @@ pub(crate) struct HermiteSolution<const D: usize> {
 }
 
 /// The accurate flow from `p`: residual, end state and dense output.
-fn accurate(data: &HermiteData, p: &Unknowns) -> Option<(SVector<f64, 6>, State, Vec<Segment>)> {
+pub(crate) fn accurate(
+    data: &HermiteData,
+    p: &Unknowns,
+) -> Option<(SVector<f64, 6>, State, Vec<Segment>)> {
     let (start, c) = data.start(p);
     let (end, segments) = taylor::record(&start, &c, 1.0)?;
     let (residual, _) = data.residual(&end);
@@ -260,7 +296,7 @@ fn continuation<const D: usize>(data: &HermiteData) -> Result<HermiteSolution<D>
         let guess = if lambda > 0.0 {
             current + slope * (next - lambda)
         } else {
-            scaled(next).lie_algebra_guess()
+            scaled(next).first_guess()
         };
         match newton::<D>(&scaled(next), guess) {
             Ok(solution) => {
@@ -289,7 +325,7 @@ pub(crate) fn solve<const D: usize>(
     data: &HermiteData,
     guess: Option<Unknowns>,
 ) -> Result<HermiteSolution<D>, f64> {
-    let guess = guess.unwrap_or_else(|| data.lie_algebra_guess());
+    let guess = guess.unwrap_or_else(|| data.first_guess());
     newton::<D>(data, guess)
         .or_else(|first| continuation::<D>(data).map_err(|second| first.min(second)))
 }
@@ -338,7 +374,7 @@ mod tests {
     fn small_motion_is_close_to_the_lie_algebra_cubic() {
         let mut data = random_data(7, 1e-4, 1e-4);
         data.x1 = data.x0 * so3::exp(&Vector3::new(1e-4, 0.0, 0.0));
-        let guess = data.lie_algebra_guess();
+        let guess = data.first_guess();
         let solution = solve::<6>(&data, None).unwrap();
         assert!((solution.unknowns - guess).amax() < 1e-7);
     }

@@ -1,13 +1,14 @@
 //! Riemannian cubic splines on SO(3): Hermite (C1, velocities given) and C2 interpolation.
 
-use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
 
 use crate::block_tridiagonal::BlockTridiagonal;
 use crate::error::{Error, Result};
-use crate::hermite::{self, HermiteData, HermiteSolution, Unknowns};
+use crate::hermite::{self, Derivatives, HermiteData, Unknowns};
 use crate::piece::Piece;
 use crate::so3;
 use crate::taylor::Segment;
+use crate::taylor::ROUGH;
 use crate::validate;
 
 /// Frame in which angular velocities and accelerations are expressed.
@@ -63,6 +64,12 @@ impl Quantity {
 const C2_TARGET: f64 = 1e-13;
 /// C2 residuals relative to this count as converged.
 const C2_ACCEPT: f64 = 1e-10;
+/// The rough phase of the joint iteration ends at C2 residuals of this relative size.
+const ROUGH_C2_TARGET: f64 = 1e-7;
+/// Accurate iterations of the joint iteration with the last rough derivatives.
+const POLISH_ITERATIONS: usize = 4;
+/// Iterations on the second-order model for the first guess of the knot velocities.
+const MODEL_ITERATIONS: usize = 3;
 const MAX_ITERATIONS: usize = 50;
 const MIN_DAMPING: f64 = 1.0 / 1024.0;
 
@@ -92,57 +99,91 @@ struct Linearisation {
     end_second: Matrix3<f64>,
 }
 
-/// One solved interval of the C2 iteration.
+/// One interval of the C2 iteration, linearised at its current unknowns and knot velocities.
 struct Interval {
     unknowns: Unknowns,
+    /// The Newton correction of the unknowns at fixed knot velocities, `-F_p^-1 F`.
+    correction: Unknowns,
     /// Derivatives of the unknowns with respect to the scaled knot velocities.
     unknowns_first: SMatrix<f64, 6, 3>,
     unknowns_second: SMatrix<f64, 6, 3>,
-    linearisation: Linearisation,
-    /// The dense output.
+    /// `w'` at the ends as they are, and linearised with the correction applied.
+    current: Linearisation,
+    corrected: Linearisation,
+    /// The Hermite residual's max-norm relative to the data's velocity scale.
+    hermite_residual: f64,
+    /// The derivatives the linearisation came from.
+    derivatives: Derivatives<9>,
+    /// The dense output (empty for rough shots).
     segments: Vec<Segment>,
 }
 
 impl Interval {
-    /// By the implicit function theorem from the shot's Jacobian.
-    fn new(solution: HermiteSolution<9>, h: f64) -> Option<Self> {
-        let derivatives = &solution.derivatives;
+    /// By the implicit function theorem from the derivatives of the Hermite residual `F`.
+    fn new(
+        unknowns: Unknowns,
+        residual: &SVector<f64, 6>,
+        end_acceleration: &Vector3<f64>,
+        derivatives: &Derivatives<9>,
+        segments: Vec<Segment>,
+        data: &HermiteData,
+        h: f64,
+    ) -> Option<Self> {
         let lu = derivatives.residual.fixed_columns::<6>(3).into_owned().lu();
         let residual_first: SMatrix<f64, 6, 3> = derivatives.residual.fixed_columns::<3>(0).into();
         let mut residual_second = SMatrix::<f64, 6, 3>::zeros();
         residual_second
             .fixed_rows_mut::<3>(0)
             .copy_from(&-Matrix3::identity());
+        let correction = -lu.solve(residual)?;
         let unknowns_first = -lu.solve(&residual_first)?;
         let unknowns_second = -lu.solve(&residual_second)?;
         let end_jac = &derivatives.end_acceleration;
         let end_unknowns = end_jac.fixed_columns::<6>(3);
-        let a0 = solution.unknowns.fixed_rows::<3>(0);
-        let linearisation = Linearisation {
+        let a0: Vector3<f64> = unknowns.fixed_rows::<3>(0).into();
+        let current = Linearisation {
             start: a0 / (h * h),
-            end: solution.end_acceleration / (h * h),
+            end: end_acceleration / (h * h),
             start_first: unknowns_first.fixed_rows::<3>(0) / h,
             start_second: unknowns_second.fixed_rows::<3>(0) / h,
             end_first: (end_jac.fixed_columns::<3>(0) + end_unknowns * unknowns_first) / h,
             end_second: (end_unknowns * unknowns_second) / h,
         };
+        let corrected = Linearisation {
+            start: current.start + correction.fixed_rows::<3>(0) / (h * h),
+            end: current.end + end_unknowns * correction / (h * h),
+            ..current
+        };
         Some(Self {
-            unknowns: solution.unknowns,
+            unknowns,
+            correction,
             unknowns_first,
             unknowns_second,
-            linearisation,
-            segments: solution.segments,
+            current,
+            corrected,
+            hermite_residual: residual.amax() / data.velocity_scale(),
+            derivatives: *derivatives,
+            segments,
         })
+    }
+
+    /// The unknowns after a Newton step of `damping` times `(dv0, dv1)` in the knot velocities.
+    fn stepped(&self, dv0: &Vector3<f64>, dv1: &Vector3<f64>, h: f64, damping: f64) -> Unknowns {
+        self.unknowns
+            + (self.correction + self.unknowns_first * (dv0 * h) + self.unknowns_second * (dv1 * h))
+                * damping
     }
 }
 
 impl Linearisation {
-    /// The linearised (Lie-algebra) cubic at the knot velocities `v0`, `v1`.
-    fn lie_algebra(chord: &Vector3<f64>, v0: &Vector3<f64>, v1: &Vector3<f64>, h: f64) -> Self {
+    /// The second-order model of the interval (see [`HermiteData::second_order_accelerations`])
+    /// with the derivatives of the Lie-algebra cubic.
+    fn model(data: &HermiteData, h: f64) -> Self {
         let i = Matrix3::identity();
+        let (start, end) = data.second_order_accelerations();
         Self {
-            start: (6.0 * chord - 4.0 * h * v0 - 2.0 * h * v1) / (h * h),
-            end: (-6.0 * chord + 2.0 * h * v0 + 4.0 * h * v1) / (h * h),
+            start: start / (h * h),
+            end: end / (h * h),
             start_first: -4.0 * i / h,
             start_second: -2.0 * i / h,
             end_first: 2.0 * i / h,
@@ -251,6 +292,259 @@ fn hermite_failure(interval: usize) -> impl Fn(f64) -> Error {
     move |residual| Error::HermiteFailed { interval, residual }
 }
 
+/// The residuals of one iterate of the C2 iteration.
+struct Measure {
+    /// C2 residuals from the corrected linearisation, and its Jacobian: the Newton system.
+    residuals: Vec<Vector3<f64>>,
+    system: BlockTridiagonal,
+    /// Scales of the C2 residuals (1 + |w'| at the knot) and the merit they define.
+    scales: Vec<f64>,
+    merit: f64,
+    /// The row with the largest relative C2 residual, that residual, and the largest
+    /// relative Hermite residual.
+    worst: usize,
+    c2: f64,
+    hermite: f64,
+}
+
+/// The C2 conditions of one spline, with the data it needs.
+struct C2Problem<'a> {
+    times: &'a [f64],
+    rotations: &'a [UnitQuaternion<f64>],
+    h: &'a [f64],
+    layout: &'a Layout,
+}
+
+impl C2Problem<'_> {
+    fn data(&self, v: &[Vector3<f64>], k: usize) -> HermiteData {
+        interval_data(self.times, self.rotations, v, k)
+    }
+
+    /// The residuals at `intervals`; `scales` fixes the weights of the merit (by default
+    /// those of this iterate).
+    fn measure(&self, intervals: &[Interval], scales: Option<&[f64]>) -> Measure {
+        let corrected: Vec<Linearisation> = intervals.iter().map(|i| i.corrected).collect();
+        let current: Vec<Linearisation> = intervals.iter().map(|i| i.current).collect();
+        let (residuals, system, _) = self.layout.assemble(&corrected);
+        let (actual, _, own_scales) = self.layout.assemble(&current);
+        let scales = scales.map_or(own_scales, <[f64]>::to_vec);
+        let relative: Vec<f64> = actual
+            .iter()
+            .zip(&scales)
+            .map(|(r, s)| r.amax() / s)
+            .collect();
+        let (worst, c2) = relative
+            .iter()
+            .copied()
+            .enumerate()
+            .fold(
+                (0, 0.0),
+                |best, (i, x)| if x > best.1 { (i, x) } else { best },
+            );
+        let hermite = intervals
+            .iter()
+            .map(|i| i.hermite_residual)
+            .fold(0.0, f64::max);
+        let merit = relative.iter().map(|x| x * x).sum::<f64>()
+            + intervals
+                .iter()
+                .map(|i| i.hermite_residual.powi(2))
+                .sum::<f64>();
+        Measure {
+            residuals,
+            system,
+            scales,
+            merit,
+            worst,
+            c2,
+            hermite,
+        }
+    }
+
+    fn failure(&self, m: &Measure) -> Error {
+        Error::SplineFailed {
+            knot: self.layout.unknown_knots().start + m.worst,
+            residual: m.c2 * m.scales[m.worst],
+        }
+    }
+
+    /// The Newton step in the knot velocities (zero at the known ones), `None` if singular.
+    fn newton_step(&self, m: &Measure) -> Option<Vec<Vector3<f64>>> {
+        let rhs: Vec<Vector3<f64>> = m.residuals.iter().map(|r| -r).collect();
+        let step = self.layout.solve(&m.system, &rhs)?;
+        Some(
+            self.layout
+                .apply(&vec![Vector3::zeros(); self.h.len() + 1], &step, 1.0),
+        )
+    }
+
+    /// Every interval shot roughly (with derivatives) from `unknowns`.
+    fn rough(&self, v: &[Vector3<f64>], unknowns: &[Unknowns]) -> Option<Vec<Interval>> {
+        (0..self.h.len())
+            .map(|k| {
+                let data = self.data(v, k);
+                let shot = hermite::shoot::<9>(&data, &unknowns[k], ROUGH)?;
+                Interval::new(
+                    unknowns[k],
+                    &shot.residual,
+                    &shot.end_acceleration,
+                    &shot.derivatives,
+                    Vec::new(),
+                    &data,
+                    self.h[k],
+                )
+            })
+            .collect()
+    }
+
+    /// Every interval integrated accurately from `unknowns`, with the derivatives of `previous`.
+    fn accurate(
+        &self,
+        v: &[Vector3<f64>],
+        unknowns: &[Unknowns],
+        previous: &[Derivatives<9>],
+    ) -> Option<Vec<Interval>> {
+        (0..self.h.len())
+            .map(|k| {
+                let data = self.data(v, k);
+                let (residual, end, segments) = hermite::accurate(&data, &unknowns[k])?;
+                Interval::new(
+                    unknowns[k],
+                    &residual,
+                    &end.a,
+                    &previous[k],
+                    segments,
+                    &data,
+                    self.h[k],
+                )
+            })
+            .collect()
+    }
+
+    /// Newton on the knot velocities and every interval's unknowns at once: each iteration one
+    /// shot per interval, its Hermite residual eliminated by the implicit function theorem
+    /// (the Schur complement of simultaneous shooting), so the system for the velocities is
+    /// the same block tridiagonal one. Rough shots first, then accurate residuals with the
+    /// last rough derivatives. `None` if it does not converge; the nested iteration then runs.
+    fn joint(&self, mut v: Vec<Vector3<f64>>) -> Option<(Vec<Vector3<f64>>, Vec<Interval>)> {
+        let n = self.h.len();
+        let mut unknowns: Vec<Unknowns> = (0..n).map(|k| self.data(&v, k).first_guess()).collect();
+        let mut intervals = self.rough(&v, &unknowns)?;
+        let mut m = self.measure(&intervals, None);
+        let mut iterations = 0;
+        while m.hermite > hermite::ROUGH_TARGET || m.c2 > ROUGH_C2_TARGET {
+            iterations += 1;
+            if iterations > MAX_ITERATIONS {
+                return None;
+            }
+            let step = self.newton_step(&m)?;
+            let mut damping = 1.0;
+            loop {
+                let trial_v: Vec<Vector3<f64>> =
+                    v.iter().zip(&step).map(|(v, s)| v + s * damping).collect();
+                let trial_unknowns: Vec<Unknowns> = (0..n)
+                    .map(|k| intervals[k].stepped(&step[k], &step[k + 1], self.h[k], damping))
+                    .collect();
+                if let Some(next) = self.rough(&trial_v, &trial_unknowns) {
+                    if self.measure(&next, Some(&m.scales)).merit < m.merit {
+                        (v, unknowns, intervals) = (trial_v, trial_unknowns, next);
+                        m = self.measure(&intervals, None);
+                        break;
+                    }
+                }
+                damping *= 0.5;
+                if damping < MIN_DAMPING {
+                    return None;
+                }
+            }
+        }
+        let derivatives: Vec<Derivatives<9>> = intervals.iter().map(|i| i.derivatives).collect();
+        let mut polished = 0;
+        loop {
+            intervals = self.accurate(&v, &unknowns, &derivatives)?;
+            m = self.measure(&intervals, None);
+            if (m.hermite <= hermite::TARGET && m.c2 <= C2_TARGET) || polished == POLISH_ITERATIONS
+            {
+                break;
+            }
+            let step = self.newton_step(&m)?;
+            unknowns = (0..n)
+                .map(|k| intervals[k].stepped(&step[k], &step[k + 1], self.h[k], 1.0))
+                .collect();
+            v.iter_mut().zip(&step).for_each(|(v, s)| *v += s);
+            polished += 1;
+        }
+        (m.hermite <= hermite::ACCEPT && m.c2 <= C2_ACCEPT).then_some((v, intervals))
+    }
+
+    /// Newton on the knot velocities with every Hermite problem solved to convergence inside
+    /// (with its own damping and continuation): slower, but it holds on harder data.
+    fn nested(&self, mut v: Vec<Vector3<f64>>) -> Result<(Vec<Vector3<f64>>, Vec<Interval>)> {
+        let n = self.h.len();
+        let solve_all = |v: &[Vector3<f64>],
+                         guesses: Option<Vec<Unknowns>>|
+         -> Result<Vec<Interval>> {
+            (0..n)
+                .map(|k| {
+                    let data = self.data(v, k);
+                    let guess = guesses.as_ref().map(|g| g[k]);
+                    let solution = hermite::solve::<9>(&data, guess).map_err(hermite_failure(k))?;
+                    // Converged: the correction of the unknowns is nil.
+                    Interval::new(
+                        solution.unknowns,
+                        &SVector::zeros(),
+                        &solution.end_acceleration,
+                        &solution.derivatives,
+                        solution.segments,
+                        &data,
+                        self.h[k],
+                    )
+                    .ok_or(Error::HermiteFailed {
+                        interval: k,
+                        residual: f64::NAN,
+                    })
+                })
+                .collect()
+        };
+        let mut intervals = solve_all(&v, None)?;
+        let mut m = self.measure(&intervals, None);
+        for _ in 0..MAX_ITERATIONS {
+            if m.c2 <= C2_TARGET {
+                break;
+            }
+            let step = self.newton_step(&m).ok_or_else(|| self.failure(&m))?;
+            let mut damping = 1.0;
+            loop {
+                let trial: Vec<Vector3<f64>> =
+                    v.iter().zip(&step).map(|(v, s)| v + s * damping).collect();
+                // First-order prediction of each interval's unknowns from its sensitivities.
+                let guesses: Vec<Unknowns> = (0..n)
+                    .map(|k| intervals[k].stepped(&step[k], &step[k + 1], self.h[k], damping))
+                    .collect();
+                if let Ok(next) = solve_all(&trial, Some(guesses)) {
+                    let next_m = self.measure(&next, Some(&m.scales));
+                    if next_m.merit < m.merit {
+                        (v, intervals) = (trial, next);
+                        m = self.measure(&intervals, None);
+                        break;
+                    }
+                }
+                damping *= 0.5;
+                if damping < MIN_DAMPING {
+                    break;
+                }
+            }
+            if damping < MIN_DAMPING {
+                break;
+            }
+        }
+        if m.c2 > C2_ACCEPT {
+            return Err(self.failure(&m));
+        }
+        Ok((v, intervals))
+    }
+}
+
 impl RotationSpline {
     /// The Hermite spline of the paper: on each interval the Riemannian cubic with the given
     /// rotations and body angular velocities (rad/s) at its ends; C1 at the knots.
@@ -306,106 +600,33 @@ impl RotationSpline {
             return Self::hermite(times, rotations, &velocities);
         }
 
-        // First guess: the Euclidean cubic spline of the chords, i.e. one Newton step on the
-        // linearised problem.
-        let chords: Vec<Vector3<f64>> = (0..n)
-            .map(|k| so3::log(&(rotations[k].inverse() * rotations[k + 1])))
-            .collect();
-        let lie: Vec<Linearisation> = (0..n)
-            .map(|k| {
-                Linearisation::lie_algebra(&chords[k], &velocities[k], &velocities[k + 1], h[k])
-            })
-            .collect();
-        let (residuals, system, _) = layout.assemble(&lie);
-        let rhs: Vec<Vector3<f64>> = residuals.iter().map(|r| -r).collect();
-        let step = layout.solve(&system, &rhs).ok_or(Error::SplineFailed {
-            knot: 0,
-            residual: f64::NAN,
-        })?;
-        velocities = layout.apply(&velocities, &step, 1.0);
-
-        let solve_all = |v: &[Vector3<f64>],
-                         guesses: Option<Vec<Unknowns>>|
-         -> Result<Vec<Interval>> {
-            (0..n)
+        // First guess: the C2 spline of the second-order model of each interval. Its first
+        // iterate from rest is the Euclidean cubic spline of the chords (as scipy's first guess).
+        for _ in 0..MODEL_ITERATIONS {
+            let model: Vec<Linearisation> = (0..n)
                 .map(|k| {
-                    let data = interval_data(times, rotations, v, k);
-                    let guess = guesses.as_ref().map(|g| g[k]);
-                    let solution = hermite::solve::<9>(&data, guess).map_err(hermite_failure(k))?;
-                    Interval::new(solution, h[k]).ok_or(Error::HermiteFailed {
-                        interval: k,
-                        residual: f64::NAN,
-                    })
+                    Linearisation::model(&interval_data(times, rotations, &velocities, k), h[k])
                 })
-                .collect()
-        };
-        let measure = |intervals: &[Interval]| {
-            let lin: Vec<Linearisation> = intervals.iter().map(|i| i.linearisation).collect();
-            let (residuals, system, scales) = layout.assemble(&lin);
-            let norm2: f64 = residuals.iter().map(|r| r.norm_squared()).sum();
-            let (worst, relative) = residuals
-                .iter()
-                .zip(&scales)
-                .map(|(r, s)| r.amax() / s)
-                .enumerate()
-                .fold(
-                    (0, 0.0),
-                    |best, (i, x)| if x > best.1 { (i, x) } else { best },
-                );
-            (residuals, system, norm2, worst, relative)
-        };
-
-        let mut intervals = solve_all(&velocities, None)?;
-        let (mut residuals, mut system, mut norm2, mut worst, mut relative) = measure(&intervals);
-        let knot_of = |row: usize| layout.unknown_knots().start + row;
-        for _ in 0..MAX_ITERATIONS {
-            if relative <= C2_TARGET {
-                break;
-            }
+                .collect();
+            let (residuals, system, _) = layout.assemble(&model);
             let rhs: Vec<Vector3<f64>> = residuals.iter().map(|r| -r).collect();
-            let Some(step) = layout.solve(&system, &rhs) else {
-                return Err(Error::SplineFailed {
-                    knot: knot_of(worst),
-                    residual: residuals[worst].amax(),
-                });
-            };
-            let full_step = layout.apply(&vec![Vector3::zeros(); n + 1], &step, 1.0);
-            let mut damping = 1.0;
-            loop {
-                let trial = layout.apply(&velocities, &step, damping);
-                // First-order prediction of each interval's unknowns from its sensitivities.
-                let guesses: Vec<Unknowns> = (0..n)
-                    .map(|k| {
-                        let i = &intervals[k];
-                        i.unknowns
-                            + i.unknowns_first * (full_step[k] * h[k] * damping)
-                            + i.unknowns_second * (full_step[k + 1] * h[k] * damping)
-                    })
-                    .collect();
-                if let Ok(next) = solve_all(&trial, Some(guesses)) {
-                    let m = measure(&next);
-                    if m.2 < norm2 {
-                        velocities = trial;
-                        intervals = next;
-                        (residuals, system, norm2, worst, relative) = m;
-                        break;
-                    }
-                }
-                damping *= 0.5;
-                if damping < MIN_DAMPING {
-                    break;
-                }
-            }
-            if damping < MIN_DAMPING {
-                break;
-            }
+            let step = layout.solve(&system, &rhs).ok_or(Error::SplineFailed {
+                knot: 0,
+                residual: f64::NAN,
+            })?;
+            velocities = layout.apply(&velocities, &step, 1.0);
         }
-        if relative > C2_ACCEPT {
-            return Err(Error::SplineFailed {
-                knot: knot_of(worst),
-                residual: residuals[worst].amax(),
-            });
-        }
+
+        let problem = C2Problem {
+            times,
+            rotations,
+            h: &h,
+            layout: &layout,
+        };
+        let (velocities, intervals) = match problem.joint(velocities.clone()) {
+            Some(solved) => solved,
+            None => problem.nested(velocities)?,
+        };
         let pieces = intervals
             .into_iter()
             .map(|i| Piece::new(i.segments))

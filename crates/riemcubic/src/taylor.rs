@@ -34,9 +34,9 @@ pub(crate) const ACCURATE: Accuracy = Accuracy {
 /// For the first Newton iterations, whose only job is to get within about 1e-8 of the solution:
 /// roughly a quarter of the work of [`ACCURATE`].
 pub(crate) const ROUGH: Accuracy = Accuracy {
-    tolerance: 1e-10,
-    variation_tolerance: 1e-10,
-    max_order: 12,
+    tolerance: 1e-8,
+    variation_tolerance: 1e-6,
+    max_order: 9,
 };
 /// More steps than this on one unit interval means the data are far outside any sensible range.
 const MAX_STEPS: usize = 20_000;
@@ -60,15 +60,19 @@ pub(crate) struct Expansion {
     pub w: [Vector3<f64>; ORDER + 1],
 }
 
-/// `hat(v) m`, column by column: the cross product of `v` with each column of `m`.
+/// Derivatives with respect to `D` parameters, one row per parameter: the components lie in
+/// contiguous columns, so the cross products below vectorise over the parameters.
+type Rows<const D: usize> = SMatrix<f64, D, 3>;
+
+/// The cross product of `v` with each row of `m`.
 #[inline(always)]
-fn cross_columns<const D: usize>(v: &Vector3<f64>, m: &SMatrix<f64, 3, D>) -> SMatrix<f64, 3, D> {
-    let mut out = SMatrix::<f64, 3, D>::zeros();
-    for j in 0..D {
-        let (x, y, z) = (m[(0, j)], m[(1, j)], m[(2, j)]);
-        out[(0, j)] = v.y * z - v.z * y;
-        out[(1, j)] = v.z * x - v.x * z;
-        out[(2, j)] = v.x * y - v.y * x;
+fn cross_rows<const D: usize>(v: &Vector3<f64>, m: &Rows<D>) -> Rows<D> {
+    let mut out = Rows::<D>::zeros();
+    for i in 0..D {
+        let (x, y, z) = (m[(i, 0)], m[(i, 1)], m[(i, 2)]);
+        out[(i, 0)] = v.y * z - v.z * y;
+        out[(i, 1)] = v.z * x - v.x * z;
+        out[(i, 2)] = v.x * y - v.y * x;
     }
     out
 }
@@ -94,11 +98,14 @@ impl Expansion {
             |q: &Quaternion<f64>, w: &Vector3<f64>| q.coords.amax().max(w.amax() / velocity_scale);
         for k in 0..accuracy.max_order {
             // q' = q (0, W) / 2 and W'' = W' x W + C, order by order.
-            let mut dq = Quaternion::new(0.0, 0.0, 0.0, 0.0);
+            // (s, v) (0, w) = (-v.w, s w + v x w), written out: a third fewer products.
+            let (mut scalar, mut vector) = (0.0, Vector3::zeros());
             for j in 0..=k {
-                dq += q[j] * Quaternion::from_imag(w[k - j]);
+                let (s, v, w) = (q[j].w, q[j].imag(), &w[k - j]);
+                scalar -= v.dot(w);
+                vector += w * s + v.cross(w);
             }
-            q[k + 1] = dq * (0.5 / (k + 1) as f64);
+            q[k + 1] = Quaternion::from_parts(scalar, vector) * (0.5 / (k + 1) as f64);
             if k + 2 <= ORDER {
                 let mut ddw = if k == 0 { *c } else { Vector3::zeros() };
                 for j in 0..=k {
@@ -167,68 +174,93 @@ impl<const D: usize> Variation<D> {
     ///
     /// The variational equations are `dW'' = dW' x W + W' x dW + dC` and `xi' = xi x W + dW`;
     /// their series stops once two successive terms fall below the variation tolerance.
-    fn advance(&self, e: &Expansion, h: f64, dc: &SMatrix<f64, 3, D>, tolerance: f64) -> Self {
-        let mut dw = [SMatrix::<f64, 3, D>::zeros(); ORDER + 1];
-        let mut xi = [SMatrix::<f64, 3, D>::zeros(); ORDER + 1];
-        // Coefficients of the derivatives W' and dW' (a[m] = (m + 1) w[m + 1]).
+    fn advance(
+        &self,
+        e: &Expansion,
+        h: f64,
+        dc: &SMatrix<f64, 3, D>,
+        tolerance: f64,
+        work: &mut VariationWork<D>,
+    ) -> Self {
+        // Every coefficient is written before it is read, so the workspace needs no clearing.
+        let VariationWork { dw, da, xi } = work;
+        // Coefficients of W' (a[m] = (m + 1) w[m + 1]) and of dW' (da likewise).
         let a: [Vector3<f64>; ORDER] =
             std::array::from_fn(|m| e.w[(m + 1).min(ORDER)] * (m + 1) as f64);
-        let mut da = [SMatrix::<f64, 3, D>::zeros(); ORDER];
-        dw[0] = self.dw;
-        dw[1] = self.da;
-        da[0] = self.da;
-        xi[0] = self.xi;
+        let dc = dc.transpose();
+        dw[0] = self.dw.transpose();
+        dw[1] = self.da.transpose();
+        da[0] = dw[1];
+        xi[0] = self.xi.transpose();
         let scale = 1.0_f64
             .max(self.dw.amax())
             .max(self.da.amax())
             .max(self.xi.amax())
             .max(dc.amax());
-        let mut order = e.order;
+        // Orders of the series of dW and xi actually summed.
+        let (mut order_w, mut order_xi) = (e.order, e.order);
         let mut small_terms = 0;
         let mut power = 1.0;
         for k in 0..e.order {
             let mut dxi = dw[k];
-            for j in 0..=k {
-                dxi -= cross_columns(&e.w[k - j], &xi[j]);
+            for (j, xi_j) in xi[..=k].iter().enumerate() {
+                dxi -= cross_rows(&e.w[k - j], xi_j);
             }
             xi[k + 1] = dxi / (k + 1) as f64;
-            if k + 2 <= e.order {
-                let mut ddw = if k == 0 { *dc } else { SMatrix::zeros() };
-                for j in 0..=k {
-                    ddw += cross_columns(&a[j], &dw[k - j]) - cross_columns(&e.w[k - j], &da[j]);
-                }
-                dw[k + 2] = ddw / ((k + 1) * (k + 2)) as f64;
-                da[k + 1] = dw[k + 2] * (k + 2) as f64;
+            if k + 2 > e.order {
+                continue;
             }
+            let mut ddw = if k == 0 { dc } else { Rows::zeros() };
+            for j in 0..=k {
+                ddw += cross_rows(&a[j], &dw[k - j]) - cross_rows(&e.w[k - j], &da[j]);
+            }
+            dw[k + 2] = ddw / ((k + 1) * (k + 2)) as f64;
+            da[k + 1] = dw[k + 2] * (k + 2) as f64;
             power *= h.abs();
-            let term = xi[k + 1]
-                .amax()
-                .max(dw[(k + 2).min(e.order)].amax() * h.abs())
-                * power;
+            let term = xi[k + 1].amax().max(dw[k + 2].amax() * h.abs()) * power;
             small_terms = if term <= tolerance * scale {
                 small_terms + 1
             } else {
                 0
             };
-            if small_terms == 2 && k + 2 <= e.order {
-                order = k + 2;
+            if small_terms == 2 {
+                (order_w, order_xi) = (k + 2, k + 1);
                 break;
             }
         }
-        let mut out_w = dw[order];
-        let mut out_a = dw[order] * order as f64;
-        let mut out_xi = xi[order];
-        for k in (0..order).rev() {
+        let mut out_w = dw[order_w];
+        let mut out_a = dw[order_w] * order_w as f64;
+        for k in (0..order_w).rev() {
             out_w = out_w * h + dw[k];
-            out_xi = out_xi * h + xi[k];
             if k > 0 {
                 out_a = out_a * h + dw[k] * k as f64;
             }
         }
+        let mut out_xi = xi[order_xi];
+        for k in (0..order_xi).rev() {
+            out_xi = out_xi * h + xi[k];
+        }
         Self {
-            dw: out_w,
-            da: out_a,
-            xi: out_xi,
+            dw: out_w.transpose(),
+            da: out_a.transpose(),
+            xi: out_xi.transpose(),
+        }
+    }
+}
+
+/// Scratch space for the Taylor coefficients of a variation, reused across steps.
+pub(crate) struct VariationWork<const D: usize> {
+    dw: [Rows<D>; ORDER + 1],
+    da: [Rows<D>; ORDER],
+    xi: [Rows<D>; ORDER + 1],
+}
+
+impl<const D: usize> VariationWork<D> {
+    fn new() -> Self {
+        Self {
+            dw: [SMatrix::zeros(); ORDER + 1],
+            da: [SMatrix::zeros(); ORDER],
+            xi: [SMatrix::zeros(); ORDER + 1],
         }
     }
 }
@@ -340,8 +372,9 @@ pub(crate) fn flow_with_variation<const D: usize>(
     dc: &SMatrix<f64, 3, D>,
 ) -> Option<(State, Variation<D>)> {
     let mut variation = variation;
+    let mut work = VariationWork::new();
     let end = flow(start, c, span, accuracy, |e, _, h| {
-        variation = variation.advance(e, h, dc, accuracy.variation_tolerance);
+        variation = variation.advance(e, h, dc, accuracy.variation_tolerance, &mut work);
     })?;
     Some((end, variation))
 }
