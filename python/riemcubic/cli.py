@@ -1,48 +1,219 @@
-"""The ``riemcubic`` command line."""
+"""The ``riemcubic`` command line: argument parsing and dispatch to the modules that do the work."""
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
-import numpy as np
 from scipy.spatial.transform import Rotation
 
-from riemcubic import RotationSpline, SolverError
+from riemcubic import SolverError
+
+EXAMPLES = {
+    "interpolate": """examples:
+  riemcubic interpolate keys.csv -o motion.csv --rate 100
+  riemcubic interpolate keys.json -o motion.json --samples 1000 --bc periodic
+  riemcubic interpolate keys.csv -o motion.csv --at times.csv --euler ZYX --degrees
+
+The keyframe file (CSV with a header line, or JSON) names its columns: t; the orientation as
+qw,qx,qy,qz (any order), rx,ry,rz (rotation vector) or e1,e2,e3 (Euler angles, with --euler);
+optionally wx,wy,wz (angular velocity: the Hermite spline through them) and px,py,pz (position:
+a pose; with vx,vy,vz for the linear velocity). The output has the columns
+t,qw,qx,qy,qz,wx,wy,wz,ax,ay,az (a = covariant angular acceleration) and, for poses,
+px,py,pz,vx,vy,vz,dvx,dvy,dvz, every number to full double precision.""",
+    "compare": """example:
+  riemcubic compare keys.csv --plot compare.png
+
+Compares riemcubic (natural, or Hermite when the file has wx,wy,wz) with scipy's
+RotationSpline, piecewise SLERP and SQUAD on the same keyframes: Phi = integral |w'|^2 dt,
+the peak |w'| and the largest jump of w at a knot, all measured the same way from each
+curve's rotations alone.""",
+    "plot": """examples:
+  riemcubic plot keys.csv -o motion.png
+  riemcubic plot keys.csv -o motion.html    (interactive; needs pip install 'riemcubic[html]')
+
+Plots the angular velocity and acceleration of the spline through the keyframes against time
+(keyframes marked) and the tips of the body axes on the unit sphere.""",
+    "demo": """example:
+  riemcubic demo
+
+A free rigid body tumbling through the intermediate-axis flip; writes demo.png and demo.csv
+(its keyframes) in the current folder and prints how well each method recovers the motion.""",
+}
 
 
-def _demo(args: argparse.Namespace) -> int:
-    """Interpolate a few built-in keyframes and print a table."""
-    times = np.array([0.0, 1.0, 2.5, 3.0, 4.2])
-    rotations = Rotation.from_rotvec([[0, 0, 0], [0.6, 0.2, 0], [0.4, 1.4, -0.3], [0, 1.2, 0.9], [-0.5, 0.3, 1.4]])
-    spline = RotationSpline(times, rotations)
-    print("riemcubic demo: natural C2 Riemannian cubic through 5 keyframes")
-    print(f"Phi = integral |w'|^2 dt = {spline.energy():.6f} rad^2/s^3")
-    print(f"{'t':>6} {'qw':>9} {'qx':>9} {'qy':>9} {'qz':>9} {'|w|':>8} {'|dw/dt|':>8}")
-    for t in np.linspace(times[0], times[-1], 9):
-        x, y, z, w = spline(t).as_quat()
-        speed = np.linalg.norm(spline.angular_velocity(t))
-        accel = np.linalg.norm(spline.angular_acceleration(t))
-        print(f"{t:6.3f} {w:9.5f} {x:9.5f} {y:9.5f} {z:9.5f} {speed:8.4f} {accel:8.4f}")
-    return 0
+class UsageError(Exception):
+    """A bad command line."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        command = self.prog.partition(" ")[2]
+        raise UsageError(f"{command}: {message}" if command else message)
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"need at least 2 samples, got {value}")
+    return value
+
+
+def _euler_sequence(text: str) -> str:
+    try:
+        Rotation.from_euler(text, [0.0] * len(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not an axis sequence: three of x, y, z (extrinsic) or X, Y, Z (intrinsic), like ZYX"
+        ) from None
+    if len(text) != 3:
+        raise argparse.ArgumentTypeError(f"{text!r}: columns e1,e2,e3 need a sequence of three axes, like ZYX")
+    return text
+
+
+def _keyframe_options(parser: argparse.ArgumentParser, bc: bool = True) -> None:
+    parser.add_argument("keyframes", metavar="KEYFRAMES", help="keyframe file, .csv or .json")
+    parser.add_argument("--euler", metavar="SEQ", type=_euler_sequence, help="columns e1,e2,e3 are Euler angles about SEQ (scipy's convention: ZYX intrinsic, xyz extrinsic)")
+    parser.add_argument("--degrees", action="store_true", help="Euler angles and rotation vectors are in degrees")
+    parser.add_argument("--frame", choices=("body", "spatial"), default="body", help="frame of the angular velocity and acceleration columns, in and out (default: body)")
+    if bc:
+        parser.add_argument(
+            "--bc",
+            choices=("natural", "clamped", "periodic"),
+            help="end conditions without angular velocities (default natural); clamped takes wx,wy,wz (and vx,vy,vz) of the first and last rows",
+        )
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="riemcubic",
-        description="Exact Riemannian cubic splines through rotation keyframes.",
-        epilog="example: riemcubic demo",
+        description="Exact Riemannian cubic splines through rotation and pose keyframes: files in, files and pictures out.",
+        epilog="examples:\n  riemcubic demo\n  riemcubic interpolate keys.csv -o motion.csv --rate 100\n  riemcubic COMMAND --help",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    commands = parser.add_subparsers(dest="command", required=True)
-    demo = commands.add_parser("demo", help="interpolate built-in keyframes", epilog="example: riemcubic demo")
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def command(name: str, summary: str) -> argparse.ArgumentParser:
+        return commands.add_parser(name, help=summary, description=summary, epilog=EXAMPLES[name], formatter_class=argparse.RawDescriptionHelpFormatter)
+
+    interpolate = command("interpolate", "sample the spline through keyframes into a CSV or JSON file")
+    _keyframe_options(interpolate)
+    interpolate.add_argument("-o", "--output", metavar="OUT", required=True, help="output file, .csv or .json")
+    when = interpolate.add_mutually_exclusive_group(required=True)
+    when.add_argument("--rate", metavar="HZ", type=_positive_float, help="sample at t0 + k/HZ up to the last keyframe")
+    when.add_argument("--samples", metavar="N", type=_count, help="N evenly spaced samples, both ends included")
+    when.add_argument("--at", metavar="TIMES_FILE", help="sample at the times in the t column of a .csv or .json file (JSON: or a list of numbers)")
+    interpolate.set_defaults(run=_interpolate)
+
+    compare = command("compare", "compare riemcubic with scipy's RotationSpline, SLERP and SQUAD on keyframes")
+    _keyframe_options(compare, bc=False)
+    compare.add_argument("--plot", metavar="FILE", help="also draw |w| and |w'| against time (.png or .svg)")
+    compare.set_defaults(run=_compare)
+
+    plot = command("plot", "draw the motion through keyframes: .png, .svg or interactive .html")
+    _keyframe_options(plot)
+    plot.add_argument("-o", "--output", metavar="OUT", required=True, help="picture file: .png, .svg or .html")
+    plot.set_defaults(run=_plot)
+
+    demo = command("demo", "a tumbling rigid body, interpolated by riemcubic and its peers")
     demo.set_defaults(run=_demo)
     return parser
 
 
+def _read(args):
+    from riemcubic.keyframe_files import read_keyframes
+
+    return read_keyframes(args.keyframes, euler=args.euler, degrees=args.degrees, frame=args.frame)
+
+
+def _interpolate(args) -> int:
+    from riemcubic.keyframe_files import read_times
+    from riemcubic.output_files import TableWriter, atomic_output, output_kind
+    from riemcubic.progress import ProgressBar
+    from riemcubic.trajectory import evenly_spaced_times, given_times, rate_times, trajectory
+
+    kind = output_kind(args.output)
+    keyframes = _read(args)
+    motion = trajectory(keyframes, args.bc, args.frame)
+    start, end = float(keyframes.times[0]), float(keyframes.times[-1])
+    if args.rate is not None:
+        count, chunks = rate_times(start, end, args.rate)
+    elif args.samples is not None:
+        count, chunks = evenly_spaced_times(start, end, args.samples)
+    else:
+        count, chunks = given_times(read_times(args.at, start, end))
+    with atomic_output(args.output) as temporary, open(temporary, "w") as stream, ProgressBar(count, "interpolate") as bar:
+        writer = TableWriter(stream, motion.columns, kind)
+        last = None
+        for t in chunks:
+            rows = motion.rows(t, last)
+            writer.write(rows)
+            last = rows[-1, 1:5]
+            bar.advance(len(t))
+        writer.close()
+    return 0
+
+
+def _compare(args) -> int:
+    from riemcubic.comparison import compare, format_table
+    from riemcubic.trajectory import rotation_spline
+
+    if args.plot:
+        from riemcubic.plots import picture_kind
+
+        picture_kind(args.plot, (".png", ".svg"))
+    keyframes = _read(args)
+    spline = rotation_spline(keyframes)
+    entries = compare(spline, keyframes.rotations)
+    print(f"{keyframes.path}: {keyframes.times.size} keyframes on [{float(keyframes.times[0])!r}, {float(keyframes.times[-1])!r}] s\n")
+    print(format_table(entries))
+    if args.plot:
+        from riemcubic.plots import plot_comparison
+
+        plot_comparison(entries, keyframes.times, args.plot, f"{keyframes.path}: riemcubic and its peers")
+    return 0
+
+
+def _plot(args) -> int:
+    from riemcubic.plots import picture_kind, plot_motion
+    from riemcubic.trajectory import rotation_spline
+
+    picture_kind(args.output)
+    keyframes = _read(args)
+    spline = rotation_spline(keyframes, args.bc)
+    plot_motion(spline, args.output, f"{keyframes.path}: riemcubic {spline.kind} spline", args.frame)
+    return 0
+
+
+def _demo(args) -> int:
+    from riemcubic.rigid_body_demo import run_demo
+
+    run_demo()
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    """Run the command line; returns the exit code (0, or 2 on any error)."""
     try:
+        args = build_parser().parse_args(argv)
         return args.run(args)
-    except (ValueError, SolverError, OSError) as error:
+    except (UsageError, ValueError, SolverError, OSError) as error:
         print(f"riemcubic: error: {error}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("riemcubic: interrupted", file=sys.stderr)
+        return 130

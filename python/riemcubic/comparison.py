@@ -1,0 +1,62 @@
+"""riemcubic against its peers on the same keyframes: the numbers and the table."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from riemcubic import RotationSpline
+from riemcubic.curve_metrics import CurveMetrics, measure
+from riemcubic.peers import peer_curves
+
+JUMP_TOLERANCE = 1e-6
+"""Angular velocity jumps (rad/s, relative to the peak speed) above this mark a curve as not C1."""
+
+
+@dataclass
+class Entry:
+    """One curve of a comparison."""
+
+    name: str
+    curve: object
+    metrics: CurveMetrics
+
+    @property
+    def smooth(self) -> bool:
+        """Whether the angular velocity is continuous at the knots (else the true Phi is infinite)."""
+        return self.metrics.largest_jump <= JUMP_TOLERANCE * max(1.0, float(self.metrics.speed.max()))
+
+
+def riemcubic_name(spline: RotationSpline) -> str:
+    return f"riemcubic ({spline.kind})"
+
+
+def compare(spline: RotationSpline, rotations) -> list[Entry]:
+    """Measure ``spline`` and the peers through the same keyframes, all in the same way."""
+    times = spline.times
+    curves = {riemcubic_name(spline): spline, **peer_curves(times, rotations)}
+    return [Entry(name, curve, measure(curve, times)) for name, curve in curves.items()]
+
+
+def format_table(entries: list[Entry], extra: dict[str, list[str]] | None = None) -> str:
+    """A plain-text table: Phi, peak |w'|, largest knot jump of |w|, and ``extra`` columns first."""
+    extra = extra or {}
+    header = [*extra, "Phi (rad^2/s^3)", "peak |w'| (rad/s^2)", "max jump of w at a knot (rad/s)"]
+    rows = []
+    for k, entry in enumerate(entries):
+        m = entry.metrics
+        mark = "" if entry.smooth else " *"
+        rows.append(
+            [entry.name]
+            + [values[k] for values in extra.values()]
+            + [f"{m.phi:.6g}{mark}", f"{m.peak_acceleration:.6g}{mark}", f"{m.largest_jump:.3g}"]
+        )
+    names = ["method", *header]
+    widths = [max(len(str(row[i])) for row in [names, *rows]) for i in range(len(names))]
+    lines = ["  ".join(str(cell).ljust(widths[i]) if i == 0 else str(cell).rjust(widths[i]) for i, cell in enumerate(row)) for row in [names, *rows]]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    if not all(entry.smooth for entry in entries):
+        lines.append(
+            "* the angular velocity jumps at a knot: w' has an impulse there, so the true Phi and peak are\n"
+            "  infinite; the numbers shown are over the open knot intervals only."
+        )
+    return "\n".join(lines)

@@ -1,0 +1,102 @@
+"""Writing output files whole or not at all, and trajectory tables streamed in chunks.
+
+Every output goes to a temporary file beside its destination and is renamed over it only when
+complete, so an error or an interrupt never leaves a half-written or empty file behind.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from typing import IO, Iterator
+
+import numpy as np
+
+from riemcubic.keyframe_files import InputError
+
+
+class OutputError(OSError):
+    """An output file could not be written; the message names it."""
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+@contextlib.contextmanager
+def atomic_output(path: str) -> Iterator[str]:
+    """Yield a temporary path to write; it becomes ``path`` only if the block succeeds."""
+    folder = os.path.dirname(os.path.abspath(path))
+    base, ext = os.path.splitext(os.path.basename(path))
+    try:
+        fd, temporary = tempfile.mkstemp(dir=folder, prefix=f".{base}.", suffix=f".part{ext}")
+    except OSError as error:
+        raise OutputError(f"cannot write {path}: {error.strerror}") from None
+    os.close(fd)
+    try:
+        yield temporary
+        os.chmod(temporary, 0o666 & ~_umask())
+        os.replace(temporary, path)
+    except OSError as error:
+        with contextlib.suppress(OSError):
+            os.unlink(temporary)
+        if isinstance(error, OutputError):
+            raise
+        raise OutputError(f"cannot write {path}: {error.strerror}") from None
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(temporary)
+        raise
+
+
+def output_kind(path: str) -> str:
+    """``"csv"`` or ``"json"`` from the extension of an output table's path."""
+    ext = os.path.splitext(path)[1].lower()
+    if ext in (".csv", ".json"):
+        return ext[1:]
+    raise InputError(f"{path}: cannot tell the output format from extension {ext or '(none)'!r}; use .csv or .json")
+
+
+def _rows(block: np.ndarray) -> Iterator[list[str]]:
+    # repr of a Python float is the shortest string that reads back to the same double.
+    for row in block.tolist():
+        yield list(map(repr, row))
+
+
+class TableWriter:
+    """Writes rows of floats under named columns to an open text file, as CSV or as JSON records.
+
+    JSON output is a list of objects, one per row, which ``read_keyframes`` reads back.
+    """
+
+    def __init__(self, stream: IO[str], columns: tuple[str, ...], kind: str):
+        self._stream = stream
+        self._columns = columns
+        self._kind = kind
+        self._rows_written = 0
+        if kind == "csv":
+            stream.write(",".join(columns) + "\n")
+        else:
+            stream.write("[")
+            self._keys = [f'"{name}": ' for name in columns]
+
+    def write(self, block: np.ndarray) -> None:
+        """Append rows, shape (M, len(columns))."""
+        if len(block) == 0:
+            return
+        if self._kind == "csv":
+            self._stream.write("".join(",".join(row) + "\n" for row in _rows(block)))
+        else:
+            lead = ",\n" if self._rows_written else "\n"
+            records = (
+                "{" + ", ".join(key + value for key, value in zip(self._keys, row)) + "}" for row in _rows(block)
+            )
+            self._stream.write(lead + ",\n".join(records))
+        self._rows_written += len(block)
+
+    def close(self) -> None:
+        if self._kind == "json":
+            self._stream.write("\n]\n")

@@ -1,0 +1,119 @@
+"""``riemcubic demo``: a free asymmetric rigid body tumbling through the intermediate-axis flip.
+
+Euler's equations of a torque-free body, ``I w' = (I w) x w`` with ``dR/dt = R hat(w)``, are
+integrated to 1e-12 with scipy's ``solve_ivp`` (DOP853) as the ground truth. The body spins
+almost about its intermediate axis, which is unstable: it flips over (the Dzhanibekov effect).
+Keyframes every half second, with or without their angular velocities, are interpolated by
+riemcubic and the peers, and each curve is compared with the truth.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.spatial.transform import Rotation
+
+from riemcubic import RotationSpline
+from riemcubic.comparison import Entry, format_table
+from riemcubic.curve_metrics import measure
+from riemcubic.output_files import TableWriter, atomic_output
+from riemcubic.peers import peer_curves
+
+INERTIA = np.array([1.0, 2.0, 3.0])
+"""Principal moments of inertia (kg m^2): the body y axis is the intermediate one."""
+W0 = np.array([0.02, 2.0, 0.02])
+"""Initial body angular velocity (rad/s): almost about the intermediate axis."""
+DURATION = 20.0
+KEYFRAME_STEP = 0.5
+ERROR_SAMPLES = 4001
+KEYFRAME_COLUMNS = ("t", "qw", "qx", "qy", "qz", "wx", "wy", "wz")
+
+
+def _free_body(_t, state):
+    w, q = state[:3], state[3:]
+    dw = np.cross(INERTIA * w, w) / INERTIA
+    # q' = q (0, w) / 2 with q = (qw, qx, qy, qz)
+    dq = 0.5 * np.concatenate([[-q[1:] @ w], q[0] * w + np.cross(q[1:], w)])
+    return np.concatenate([dw, dq])
+
+
+class GroundTruth:
+    """The tumbling body from ``solve_ivp``: rotations and body angular velocities at any time."""
+
+    def __init__(self, duration: float = DURATION):
+        self.solution = solve_ivp(
+            _free_body, (0.0, duration), np.concatenate([W0, [1.0, 0, 0, 0]]), method="DOP853", rtol=1e-12, atol=1e-12, dense_output=True
+        )
+        if not self.solution.success:
+            raise RuntimeError(f"the ground truth integration failed: {self.solution.message}")
+
+    def angular_velocity(self, t) -> np.ndarray:
+        return self.solution.sol(np.asarray(t)).T[..., :3]
+
+    def __call__(self, t) -> Rotation:
+        q = self.solution.sol(np.asarray(t, dtype=float)).T[..., 3:]
+        return Rotation.from_quat(q[..., [1, 2, 3, 0]])
+
+
+def run_demo(table_out=print, picture: str = "demo.png", keyframes_file: str = "demo.csv") -> list[Entry]:
+    """Run the demo: print the table, write the picture and the keyframes; return the entries."""
+    truth = GroundTruth()
+    times = np.arange(0.0, DURATION + KEYFRAME_STEP / 2, KEYFRAME_STEP)
+    rotations = truth(times)
+    velocities = truth.angular_velocity(times)
+    curves = {
+        "ground truth (solve_ivp)": truth,
+        "riemcubic Hermite (keyframes + w)": RotationSpline(times, rotations, velocities),
+        "riemcubic natural (keyframes only)": RotationSpline(times, rotations),
+        **peer_curves(times, rotations),
+    }
+    entries = [Entry(name, curve, measure(curve, times)) for name, curve in curves.items()]
+    t = np.linspace(times[0], times[-1], ERROR_SAMPLES)
+    reference = truth(t)
+    errors = {entry.name: np.degrees((reference.inv() * entry.curve(t)).magnitude()) for entry in entries}
+    extra = {
+        "max error (deg)": [f"{errors[e.name].max():.3g}" for e in entries],
+        "rms error (deg)": [f"{np.sqrt(np.mean(errors[e.name] ** 2)):.3g}" for e in entries],
+    }
+    table_out(
+        f"A free rigid body (inertia {INERTIA.tolist()}) spun at w0 = {W0.tolist()} rad/s about its intermediate "
+        f"axis flips over.\n{times.size} keyframes every {KEYFRAME_STEP} s from the ground truth; orientation errors on "
+        f"{ERROR_SAMPLES} times; Phi = integral |w'|^2 dt measured the same way for every curve.\n"
+    )
+    table_out(format_table(entries, extra))
+    _plot(truth, times, t, entries, errors, picture)
+    with atomic_output(keyframes_file) as temporary, open(temporary, "w") as stream:
+        writer = TableWriter(stream, KEYFRAME_COLUMNS, "csv")
+        writer.write(np.hstack([times[:, None], rotations.as_quat()[:, [3, 0, 1, 2]], velocities]))
+        writer.close()
+    table_out(f"\nwrote {picture} and {keyframes_file} (the keyframes; try: riemcubic compare {keyframes_file} --plot compare.png)")
+    return entries
+
+
+def _plot(truth: GroundTruth, knots, t, entries, errors, path: str) -> None:
+    from riemcubic.plots import pyplot, save_figure
+
+    plt = pyplot()
+    figure, (flip, error_axes, acceleration_axes) = plt.subplots(3, 1, figsize=(10, 9.5), sharex=True)
+    momentum = truth(0.0).apply(INERTIA * W0)
+    direction = momentum / np.linalg.norm(momentum)
+    for k, name in enumerate("xyz"):
+        flip.plot(t, truth(t).as_matrix()[:, :, k] @ direction, lw=1.4, label=f"body {name} axis")
+    flip.plot(knots, truth(knots).as_matrix()[:, :, 1] @ direction, "ko", ms=3.5, label="keyframes")
+    flip.set_ylabel("axis . (angular momentum)")
+    flip.set_title("ground truth: the intermediate (y) axis flips over and back", fontsize=10)
+    for entry in entries[1:]:
+        error_axes.semilogy(t, np.maximum(errors[entry.name], 1e-7), lw=1.2, label=entry.name)
+    error_axes.set_ylabel("orientation error (deg)")
+    error_axes.set_ylim(1e-6, None)
+    for k, entry in enumerate(entries):
+        m = entry.metrics
+        acceleration_axes.plot(m.t, m.acceleration, lw=2.4 if k == 0 else 1.1, color="k" if k == 0 else None, label=entry.name)
+    acceleration_axes.set_ylabel("|w'| (rad/s$^2$)")
+    acceleration_axes.set_xlabel("t (s)")
+    for axes in (flip, error_axes, acceleration_axes):
+        axes.grid(alpha=0.3)
+        axes.legend(fontsize=7, loc="upper right", ncol=2)
+    figure.suptitle("riemcubic demo: keyframes of a tumbling body, interpolated")
+    figure.tight_layout()
+    save_figure(figure, path)
