@@ -101,7 +101,7 @@ def _csv_fields(line: str) -> list[tuple[str, int]]:
     fields, start = [], 0
     for piece in line.split(","):
         stripped = piece.strip()
-        column = start + (len(piece) - len(piece.lstrip())) + 1
+        column = start + (len(piece) - len(piece.lstrip()) if stripped else 0) + 1
         if len(stripped) >= 2 and stripped[0] == stripped[-1] == '"':
             stripped = stripped[1:-1].strip()
         fields.append((stripped, column))
@@ -280,7 +280,7 @@ def _orientation(table: Table, euler: str | None, degrees: bool) -> Rotation:
         norms = np.linalg.norm(q, axis=1)
         for row in np.flatnonzero(np.abs(norms - 1.0) > QUATERNION_NORM_TOLERANCE)[:1]:
             raise InputError(
-                f"{table.where('qw', row)}: the quaternion has norm {norms[row]!r}, not 1 "
+                f"{table.where('qw', row)}: the quaternion has norm {float(norms[row])!r}, not 1 "
                 f"(tolerance {QUATERNION_NORM_TOLERANCE}); are the columns right?"
             )
         return Rotation.from_quat(q[:, [1, 2, 3, 0]])
@@ -295,7 +295,7 @@ def _times(table: Table) -> np.ndarray:
     t = _columns(table, ("t",), required=True)[:, 0]
     for row in np.flatnonzero(np.diff(t) <= 0)[:1] + 1:
         raise InputError(
-            f"{table.where('t', row)}: t = {t[row]!r} is not after the previous time {t[row - 1]!r} "
+            f"{table.where('t', row)}: t = {float(t[row])!r} is not after the previous time {float(t[row - 1])!r} "
             "(times must increase strictly)"
         )
     return t
@@ -367,5 +367,5 @@ def read_times(path: str, start: float, end: float) -> np.ndarray:
     if times.size == 0:
         raise InputError(f"{path}: no times")
     for row in np.flatnonzero((times < start) | (times > end))[:1]:
-        raise InputError(f"{table.where('t', row)}: t = {times[row]!r} is outside the keyframes' [{start!r}, {end!r}]")
+        raise InputError(f"{table.where('t', row)}: t = {float(times[row])!r} is outside the keyframes' [{start!r}, {end!r}]")
     return times

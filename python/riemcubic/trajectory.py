@@ -165,12 +165,12 @@ def rate_times(start: float, end: float, rate: float) -> tuple[int, Iterator[np.
 
 
 def evenly_spaced_times(start: float, end: float, count: int) -> tuple[int, Iterator[np.ndarray]]:
-    """``count`` evenly spaced times from ``start`` to ``end`` (both included), in chunks."""
+    """``count >= 2`` evenly spaced times from ``start`` to ``end`` (both included), in chunks."""
 
     def chunks():
         for first in range(0, count, CHUNK):
             k = np.arange(first, min(first + CHUNK, count))
-            t = start + (end - start) * (k / (count - 1)) if count > 1 else np.full(k.size, start)
+            t = k * ((end - start) / (count - 1)) + start  # as numpy.linspace
             if k[-1] == count - 1:
                 t[-1] = end
             yield t
