@@ -37,6 +37,11 @@ def compare(spline: RotationSpline, rotations) -> list[Entry]:
     return [Entry(name, curve, measure(curve, times)) for name, curve in curves.items()]
 
 
+def _small(value: float, spec: str) -> str:
+    """Values below what the sample-based measurement resolves print as such, not as round-off digits."""
+    return "< 1e-12" if value < 1e-12 else format(value, spec)
+
+
 def format_table(entries: list[Entry], extra: dict[str, list[str]] | None = None) -> str:
     """A plain-text table: Phi, peak |w'|, largest knot jump of |w|, and ``extra`` columns first."""
     extra = extra or {}
@@ -48,7 +53,7 @@ def format_table(entries: list[Entry], extra: dict[str, list[str]] | None = None
         rows.append(
             [entry.name]
             + [values[k] for values in extra.values()]
-            + [f"{m.phi:.6g}{mark}", f"{m.peak_acceleration:.6g}{mark}", f"{m.largest_jump:.3g}"]
+            + [f"{_small(m.phi, '.6g')}{mark}", f"{_small(m.peak_acceleration, '.6g')}{mark}", _small(m.largest_jump, ".3g")]
         )
     names = ["method", *header]
     widths = [max(len(str(row[i])) for row in [names, *rows]) for i in range(len(names))]
