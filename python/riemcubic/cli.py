@@ -170,6 +170,7 @@ def _interpolate(args) -> int:
 
 def _compare(args) -> int:
     from riemcubic.comparison import compare, format_table
+    from riemcubic.progress import ProgressBar
     from riemcubic.trajectory import rotation_spline
 
     if args.plot:
@@ -177,8 +178,11 @@ def _compare(args) -> int:
 
         picture_kind(args.plot, (".png", ".svg"))
     keyframes = _read(args)
-    spline = rotation_spline(keyframes)
-    entries = compare(spline, keyframes.rotations)
+    with ProgressBar(2, "compare") as bar:
+        spline = rotation_spline(keyframes)
+        bar.advance(1)
+        entries = compare(spline, keyframes.rotations)
+        bar.advance(1)
     print(f"{keyframes.path}: {keyframes.times.size} keyframes on [{float(keyframes.times[0])!r}, {float(keyframes.times[-1])!r}] s\n")
     print(format_table(entries))
     if args.plot:
@@ -190,12 +194,16 @@ def _compare(args) -> int:
 
 def _plot(args) -> int:
     from riemcubic.plots import picture_kind, plot_motion
+    from riemcubic.progress import ProgressBar
     from riemcubic.trajectory import rotation_spline
 
     picture_kind(args.output)
     keyframes = _read(args)
-    spline = rotation_spline(keyframes, args.bc)
-    plot_motion(spline, args.output, f"{keyframes.path}: riemcubic {spline.kind} spline", args.frame)
+    with ProgressBar(2, "plot") as bar:
+        spline = rotation_spline(keyframes, args.bc)
+        bar.advance(1)
+        plot_motion(spline, args.output, f"{keyframes.path}: riemcubic {spline.kind} spline", args.frame)
+        bar.advance(1)
     return 0
 
 

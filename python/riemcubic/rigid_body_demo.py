@@ -18,6 +18,7 @@ from riemcubic.comparison import Entry, format_table
 from riemcubic.curve_metrics import measure
 from riemcubic.output_files import TableWriter, atomic_output
 from riemcubic.peers import peer_curves
+from riemcubic.progress import ProgressBar
 
 INERTIA = np.array([1.0, 2.0, 3.0])
 """Principal moments of inertia (kg m^2): the body y axis is the intermediate one."""
@@ -56,36 +57,41 @@ class GroundTruth:
 
 
 def run_demo(table_out=print, picture: str = "demo.png", keyframes_file: str = "demo.csv") -> list[Entry]:
-    """Run the demo: print the table, write the picture and the keyframes; return the entries."""
-    truth = GroundTruth()
-    times = np.arange(0.0, DURATION + KEYFRAME_STEP / 2, KEYFRAME_STEP)
-    rotations = truth(times)
-    velocities = truth.angular_velocity(times)
-    curves = {
-        "ground truth (solve_ivp)": truth,
-        "riemcubic Hermite (keyframes + w)": RotationSpline(times, rotations, velocities),
-        "riemcubic natural (keyframes only)": RotationSpline(times, rotations),
-        **peer_curves(times, rotations),
-    }
-    entries = [Entry(name, curve, measure(curve, times)) for name, curve in curves.items()]
-    t = np.linspace(times[0], times[-1], ERROR_SAMPLES)
-    reference = truth(t)
-    errors = {entry.name: np.degrees((reference.inv() * entry.curve(t)).magnitude()) for entry in entries}
+    """Run the demo: write the picture and the keyframes, then print the table; return the entries."""
+    with ProgressBar(4, "demo") as bar:
+        truth = GroundTruth()
+        times = np.arange(0.0, DURATION + KEYFRAME_STEP / 2, KEYFRAME_STEP)
+        rotations = truth(times)
+        velocities = truth.angular_velocity(times)
+        bar.advance(1)
+        curves = {
+            "ground truth (solve_ivp)": truth,
+            "riemcubic Hermite (keyframes + w)": RotationSpline(times, rotations, velocities),
+            "riemcubic natural (keyframes only)": RotationSpline(times, rotations),
+            **peer_curves(times, rotations),
+        }
+        entries = [Entry(name, curve, measure(curve, times)) for name, curve in curves.items()]
+        t = np.linspace(times[0], times[-1], ERROR_SAMPLES)
+        reference = truth(t)
+        errors = {entry.name: np.degrees((reference.inv() * entry.curve(t)).magnitude()) for entry in entries}
+        bar.advance(1)
+        _plot(truth, times, t, entries, errors, picture)
+        bar.advance(1)
+        with atomic_output(keyframes_file) as temporary, open(temporary, "w") as stream:
+            writer = TableWriter(stream, KEYFRAME_COLUMNS, "csv")
+            writer.write(np.hstack([times[:, None], rotations.as_quat()[:, [3, 0, 1, 2]], velocities]))
+            writer.close()
+        bar.advance(1)
     extra = {
         "max error (deg)": [f"{errors[e.name].max():.3g}" for e in entries],
         "rms error (deg)": [f"{np.sqrt(np.mean(errors[e.name] ** 2)):.3g}" for e in entries],
     }
     table_out(
         f"A free rigid body (inertia {INERTIA.tolist()}) spun at w0 = {W0.tolist()} rad/s about its intermediate "
-        f"axis flips over.\n{times.size} keyframes every {KEYFRAME_STEP} s from the ground truth; orientation errors on "
-        f"{ERROR_SAMPLES} times; Phi = integral |w'|^2 dt measured the same way for every curve.\n"
+        f"axis flips over and back.\n{times.size} keyframes every {KEYFRAME_STEP} s from the ground truth; orientation "
+        f"errors on {ERROR_SAMPLES} times; Phi = integral |w'|^2 dt measured the same way for every curve.\n"
     )
     table_out(format_table(entries, extra))
-    _plot(truth, times, t, entries, errors, picture)
-    with atomic_output(keyframes_file) as temporary, open(temporary, "w") as stream:
-        writer = TableWriter(stream, KEYFRAME_COLUMNS, "csv")
-        writer.write(np.hstack([times[:, None], rotations.as_quat()[:, [3, 0, 1, 2]], velocities]))
-        writer.close()
     table_out(f"\nwrote {picture} and {keyframes_file} (the keyframes; try: riemcubic compare {keyframes_file} --plot compare.png)")
     return entries
 
