@@ -47,6 +47,8 @@ class Table:
     path: str
     columns: dict[str, list[Cell]]
     row_starts: list[Cell]
+    kind: str
+    """``"csv"`` (cells hold text) or ``"json"`` (cells hold parsed values)."""
 
     def where(self, name: str, row: int) -> str:
         cell = self.columns[name][row] if name in self.columns else self.row_starts[row]
@@ -134,7 +136,7 @@ def read_csv_table(path: str, text: str) -> Table:
             columns[name].append(Cell(raw, number, column))
     if header is None:
         raise InputError(f"{path}: no header line (an empty file?)")
-    return Table(path, columns, row_starts)
+    return Table(path, columns, row_starts, "csv")
 
 
 class _Located(NamedTuple):
@@ -212,7 +214,7 @@ def read_json_table(path: str, text: str) -> Table:
     else:
         where = cell(root)
         raise InputError(f"{path}:{where.line}:{where.column}: expected a list of keyframe objects or an object of columns")
-    return Table(path, columns, row_starts)
+    return Table(path, columns, row_starts, "json")
 
 
 def read_table(path: str, purpose: str = "a keyframe file") -> Table:
@@ -229,7 +231,7 @@ def _number(table: Table, cell: Cell, name: str, required: bool) -> float:
             raise InputError(f"{where}: column {name!r}: missing value")
         return math.nan
     if isinstance(raw, str):
-        if table.path.lower().endswith(".json"):
+        if table.kind == "json":
             raise InputError(f"{where}: column {name!r}: expected a number, got the string {raw!r}")
         try:
             value = float(raw)
@@ -358,7 +360,7 @@ def read_times(path: str, start: float, end: float) -> np.ndarray:
             raise InputError(f"{path}:{error.lineno}:{error.colno}: invalid JSON: {error.msg}") from None
         if isinstance(root.value, list) and not any(isinstance(item.value, dict) for item in root.value):
             cells = [Cell(item.value, *_position(text, item.offset)) for item in root.value]
-            table = Table(path, {"t": cells}, cells)
+            table = Table(path, {"t": cells}, cells, "json")
         else:
             table = read_json_table(path, text)
     if "t" not in table.columns:
