@@ -27,6 +27,7 @@ class Entry:
 
 
 def riemcubic_name(spline: RotationSpline) -> str:
+    """The table's name for a riemcubic spline, with its kind."""
     return f"riemcubic ({spline.kind})"
 
 

@@ -51,6 +51,7 @@ class Table:
     """``"csv"`` (cells hold text) or ``"json"`` (cells hold parsed values)."""
 
     def where(self, name: str, row: int) -> str:
+        """``file:line:column`` of a cell (of the row's start when the column is absent)."""
         cell = self.columns[name][row] if name in self.columns else self.row_starts[row]
         return f"{self.path}:{cell.line}:{cell.column}"
 
@@ -69,6 +70,7 @@ class Keyframes:
 
     @property
     def path(self) -> str:
+        """The file the keyframes came from."""
         return self.table.path
 
     def first_missing(self, values: np.ndarray, names: tuple[str, ...], rows) -> str | None:
@@ -218,6 +220,7 @@ def read_json_table(path: str, text: str) -> Table:
 
 
 def read_table(path: str, purpose: str = "a keyframe file") -> Table:
+    """The cells of a CSV or JSON file (by extension), with their positions."""
     kind = file_kind(path, purpose)
     text = _read_text(path)
     return read_csv_table(path, text) if kind == "csv" else read_json_table(path, text)

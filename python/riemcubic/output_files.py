@@ -98,5 +98,6 @@ class TableWriter:
         self._rows_written += len(block)
 
     def close(self) -> None:
+        """Finish the table (JSON: close the list); the stream stays open."""
         if self._kind == "json":
             self._stream.write("\n]\n")

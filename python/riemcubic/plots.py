@@ -15,6 +15,7 @@ AXIS_COLOURS = ("tab:red", "tab:green", "tab:blue")
 
 
 def picture_kind(path: str, formats=FORMATS) -> str:
+    """The extension of a picture's path, if it is one of ``formats``; else an `InputError`."""
     ext = os.path.splitext(path)[1].lower()
     if ext not in formats:
         raise InputError(f"{path}: cannot tell the picture format from extension {ext or '(none)'!r}; use {', '.join(formats)}")

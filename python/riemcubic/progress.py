@@ -28,6 +28,7 @@ class ProgressBar:
         self._drawn = False
 
     def advance(self, count: int) -> None:
+        """Count ``count`` more units of work done; redraw at most ten times a second."""
         self._done += count
         if not self._enabled:
             return

@@ -49,6 +49,7 @@ class GroundTruth:
             raise RuntimeError(f"the ground truth integration failed: {self.solution.message}")
 
     def angular_velocity(self, t) -> np.ndarray:
+        """Body angular velocity (rad/s) at times ``t``, shape (M, 3)."""
         return self.solution.sol(np.asarray(t)).T[..., :3]
 
     def __call__(self, t) -> Rotation:

@@ -109,6 +109,7 @@ class Trajectory:
 
     @property
     def columns(self) -> tuple[str, ...]:
+        """Names of the output columns, in order."""
         return ROTATION_COLUMNS + (POSE_COLUMNS if self.position is not None else ())
 
     def rows(self, t: np.ndarray, previous_quaternion: np.ndarray | None = None) -> np.ndarray:
@@ -179,4 +180,5 @@ def evenly_spaced_times(start: float, end: float, count: int) -> tuple[int, Iter
 
 
 def given_times(times: np.ndarray) -> tuple[int, Iterator[np.ndarray]]:
+    """Times read from a file, in chunks, in their order."""
     return times.size, (times[first : first + CHUNK] for first in range(0, times.size, CHUNK))
