@@ -12,7 +12,7 @@ from scipy.spatial.transform import Rotation
 
 from cli_files import POSITIONS, ROTATIONS, TIMES, V, W, csv_text, keyframe_columns, read_output, write_keyframes
 
-from riemcubic import RotationSpline
+from riemcubic import RotationSpline, SolverError
 from riemcubic.cli import main
 
 def run(*argv):
@@ -189,7 +189,6 @@ def files(tmp_path):
     missing_w["wy"] = [x if i != 2 else None for i, x in enumerate(missing_w["wy"])]
     (tmp_path / "missing_w.csv").write_text(csv_text(missing_w))
     (tmp_path / "times.csv").write_text("t\n0.5\n9\n")
-    write_keyframes(tmp_path / "fast.csv", times=np.array([0.0, 1.0]), rotations=ROTATIONS[:2], w=np.array([[100.0, 0, 0], [0, 100, 0]]))
     (tmp_path / "existing.csv").write_text("keep me")
     return tmp_path
 
@@ -212,7 +211,6 @@ def files(tmp_path):
         (["interpolate", "{d}/good.csv", "-o", "{out}", "--rate", "1", "--bc", "clamped"], "--bc clamped needs angular velocities"),
         (["interpolate", "{d}/good_w.csv", "-o", "{out}", "--rate", "1", "--bc", "natural"], "does not use the wx,wy,wz columns"),
         (["interpolate", "{d}/good.csv", "-o", "{out}", "--rate", "1", "--bc", "periodic"], "{d}/good.csv: periodic ends need"),
-        (["interpolate", "{d}/fast.csv", "-o", "{out}", "--rate", "1"], "{d}/fast.csv (keyframes on line 2 and 3): the Hermite solve on interval 0"),
         (["plot", "{d}/good.csv", "-o", "{d}/p.jpg"], "{d}/p.jpg: cannot tell the picture format"),
         (["compare", "{d}/good.csv", "--plot", "{d}/p.html"], "{d}/p.html: cannot tell the picture format"),
         (["compare", "{d}/bad_cell.csv"], "{d}/bad_cell.csv:3:5:"),
@@ -227,6 +225,22 @@ def test_errors_exit_2_with_one_line_and_write_nothing(files, capsys, argv, expe
     message = one_error_line(capsys)
     assert message.startswith(expected.format(d=files)) or expected.format(d=files) in message, message
     assert sorted(os.listdir(files)) == before
+    assert out.read_text() == "keep me"
+
+
+def test_solver_error_names_the_file_and_lines(files, capsys, monkeypatch):
+    # The solver converges on any data a test can cheaply make, so the failure is simulated:
+    # what is tested is how the CLI reports it.
+    import riemcubic.trajectory
+
+    def failing(*args, **kwargs):
+        raise SolverError("the Hermite solve on interval 1 did not converge (residual 1e-3)")
+
+    monkeypatch.setattr(riemcubic.trajectory, "RotationSpline", failing)
+    out = files / "existing.csv"
+    assert main(["interpolate", str(files / "good_w.csv"), "-o", str(out), "--rate", "1"]) == 2
+    message = one_error_line(capsys)
+    assert message.startswith(f"{files}/good_w.csv (keyframes on line 3 and 4): the Hermite solve on interval 1"), message
     assert out.read_text() == "keep me"
 
 
