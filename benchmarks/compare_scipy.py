@@ -139,32 +139,53 @@ CONSTRUCTIONS: dict[str, Callable[[Problem], object]] = {
 }
 
 
-def time_round_robin(calls: dict[str, Callable[[], object]], repeats: int, warmup: int, label: str) -> dict:
-    """Median time of one call of each contestant, timed alternately."""
-    number = {}
-    for name, call in calls.items():
-        elapsed = min(_timed(call, 1) for _ in range(max(warmup, 1)))
-        number[name] = max(1, math.ceil(MIN_ROUND_SECONDS / max(elapsed, 1e-9)))
-        _progress(f"{label}: {name} warm-up {elapsed:.3g} s", elapsed)
-    rounds: dict[str, list[float]] = {name: [] for name in calls}
-    names = list(calls)
-    for r in range(repeats):
-        for name in names if r % 2 == 0 else reversed(names):
-            seconds = _timed(calls[name], number[name])
-            rounds[name].append(seconds)
-            _progress(f"{label}: {name} round {r + 1}/{repeats} {seconds:.3g} s", seconds * number[name])
-    return {
-        name: {"median_s": statistics.median(t), "rounds_s": t, "calls_per_round": number[name]}
-        for name, t in rounds.items()
-    }
+@dataclass
+class Timing:
+    """How calls are timed: rounds, warm-up calls, and the clock ("wall" or "cpu": process time,
+    which leaves out the time other processes on a shared machine hold the core)."""
+
+    repeats: int
+    warmup: int
+    clock: str
+
+    def round_robin(self, calls: dict[str, Callable[[], object]], label: str) -> dict:
+        """Median time of one call of each contestant, timed alternately."""
+        number = {}
+        for name, call in calls.items():
+            elapsed = min(_timed(call, 1)["wall"] for _ in range(max(self.warmup, 1)))
+            number[name] = max(1, math.ceil(MIN_ROUND_SECONDS / max(elapsed, 1e-9)))
+            _progress(f"{label}: {name} warm-up {elapsed:.3g} s", elapsed)
+        rounds: dict[str, list[dict]] = {name: [] for name in calls}
+        names = list(calls)
+        for r in range(self.repeats):
+            for name in names if r % 2 == 0 else reversed(names):
+                seconds = _timed(calls[name], number[name])
+                rounds[name].append(seconds)
+                message = f"{label}: {name} round {r + 1}/{self.repeats} {seconds['wall']:.3g} s"
+                _progress(message, seconds["wall"] * number[name])
+        result = {}
+        for name, times in rounds.items():
+            wall, cpu = [t["wall"] for t in times], [t["cpu"] for t in times]
+            chosen = wall if self.clock == "wall" else cpu
+            result[name] = {
+                "median_s": statistics.median(chosen),
+                "rounds_s": chosen,
+                "median_wall_s": statistics.median(wall),
+                "median_cpu_s": statistics.median(cpu),
+                "rounds_wall_s": wall,
+                "rounds_cpu_s": cpu,
+                "calls_per_round": number[name],
+            }
+        return result
 
 
-def _timed(call: Callable[[], object], number: int) -> float:
+def _timed(call: Callable[[], object], number: int) -> dict[str, float]:
+    """Wall and process time of one call, averaged over `number` calls."""
     gc.collect()
-    start = time.perf_counter()
+    wall, cpu = time.perf_counter(), time.process_time()
     for _ in range(number):
         call()
-    return (time.perf_counter() - start) / number
+    return {"wall": (time.perf_counter() - wall) / number, "cpu": (time.process_time() - cpu) / number}
 
 
 def _progress(message: str, seconds: float) -> None:
@@ -177,12 +198,12 @@ def max_knot_error(spline, p: Problem) -> float:
     return float(np.max((spline(p.times) * p.rotations.inv()).magnitude()))
 
 
-def measure_size(p: Problem, repeats: int, warmup: int, skip: set[str]) -> dict:
+def measure_size(p: Problem, timing: Timing, skip: set[str]) -> dict:
     """All timings at one size."""
     label = f"N={p.n}"
     constructions = {k: (lambda f=f: f(p)) for k, f in CONSTRUCTIONS.items() if k not in skip}
     print(f"{label}: construction ({', '.join(constructions)})", file=sys.stderr, flush=True)
-    construction = time_round_robin(constructions, repeats, warmup, label)
+    construction = timing.round_robin(constructions, label)
 
     natural = None if "riemcubic natural" in skip else CONSTRUCTIONS["riemcubic natural"](p)
     hermite = CONSTRUCTIONS["riemcubic hermite"](p)
@@ -193,11 +214,9 @@ def measure_size(p: Problem, repeats: int, warmup: int, skip: set[str]) -> dict:
     t = p.queries
     print(f"{label}: evaluation of the {evaluated} spline at {t.size} times", file=sys.stderr, flush=True)
     evaluation = {
-        order: time_round_robin(
+        order: timing.round_robin(
             {"riemcubic": lambda o=order: spline(t, o), "scipy RotationSpline": lambda o=order: scipy_spline(t, o)}
             | ({"scipy Slerp": lambda: slerp(t)} if order == 0 else {}),
-            repeats,
-            warmup,
             f"{label} order {order}",
         )
         for order in (0, 1, 2)
@@ -216,7 +235,7 @@ def measure_size(p: Problem, repeats: int, warmup: int, skip: set[str]) -> dict:
 
 
 def comparisons(size: dict) -> list[dict]:
-    """The ratio rows of one size: (measurement, riemcubic entry, peer entry, work units)."""
+    """The ratio rows of one size: riemcubic time / peer time for each measurement."""
     n, m = size["n"], size["queries"]
     c, e = size["construction"], size["evaluation"]
     rows = []
@@ -319,6 +338,7 @@ def memory_probe(name: str, n: int, seed: int) -> dict:
 
 
 def measure_memory(n: int, seed: int, skip: set[str]) -> list[dict]:
+    """`memory_probe` of each construction at size `n`, each in a fresh interpreter."""
     results = []
     for name in CONSTRUCTIONS:
         if name in skip:
@@ -338,10 +358,9 @@ def measure_memory(n: int, seed: int, skip: set[str]) -> list[dict]:
 
 
 def environment() -> dict:
-    cpu_model = next(
-        (line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines() if line.startswith("model name")),
-        platform.processor(),
-    )
+    """The machine, versions, thread and BLAS settings of this run."""
+    cpuinfo = Path("/proc/cpuinfo").read_text().splitlines()
+    cpu_model = next((line.split(":", 1)[1].strip() for line in cpuinfo if line.startswith("model name")), None)
     try:
         from threadpoolctl import threadpool_info
 
@@ -409,7 +428,8 @@ def _verdict(meets: bool | None, target: float | None) -> str:
 
 def table(rows: list[dict], scale_rows: list[dict], memory: list[dict]) -> str:
     lines = _markdown(
-        ["measurement", "peer", "N", "riemcubic", "peer time", "ratio", "riemcubic rate", "peer rate", "unit", "target"],
+        ["measurement", "peer", "N", "riemcubic", "peer time", "ratio", "riemcubic rate", "peer rate", "unit"]
+        + ["target"],
         [
             [
                 r["measurement"],
@@ -432,7 +452,8 @@ def table(rows: list[dict], scale_rows: list[dict], memory: list[dict]) -> str:
         lines += _markdown(
             ["contestant", "N", "10 N", "time ratio", "target"],
             [
-                [s["contestant"], s["from_n"], s["to_n"], f"{s['time_ratio']:.3g}", _verdict(s["meets_target"], s["target"])]
+                [s["contestant"], s["from_n"], s["to_n"], f"{s['time_ratio']:.3g}"]
+                + [_verdict(s["meets_target"], s["target"])]
                 for s in scale_rows
             ],
             text_columns=1,
@@ -461,6 +482,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sizes", default="100,1000,10000,100000", help="comma-separated keyframe counts N")
     parser.add_argument("--repeats", type=int, default=5, help="timed rounds per measurement (median; >= 5)")
     parser.add_argument("--warmup", type=int, default=1, help="untimed calls per contestant first")
+    parser.add_argument(
+        "--clock",
+        choices=("wall", "cpu"),
+        default="wall",
+        help="clock of the table: wall time, or process CPU time (steadier on a busy machine); JSON has both",
+    )
     parser.add_argument("--seed", type=int, default=SEED)
     parser.add_argument(
         "--skip",
@@ -488,6 +515,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--skip {item!r}: expected NAME@N with NAME in {sorted(short)}")
         skip.setdefault(int(float(n)), set()).add(short[name])
 
+    timing = Timing(args.repeats, args.warmup, args.clock)
     env = environment()
     results = {"environment": env, "settings": vars(args) | {"json": str(args.json), "sizes": sizes}, "sizes": []}
     results["settings"]["queries_per_keyframe"] = QUERIES_PER_KEYFRAME
@@ -495,7 +523,7 @@ def main(argv: list[str] | None = None) -> int:
     for n in sizes:
         started = time.perf_counter()
         problem = Problem.make(n, args.seed)
-        results["sizes"].append(measure_size(problem, args.repeats, args.warmup, skip[n]))
+        results["sizes"].append(measure_size(problem, timing, skip[n]))
         if not args.no_memory:
             memory += measure_memory(n, args.seed, skip[n])
         print(f"N={n}: done in {time.perf_counter() - started:.1f} s", file=sys.stderr, flush=True)
@@ -507,7 +535,7 @@ def main(argv: list[str] | None = None) -> int:
     args.json.write_text(json.dumps(results, indent=1) + "\n")
     print(
         f"riemcubic {env['riemcubic']} ({env['git']}), numpy {env['numpy']}, scipy {env['scipy']}, "
-        f"{env['cpu_model']}, one thread; times are medians of {args.repeats} rounds"
+        f"{env['cpu_model']}, one thread; {args.clock} times, medians of {args.repeats} rounds"
     )
     print(table(rows, results["scaling"], memory))
     print(f"\nwritten to {args.json}")
