@@ -23,7 +23,7 @@ impl Piece {
             .partition_point(|seg| (s - seg.start) * seg.length.signum() >= 0.0)
             .saturating_sub(1);
         let seg = &self.segments[i];
-        (seg, (s - seg.start) / seg.length)
+        (seg, (s - seg.start) * seg.inverse_length)
     }
 
     /// The rotation at `s`.

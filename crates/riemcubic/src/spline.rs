@@ -82,6 +82,8 @@ const MIN_DAMPING: f64 = 1.0 / 1024.0;
 #[derive(Clone, Debug)]
 pub struct RotationSpline {
     times: Vec<f64>,
+    /// `1 / (t_{k+1} - t_k)`: evaluation multiplies rather than divides.
+    inverse_lengths: Vec<f64>,
     knot_velocities: Vec<Vector3<f64>>,
     pieces: Vec<Piece>,
 }
@@ -562,11 +564,7 @@ impl RotationSpline {
                 Ok(Piece::new(solution.segments))
             })
             .collect::<Result<Vec<_>>>()?;
-        Ok(Self {
-            times: times.to_vec(),
-            knot_velocities: angular_velocities.to_vec(),
-            pieces,
-        })
+        Ok(Self::assemble(times, angular_velocities.to_vec(), pieces))
     }
 
     /// The C2 interpolating spline: the minimiser of `Phi` over C1 interpolants of the rotations,
@@ -631,11 +629,17 @@ impl RotationSpline {
             .into_iter()
             .map(|i| Piece::new(i.segments))
             .collect();
-        Ok(Self {
+        Ok(Self::assemble(times, velocities, pieces))
+    }
+
+    fn assemble(times: &[f64], knot_velocities: Vec<Vector3<f64>>, pieces: Vec<Piece>) -> Self {
+        let inverse_lengths = times.windows(2).map(|w| 1.0 / (w[1] - w[0])).collect();
+        Self {
             times: times.to_vec(),
-            knot_velocities: velocities,
+            inverse_lengths,
+            knot_velocities,
             pieces,
-        })
+        }
     }
 
     /// The knot times (s).
@@ -650,7 +654,7 @@ impl RotationSpline {
 
     /// The interval holding `t` (at a knot, the one starting there; at the last knot, the last)
     /// and the scaled time in it.
-    fn locate(&self, t: f64, index: usize) -> Result<(usize, f64)> {
+    fn locate(&self, t: f64, index: usize, hint: usize) -> Result<(usize, f64)> {
         let (start, end) = (self.times[0], self.times[self.times.len() - 1]);
         if !(t >= start && t <= end) {
             return Err(Error::OutOfRange {
@@ -660,37 +664,46 @@ impl RotationSpline {
                 end,
             });
         }
-        let k = self
-            .times
-            .partition_point(|&x| x <= t)
-            .saturating_sub(1)
-            .min(self.pieces.len() - 1);
-        let h = self.times[k + 1] - self.times[k];
-        Ok((k, (t - self.times[k]) / h))
+        let last = self.pieces.len() - 1;
+        let holds = |k: usize| self.times[k] <= t && (t < self.times[k + 1] || k == last);
+        // Sorted queries mostly stay in the interval of the previous one or move to the next.
+        let k = if hint <= last && holds(hint) {
+            hint
+        } else if hint < last && holds(hint + 1) {
+            hint + 1
+        } else {
+            self.times
+                .partition_point(|&x| x <= t)
+                .saturating_sub(1)
+                .min(last)
+        };
+        Ok((k, (t - self.times[k]) * self.inverse_lengths[k]))
     }
 
+    /// Writes one sample into `out`; returns the interval it fell in (the next query's hint).
     fn sample(
         &self,
         t: f64,
         index: usize,
+        hint: usize,
         quantity: Quantity,
         frame: Frame,
         out: &mut [f64],
-    ) -> Result<()> {
-        let (k, s) = self.locate(t, index)?;
+    ) -> Result<usize> {
+        let (k, s) = self.locate(t, index, hint)?;
         let piece = &self.pieces[k];
-        let h = self.times[k + 1] - self.times[k];
+        let r = self.inverse_lengths[k];
         if quantity == Quantity::Rotation {
             out.copy_from_slice(piece.rotation(s).coords.as_slice());
-            return Ok(());
+            return Ok(k);
         }
         let body = match quantity {
-            Quantity::AngularVelocity => piece.velocity_derivative(s, 0) / h,
-            Quantity::AngularAcceleration => piece.velocity_derivative(s, 1) / (h * h),
+            Quantity::AngularVelocity => piece.velocity_derivative(s, 0) * r,
+            Quantity::AngularAcceleration => piece.velocity_derivative(s, 1) * (r * r),
             _ => {
-                let w = piece.velocity_derivative(s, 0) / h;
-                let dw = piece.velocity_derivative(s, 1) / (h * h);
-                piece.velocity_derivative(s, 2) / (h * h * h) + 0.5 * w.cross(&dw)
+                let w = piece.velocity_derivative(s, 0) * r;
+                let dw = piece.velocity_derivative(s, 1) * (r * r);
+                piece.velocity_derivative(s, 2) * (r * r * r) + 0.5 * w.cross(&dw)
             }
         };
         let value = match frame {
@@ -698,7 +711,7 @@ impl RotationSpline {
             Frame::Spatial => piece.rotation(s) * body,
         };
         out.copy_from_slice(value.as_slice());
-        Ok(())
+        Ok(k)
     }
 
     /// Evaluates `quantity` at every time in `times`, writing `quantity.width()` values per
@@ -718,21 +731,22 @@ impl RotationSpline {
                 got: out.len(),
             });
         }
+        let mut hint = 0;
         for (i, (&t, chunk)) in times.iter().zip(out.chunks_exact_mut(width)).enumerate() {
-            self.sample(t, i, quantity, frame, chunk)?;
+            hint = self.sample(t, i, hint, quantity, frame, chunk)?;
         }
         Ok(())
     }
 
     /// The rotation at `t`.
     pub fn rotation(&self, t: f64) -> Result<UnitQuaternion<f64>> {
-        let (k, s) = self.locate(t, 0)?;
+        let (k, s) = self.locate(t, 0, 0)?;
         Ok(self.pieces[k].rotation(s))
     }
 
     fn vector(&self, t: f64, quantity: Quantity, frame: Frame) -> Result<Vector3<f64>> {
         let mut out = Vector3::zeros();
-        self.sample(t, 0, quantity, frame, out.as_mut_slice())?;
+        self.sample(t, 0, 0, quantity, frame, out.as_mut_slice())?;
         Ok(out)
     }
 

@@ -271,6 +271,8 @@ impl<const D: usize> VariationWork<D> {
 pub(crate) struct Segment {
     pub start: f64,
     pub length: f64,
+    /// `1 / length`: evaluation multiplies rather than divides.
+    pub inverse_length: f64,
     order: usize,
     q: [Quaternion<f64>; ORDER + 1],
     w: [Vector3<f64>; ORDER + 1],
@@ -289,6 +291,7 @@ impl Segment {
         Self {
             start,
             length,
+            inverse_length: 1.0 / length,
             order: e.order,
             q,
             w,
@@ -306,12 +309,17 @@ impl Segment {
 
     /// The `n`-th derivative (0, 1 or 2) of `W` with respect to the scaled time `s`, at `u`.
     pub fn velocity_derivative(&self, u: f64, n: usize) -> Vector3<f64> {
-        let falling = |k: usize| (0..n).map(|i| (k - i) as f64).product::<f64>();
-        let mut v = self.w[self.order] * falling(self.order);
-        for k in (n..self.order).rev() {
-            v = v * u + self.w[k] * falling(k);
+        let mut v = Vector3::zeros();
+        match n {
+            0 => (0..=self.order).rev().for_each(|k| v = v * u + self.w[k]),
+            1 => (1..=self.order)
+                .rev()
+                .for_each(|k| v = v * u + self.w[k] * k as f64),
+            _ => (2..=self.order)
+                .rev()
+                .for_each(|k| v = v * u + self.w[k] * (k * (k - 1)) as f64),
         }
-        v / self.length.powi(n as i32)
+        v * self.inverse_length.powi(n as i32)
     }
 
     /// `integral |W'(s)|^2 ds` over the segment.
