@@ -75,3 +75,9 @@ def test_zero_quaternion_is_named_by_the_core():
     quats[2] = np.nan
     with pytest.raises(ValueError, match=r"`rotations\[2\]` is not finite"):
         RotationSplineCore.hermite(TIMES, quats, W)
+
+
+@pytest.mark.parametrize("workers", [0, -2, 1.5, True, "2"])
+def test_bad_workers(workers):
+    with pytest.raises(ValueError, match="`workers` must be a positive integer or -1"):
+        RotationSpline(TIMES, ROTATIONS, workers=workers)

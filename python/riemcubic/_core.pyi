@@ -9,7 +9,10 @@ class SolverError(RuntimeError):
 class RotationSplineCore:
     @staticmethod
     def hermite(
-        times: NDArray[np.float64], quaternions: NDArray[np.float64], angular_velocities: NDArray[np.float64]
+        times: NDArray[np.float64],
+        quaternions: NDArray[np.float64],
+        angular_velocities: NDArray[np.float64],
+        workers: int = 1,
     ) -> RotationSplineCore: ...
     @staticmethod
     def interpolate(
@@ -18,6 +21,7 @@ class RotationSplineCore:
         bc: str,
         start: list[float] | None = None,
         end: list[float] | None = None,
+        workers: int = 1,
     ) -> RotationSplineCore: ...
     def evaluate(self, times: NDArray[np.float64], quantity: str, frame: str) -> NDArray[np.float64]: ...
     def energy(self) -> float: ...

@@ -42,6 +42,10 @@ class RotationSpline:
         ``rotations[0] == rotations[-1]`` to 1e-12 rad.
     end_angular_velocities : tuple of two array_like of shape (3,), optional
         ``(w_start, w_end)`` in rad/s, for ``bc="clamped"``.
+    workers : int, optional
+        Threads for construction and for evaluating long inputs (as in scipy: default 1, -1
+        for one per CPU). The result is the same for every number of threads. The GIL is
+        released throughout.
 
     Raises
     ------
@@ -84,7 +88,9 @@ class RotationSpline:
         frame: str = "body",
         bc: str | None = None,
         end_angular_velocities=None,
+        workers: int = 1,
     ):
+        workers = check.workers(workers)
         t = check.knot_times(times)
         rots = check.rotations(rotations, t.size)
         frame = check.frame(frame)
@@ -95,7 +101,7 @@ class RotationSpline:
             w = check.vectors(angular_velocities, t.size, "angular_velocities")
             if frame == "spatial":
                 w = rots.inv().apply(w)
-            self._core = RotationSplineCore.hermite(t, quats, np.ascontiguousarray(w))
+            self._core = RotationSplineCore.hermite(t, quats, np.ascontiguousarray(w), workers=workers)
             self._kind = "hermite"
             return
         bc = "natural" if bc is None else bc
@@ -107,11 +113,11 @@ class RotationSpline:
             ends = check.vectors(end_angular_velocities, 2, "end_angular_velocities")
             if frame == "spatial":
                 ends = rots[[0, -1]].inv().apply(ends)
-            self._core = RotationSplineCore.interpolate(t, quats, bc, list(ends[0]), list(ends[1]))
+            self._core = RotationSplineCore.interpolate(t, quats, bc, list(ends[0]), list(ends[1]), workers=workers)
         else:
             if end_angular_velocities is not None:
                 raise ValueError(f"`end_angular_velocities` apply only to bc='clamped', not {bc!r}")
-            self._core = RotationSplineCore.interpolate(t, quats, bc)
+            self._core = RotationSplineCore.interpolate(t, quats, bc, workers=workers)
         self._kind = bc
 
     @property

@@ -52,6 +52,13 @@ def vectors(values, n: int, name: str) -> np.ndarray:
     return v
 
 
+def workers(value) -> int:
+    """A thread count: a positive integer or -1 (one per CPU)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not (value >= 1 or value == -1):
+        raise ValueError(f"`workers` must be a positive integer or -1, got {value!r}")
+    return int(value)
+
+
 def frame(value: str) -> str:
     if value not in FRAMES:
         raise ValueError(f"`frame` must be 'body' or 'spatial', got {value!r}")

@@ -1,5 +1,8 @@
 //! Python bindings of the `riemcubic` core: conversions and error mapping only.
 
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, OnceLock};
+
 use nalgebra::Vector3;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
@@ -12,6 +15,36 @@ pyo3::create_exception!(
     PyRuntimeError,
     "A solve did not converge; the message names the interval or knot and the residual."
 );
+
+/// A rayon pool of `workers` threads (`-1`: one per CPU), made once per size and kept.
+fn pool(workers: isize) -> PyResult<Arc<rayon::ThreadPool>> {
+    let threads = match workers {
+        -1 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        w if w >= 1 => w as usize,
+        w => {
+            return Err(PyValueError::new_err(format!(
+                "`workers` must be a positive integer or -1, got {w}"
+            )))
+        }
+    };
+    static POOLS: OnceLock<Mutex<HashMap<usize, Arc<rayon::ThreadPool>>>> = OnceLock::new();
+    let mut pools = POOLS
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap_or_else(|e| e.into_inner());
+    if let Some(pool) = pools.get(&threads) {
+        return Ok(pool.clone());
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| {
+            PyRuntimeError::new_err(format!("cannot start {threads} worker threads: {e}"))
+        })?;
+    let pool = Arc::new(pool);
+    pools.insert(threads, pool.clone());
+    Ok(pool)
+}
 
 fn to_py_err(error: Error) -> PyErr {
     match error {
@@ -82,6 +115,8 @@ fn parse_quantity(quantity: &str) -> PyResult<Quantity> {
 #[pyclass(module = "riemcubic._core", frozen)]
 struct RotationSplineCore {
     inner: RotationSpline,
+    /// The pool that built it, which evaluations use too.
+    pool: Arc<rayon::ThreadPool>,
 }
 
 #[pymethods]
@@ -89,26 +124,29 @@ impl RotationSplineCore {
     /// Hermite spline from times (N,), quaternions (N, 4) as (x, y, z, w) and body angular
     /// velocities (N, 3).
     #[staticmethod]
+    #[pyo3(signature = (times, quaternions, angular_velocities, workers=1))]
     fn hermite(
         py: Python<'_>,
         times: PyReadonlyArray1<'_, f64>,
         quaternions: PyReadonlyArray2<'_, f64>,
         angular_velocities: PyReadonlyArray2<'_, f64>,
+        workers: isize,
     ) -> PyResult<Self> {
+        let pool = pool(workers)?;
         let times = times.as_array().to_vec();
         let rotations =
             riemcubic::so3::unit_quaternions_xyzw(&rows::<4>("rotations", &quaternions)?)
                 .map_err(to_py_err)?;
         let velocities = vectors("angular_velocities", &angular_velocities)?;
         let inner = py
-            .detach(|| RotationSpline::hermite(&times, &rotations, &velocities))
+            .detach(|| pool.install(|| RotationSpline::hermite(&times, &rotations, &velocities)))
             .map_err(to_py_err)?;
-        Ok(Self { inner })
+        Ok(Self { inner, pool })
     }
 
     /// C2 spline; `bc` is 'natural', 'clamped' (with body `start`, `end`) or 'periodic'.
     #[staticmethod]
-    #[pyo3(signature = (times, quaternions, bc, start=None, end=None))]
+    #[pyo3(signature = (times, quaternions, bc, start=None, end=None, workers=1))]
     fn interpolate(
         py: Python<'_>,
         times: PyReadonlyArray1<'_, f64>,
@@ -116,7 +154,9 @@ impl RotationSplineCore {
         bc: &str,
         start: Option<[f64; 3]>,
         end: Option<[f64; 3]>,
+        workers: isize,
     ) -> PyResult<Self> {
+        let pool = pool(workers)?;
         let ends = match (bc, start, end) {
             ("natural", _, _) => EndConditions::Natural,
             ("periodic", _, _) => EndConditions::Periodic,
@@ -136,9 +176,9 @@ impl RotationSplineCore {
             riemcubic::so3::unit_quaternions_xyzw(&rows::<4>("rotations", &quaternions)?)
                 .map_err(to_py_err)?;
         let inner = py
-            .detach(|| RotationSpline::interpolate(&times, &rotations, ends))
+            .detach(|| pool.install(|| RotationSpline::interpolate(&times, &rotations, ends)))
             .map_err(to_py_err)?;
-        Ok(Self { inner })
+        Ok(Self { inner, pool })
     }
 
     /// Samples `quantity` at `times`: an (M, 4) array of (x, y, z, w) quaternions for
@@ -159,8 +199,11 @@ impl RotationSplineCore {
             let buffer = write
                 .as_slice_mut()
                 .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
-            py.detach(|| self.inner.evaluate_into(&times, quantity, frame, buffer))
-                .map_err(to_py_err)?;
+            py.detach(|| {
+                self.pool
+                    .install(|| self.inner.evaluate_into(&times, quantity, frame, buffer))
+            })
+            .map_err(to_py_err)?;
         }
         Ok(out)
     }

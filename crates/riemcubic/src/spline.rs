@@ -10,6 +10,7 @@ use crate::so3;
 use crate::taylor::Segment;
 use crate::taylor::ROUGH;
 use crate::validate;
+use rayon::prelude::*;
 
 /// Frame in which angular velocities and accelerations are expressed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -290,6 +291,16 @@ fn interval_data(
     }
 }
 
+/// `f` over the intervals `0..n` on the current rayon thread pool, in order. The first failure
+/// by index is the one returned, so results and errors do not depend on the number of threads.
+fn map_intervals<T: Send, E: Send>(
+    n: usize,
+    f: impl Fn(usize) -> std::result::Result<T, E> + Sync + Send,
+) -> std::result::Result<Vec<T>, E> {
+    let results: Vec<std::result::Result<T, E>> = (0..n).into_par_iter().map(f).collect();
+    results.into_iter().collect()
+}
+
 fn hermite_failure(interval: usize) -> impl Fn(f64) -> Error {
     move |residual| Error::HermiteFailed { interval, residual }
 }
@@ -382,21 +393,21 @@ impl C2Problem<'_> {
 
     /// Every interval shot roughly (with derivatives) from `unknowns`.
     fn rough(&self, v: &[Vector3<f64>], unknowns: &[Unknowns]) -> Option<Vec<Interval>> {
-        (0..self.h.len())
-            .map(|k| {
-                let data = self.data(v, k);
-                let shot = hermite::shoot::<9>(&data, &unknowns[k], ROUGH)?;
-                Interval::new(
-                    unknowns[k],
-                    &shot.residual,
-                    &shot.end_acceleration,
-                    &shot.derivatives,
-                    Vec::new(),
-                    &data,
-                    self.h[k],
-                )
-            })
-            .collect()
+        map_intervals(self.h.len(), |k| {
+            let data = self.data(v, k);
+            let shot = hermite::shoot::<9>(&data, &unknowns[k], ROUGH).ok_or(())?;
+            Interval::new(
+                unknowns[k],
+                &shot.residual,
+                &shot.end_acceleration,
+                &shot.derivatives,
+                Vec::new(),
+                &data,
+                self.h[k],
+            )
+            .ok_or(())
+        })
+        .ok()
     }
 
     /// Every interval integrated accurately from `unknowns`, with the derivatives of `previous`.
@@ -406,21 +417,21 @@ impl C2Problem<'_> {
         unknowns: &[Unknowns],
         previous: &[Derivatives<9>],
     ) -> Option<Vec<Interval>> {
-        (0..self.h.len())
-            .map(|k| {
-                let data = self.data(v, k);
-                let (residual, end, segments) = hermite::accurate(&data, &unknowns[k])?;
-                Interval::new(
-                    unknowns[k],
-                    &residual,
-                    &end.a,
-                    &previous[k],
-                    segments,
-                    &data,
-                    self.h[k],
-                )
-            })
-            .collect()
+        map_intervals(self.h.len(), |k| {
+            let data = self.data(v, k);
+            let (residual, end, segments) = hermite::accurate(&data, &unknowns[k]).ok_or(())?;
+            Interval::new(
+                unknowns[k],
+                &residual,
+                &end.a,
+                &previous[k],
+                segments,
+                &data,
+                self.h[k],
+            )
+            .ok_or(())
+        })
+        .ok()
     }
 
     /// Newton on the knot velocities and every interval's unknowns at once: each iteration one
@@ -483,11 +494,9 @@ impl C2Problem<'_> {
     /// (with its own damping and continuation): slower, but it holds on harder data.
     fn nested(&self, mut v: Vec<Vector3<f64>>) -> Result<(Vec<Vector3<f64>>, Vec<Interval>)> {
         let n = self.h.len();
-        let solve_all = |v: &[Vector3<f64>],
-                         guesses: Option<Vec<Unknowns>>|
-         -> Result<Vec<Interval>> {
-            (0..n)
-                .map(|k| {
+        let solve_all =
+            |v: &[Vector3<f64>], guesses: Option<Vec<Unknowns>>| -> Result<Vec<Interval>> {
+                map_intervals(n, |k| {
                     let data = self.data(v, k);
                     let guess = guesses.as_ref().map(|g| g[k]);
                     let solution = hermite::solve::<9>(&data, guess).map_err(hermite_failure(k))?;
@@ -506,8 +515,7 @@ impl C2Problem<'_> {
                         residual: f64::NAN,
                     })
                 })
-                .collect()
-        };
+            };
         let mut intervals = solve_all(&v, None)?;
         let mut m = self.measure(&intervals, None);
         for _ in 0..MAX_ITERATIONS {
@@ -557,13 +565,11 @@ impl RotationSpline {
     ) -> Result<Self> {
         validate::keyframes(times, rotations.len())?;
         validate::vectors("angular_velocities", angular_velocities, times.len())?;
-        let pieces = (0..times.len() - 1)
-            .map(|k| {
-                let data = interval_data(times, rotations, angular_velocities, k);
-                let solution = hermite::solve::<6>(&data, None).map_err(hermite_failure(k))?;
-                Ok(Piece::new(solution.segments))
-            })
-            .collect::<Result<Vec<_>>>()?;
+        let pieces = map_intervals(times.len() - 1, |k| {
+            let data = interval_data(times, rotations, angular_velocities, k);
+            let solution = hermite::solve::<6>(&data, None).map_err(hermite_failure(k))?;
+            Ok(Piece::new(solution.segments))
+        })?;
         Ok(Self::assemble(times, angular_velocities.to_vec(), pieces))
     }
 
@@ -652,18 +658,24 @@ impl RotationSpline {
         &self.knot_velocities
     }
 
-    /// The interval holding `t` (at a knot, the one starting there; at the last knot, the last)
-    /// and the scaled time in it.
-    fn locate(&self, t: f64, index: usize, hint: usize) -> Result<(usize, f64)> {
+    /// `Ok` if `times[index]` lies in the spline's span.
+    fn check_span(&self, t: f64, index: usize) -> Result<()> {
         let (start, end) = (self.times[0], self.times[self.times.len() - 1]);
-        if !(t >= start && t <= end) {
-            return Err(Error::OutOfRange {
+        if t >= start && t <= end {
+            Ok(())
+        } else {
+            Err(Error::OutOfRange {
                 index,
                 time: t,
                 start,
                 end,
-            });
+            })
         }
+    }
+
+    /// The interval holding `t` (at a knot, the one starting there; at the last knot, the last)
+    /// and the scaled time in it; `t` must lie in the span. `hint` is where to look first.
+    fn locate(&self, t: f64, hint: usize) -> (usize, f64) {
         let last = self.pieces.len() - 1;
         let holds = |k: usize| self.times[k] <= t && (t < self.times[k + 1] || k == last);
         // Sorted queries mostly stay in the interval of the previous one or move to the next.
@@ -677,25 +689,24 @@ impl RotationSpline {
                 .saturating_sub(1)
                 .min(last)
         };
-        Ok((k, (t - self.times[k]) * self.inverse_lengths[k]))
+        (k, (t - self.times[k]) * self.inverse_lengths[k])
     }
 
-    /// Writes one sample into `out`; returns the interval it fell in (the next query's hint).
+    /// Writes one sample at `t` (in the span) into `out`; returns its interval (the next hint).
     fn sample(
         &self,
         t: f64,
-        index: usize,
         hint: usize,
         quantity: Quantity,
         frame: Frame,
         out: &mut [f64],
-    ) -> Result<usize> {
-        let (k, s) = self.locate(t, index, hint)?;
+    ) -> usize {
+        let (k, s) = self.locate(t, hint);
         let piece = &self.pieces[k];
         let r = self.inverse_lengths[k];
         if quantity == Quantity::Rotation {
             out.copy_from_slice(piece.rotation(s).coords.as_slice());
-            return Ok(k);
+            return k;
         }
         let body = match quantity {
             Quantity::AngularVelocity => piece.velocity_derivative(s, 0) * r,
@@ -711,11 +722,13 @@ impl RotationSpline {
             Frame::Spatial => piece.rotation(s) * body,
         };
         out.copy_from_slice(value.as_slice());
-        Ok(k)
+        k
     }
 
     /// Evaluates `quantity` at every time in `times`, writing `quantity.width()` values per
-    /// time into `out` (rotations as `(x, y, z, w)`). Times must lie in `[t_0, t_N]`.
+    /// time into `out` (rotations as `(x, y, z, w)`). Times must lie in `[t_0, t_N]`; in any
+    /// order, but sorted times are fastest. Long inputs are split across the current rayon
+    /// thread pool; the result does not depend on the number of threads.
     pub fn evaluate_into(
         &self,
         times: &[f64],
@@ -731,22 +744,38 @@ impl RotationSpline {
                 got: out.len(),
             });
         }
-        let mut hint = 0;
-        for (i, (&t, chunk)) in times.iter().zip(out.chunks_exact_mut(width)).enumerate() {
-            hint = self.sample(t, i, hint, quantity, frame, chunk)?;
+        for (index, &t) in times.iter().enumerate() {
+            self.check_span(t, index)?;
+        }
+        let run = |times: &[f64], out: &mut [f64]| {
+            let mut hint = 0;
+            for (&t, chunk) in times.iter().zip(out.chunks_exact_mut(width)) {
+                hint = self.sample(t, hint, quantity, frame, chunk);
+            }
+        };
+        const CHUNK: usize = 4096;
+        if times.len() <= CHUNK {
+            run(times, out);
+        } else {
+            times
+                .par_chunks(CHUNK)
+                .zip(out.par_chunks_mut(CHUNK * width))
+                .for_each(|(t, o)| run(t, o));
         }
         Ok(())
     }
 
     /// The rotation at `t`.
     pub fn rotation(&self, t: f64) -> Result<UnitQuaternion<f64>> {
-        let (k, s) = self.locate(t, 0, 0)?;
+        self.check_span(t, 0)?;
+        let (k, s) = self.locate(t, 0);
         Ok(self.pieces[k].rotation(s))
     }
 
     fn vector(&self, t: f64, quantity: Quantity, frame: Frame) -> Result<Vector3<f64>> {
+        self.check_span(t, 0)?;
         let mut out = Vector3::zeros();
-        self.sample(t, 0, 0, quantity, frame, out.as_mut_slice())?;
+        self.sample(t, 0, quantity, frame, out.as_mut_slice());
         Ok(out)
     }
 
