@@ -1,5 +1,7 @@
 """C2 Riemannian cubic splines from keyframes alone: natural, clamped and periodic ends."""
 
+import re
+
 import numpy as np
 import pytest
 from conftest import random_keyframes
@@ -8,7 +10,7 @@ from scipy.spatial.transform import Rotation
 from scipy.spatial.transform import RotationSpline as ScipyRotationSpline
 from stationarity import relative_first_variation
 
-from riemcubic import RotationSpline
+from riemcubic import RotationSpline, SolverError
 
 
 def fixed_axis_keyframes(rng, n, periodic=False):
@@ -104,3 +106,28 @@ def test_natural_and_clamped_never_exceed_scipys_phi(rng):
     print("Phi(clamped)/Phi(scipy) quartiles:", np.percentile(clamped_ratios, [0, 25, 50, 75, 100]))
     assert natural_ratios.max() <= 1.0
     assert clamped_ratios.max() <= 1.0
+
+
+@pytest.mark.parametrize("bc", ["natural", "periodic"])
+def test_hard_data_converges_or_names_the_knot(bc):
+    """Consecutive keyframes up to 170 degrees apart: either every condition holds, or the
+    SolverError names a knot or interval."""
+    rng = np.random.default_rng(170)
+    solved = 0
+    for _ in range(8):
+        times, rotations = random_keyframes(rng, 12, np.radians(170))
+        if bc == "periodic":
+            rotations = Rotation.concatenate([rotations[:-1], rotations[:1]])
+        try:
+            spline = RotationSpline(times, rotations, bc=bc)
+        except SolverError as error:
+            assert re.search(r"(knot|interval) \d+ .*residual", str(error)), error
+            continue
+        solved += 1
+        assert (rotations.inv() * spline(times)).magnitude().max() < 1e-12
+        left = np.nextafter(times[1:-1], -np.inf)
+        scale = 1 + np.abs(spline.angular_acceleration(times[1:-1])).max()
+        assert np.abs(spline.angular_acceleration(left) - spline.angular_acceleration(times[1:-1])).max() < 1e-9 * scale
+        t = np.linspace(times[0], times[-1], 2000)
+        assert np.all(np.isfinite(spline(t, 2)))
+    print(f"{bc}: {solved} of 8 hard keyframe sets solved")

@@ -185,7 +185,7 @@ pub(crate) fn accurate(
     p: &Unknowns,
 ) -> Option<(SVector<f64, 6>, State, Vec<Segment>)> {
     let (start, c) = data.start(p);
-    let (end, segments) = taylor::record(&start, &c, 1.0)?;
+    let (end, segments) = taylor::record(&start, &c, 1.0, ACCURATE)?;
     let (residual, _) = data.residual(&end);
     finite(&residual).then_some((residual, end, segments))
 }

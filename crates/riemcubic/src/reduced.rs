@@ -58,10 +58,11 @@ pub fn integrate_reduced(
             return Ok(None);
         }
         // The solutions grow at most quadratically, so only absurd spans fail.
-        let (_, segments) = taylor::record(&start, &c, span).ok_or(Error::NonFinite {
-            argument: "times",
-            index: 0,
-        })?;
+        let (_, segments) =
+            taylor::record(&start, &c, span, taylor::ACCURATE_LONG).ok_or(Error::NonFinite {
+                argument: "times",
+                index: 0,
+            })?;
         Ok(Some(Piece::new(segments)))
     };
     let latest = times.iter().copied().fold(0.0, f64::max);

@@ -69,6 +69,8 @@ const C2_ACCEPT: f64 = 1e-10;
 const ROUGH_C2_TARGET: f64 = 1e-7;
 /// Accurate iterations of the joint iteration with the last rough derivatives.
 const POLISH_ITERATIONS: usize = 4;
+/// Continuation in the data gives up below this step in its parameter.
+const MIN_CONTINUATION_STEP: f64 = 1e-3;
 /// Iterations on the second-order model for the first guess of the knot velocities.
 const MODEL_ITERATIONS: usize = 3;
 const MAX_ITERATIONS: usize = 50;
@@ -490,6 +492,74 @@ impl C2Problem<'_> {
         (m.hermite <= hermite::ACCEPT && m.c2 <= C2_ACCEPT).then_some((v, intervals))
     }
 
+    /// Continuation in the data: the chords between consecutive rotations (and the clamped end
+    /// velocities) scaled by `lambda` from near 0, where the first guess is excellent, to 1,
+    /// each step solved by [`Self::joint`] from the solution of the step before scaled to the
+    /// new `lambda`. Periodic data stay closed: the gap the scaling opens between the last and
+    /// the first rotation is shared out along the keyframes.
+    fn continued(
+        &self,
+        first_guess: &[Vector3<f64>],
+    ) -> Option<(Vec<Vector3<f64>>, Vec<Interval>)> {
+        let n = self.h.len();
+        let chords: Vec<Vector3<f64>> = (0..n)
+            .map(|k| so3::log(&(self.rotations[k].inverse() * self.rotations[k + 1])))
+            .collect();
+        let scaled = |lambda: f64| {
+            let mut rotations = Vec::with_capacity(n + 1);
+            rotations.push(self.rotations[0]);
+            for chord in &chords {
+                let last = rotations[rotations.len() - 1];
+                rotations.push(last * so3::exp(&(chord * lambda)));
+            }
+            if self.layout.ends == EndConditions::Periodic {
+                let gap = so3::log(&(rotations[n].inverse() * rotations[0]));
+                for (k, x) in rotations.iter_mut().enumerate().skip(1) {
+                    *x *= so3::exp(&(gap * (k as f64 / n as f64)));
+                }
+                rotations[n] = rotations[0];
+            }
+            rotations
+        };
+        let (mut lambda, mut step): (f64, f64) = (0.0, 0.25);
+        let mut velocities: Vec<Vector3<f64>> = first_guess.iter().map(|v| v * 0.0).collect();
+        loop {
+            let next = (lambda + step).min(1.0);
+            let rotations = if next < 1.0 {
+                scaled(next)
+            } else {
+                self.rotations.to_vec()
+            };
+            let problem = C2Problem {
+                rotations: &rotations,
+                ..*self
+            };
+            // Clamped end velocities scale with the data; the unknown ones start from the
+            // previous solution, scaled.
+            let mut guess: Vec<Vector3<f64>> = if lambda > 0.0 {
+                velocities.iter().map(|v| v * (next / lambda)).collect()
+            } else {
+                first_guess.iter().map(|v| v * next).collect()
+            };
+            if let EndConditions::Clamped { start, end } = self.layout.ends {
+                (guess[0], guess[n]) = (start * next, end * next);
+            }
+            match problem.joint(guess) {
+                Some(solved) if next >= 1.0 => return Some(solved),
+                Some((v, _)) => {
+                    (lambda, velocities) = (next, v);
+                    step = (step * 2.0).min(0.5);
+                }
+                None => {
+                    step *= 0.25;
+                    if step < MIN_CONTINUATION_STEP {
+                        return None;
+                    }
+                }
+            }
+        }
+    }
+
     /// Newton on the knot velocities with every Hermite problem solved to convergence inside
     /// (with its own damping and continuation): slower, but it holds on harder data.
     fn nested(&self, mut v: Vec<Vector3<f64>>) -> Result<(Vec<Vector3<f64>>, Vec<Interval>)> {
@@ -627,7 +697,10 @@ impl RotationSpline {
             h: &h,
             layout: &layout,
         };
-        let (velocities, intervals) = match problem.joint(velocities.clone()) {
+        let solved = problem
+            .joint(velocities.clone())
+            .or_else(|| problem.continued(&velocities));
+        let (velocities, intervals) = match solved {
             Some(solved) => solved,
             None => problem.nested(velocities)?,
         };

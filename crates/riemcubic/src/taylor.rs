@@ -23,6 +23,9 @@ pub(crate) struct Accuracy {
     /// Highest order; about `-ln(tolerance) / 2` minimises the work per unit time when the
     /// step is limited by the radius of convergence (Jorba and Zou, 2005).
     max_order: usize,
+    /// More steps than this over the span gives up: sensible data need a few dozen, so more
+    /// means a Newton trial far off, better rejected at once than integrated.
+    max_steps: usize,
 }
 
 /// Solver tolerance: the dense output and every accepted residual.
@@ -30,6 +33,12 @@ pub(crate) const ACCURATE: Accuracy = Accuracy {
     tolerance: 1e-16,
     variation_tolerance: 1e-10,
     max_order: ORDER,
+    max_steps: 5_000,
+};
+/// [`ACCURATE`] over long spans: the reduced equation integrated on its own.
+pub(crate) const ACCURATE_LONG: Accuracy = Accuracy {
+    max_steps: 10_000_000,
+    ..ACCURATE
 };
 /// For the first Newton iterations, whose only job is to get within about 1e-8 of the solution:
 /// roughly a quarter of the work of [`ACCURATE`].
@@ -37,9 +46,8 @@ pub(crate) const ROUGH: Accuracy = Accuracy {
     tolerance: 1e-8,
     variation_tolerance: 1e-6,
     max_order: 9,
+    max_steps: 500,
 };
-/// More steps than this on one unit interval means the data are far outside any sensible range.
-const MAX_STEPS: usize = 20_000;
 
 /// Position, velocity and acceleration of the reduced system at one instant (scaled time).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -352,7 +360,7 @@ pub(crate) fn flow(
     let direction = span.signum();
     let mut state = *start;
     let mut s = 0.0;
-    for _ in 0..MAX_STEPS {
+    for _ in 0..accuracy.max_steps {
         let remaining = (span - s).abs();
         let (e, step) = Expansion::new(&state, c, remaining, velocity_scale, accuracy);
         if !(step.is_finite() && step > 0.0) {
@@ -387,10 +395,15 @@ pub(crate) fn flow_with_variation<const D: usize>(
     Some((end, variation))
 }
 
-/// The accurate flow from `start` over `span` with its dense output.
-pub(crate) fn record(start: &State, c: &Vector3<f64>, span: f64) -> Option<(State, Vec<Segment>)> {
+/// The flow from `start` over `span` with its dense output.
+pub(crate) fn record(
+    start: &State,
+    c: &Vector3<f64>,
+    span: f64,
+    accuracy: Accuracy,
+) -> Option<(State, Vec<Segment>)> {
     let mut segments = Vec::new();
-    let end = flow(start, c, span, ACCURATE, |e, s, h| {
+    let end = flow(start, c, span, accuracy, |e, s, h| {
         segments.push(Segment::new(e, s, h))
     })?;
     Some((end, segments))
@@ -474,7 +487,7 @@ mod tests {
             w: w0,
             a: a0,
         };
-        let (_, segments) = record(&s, &c, 1.0).unwrap();
+        let (_, segments) = record(&s, &c, 1.0, ACCURATE).unwrap();
         let jerk0 = a0.cross(&w0) + c;
         let energy0 = a0.norm_squared() / 2.0 - c.dot(&w0);
         for seg in &segments {
