@@ -57,6 +57,48 @@ pub enum Error {
         /// The angle between the first and last keyframes, in radians.
         angle: f64,
     },
+    /// A point further from the manifold than [`crate::MEMBERSHIP_TOLERANCE`].
+    NotOnManifold {
+        /// The argument's name.
+        argument: &'static str,
+        /// The index of the offending point.
+        index: usize,
+        /// Its distance from the manifold (as the manifold's `point_defect` measures it).
+        defect: f64,
+    },
+    /// A velocity that is not tangent to the manifold at its point, to
+    /// [`crate::MEMBERSHIP_TOLERANCE`].
+    NotTangent {
+        /// The argument's name.
+        argument: &'static str,
+        /// The index of the offending vector.
+        index: usize,
+        /// Its normal part relative to its size.
+        defect: f64,
+    },
+    /// A vector of the wrong number of components.
+    WrongDimension {
+        /// The argument's name.
+        argument: &'static str,
+        /// The index of the offending vector.
+        index: usize,
+        /// The expected number of components.
+        expected: usize,
+        /// The number given.
+        got: usize,
+    },
+    /// A periodic spline whose first and last points differ.
+    NotClosed {
+        /// The largest coordinate difference between the first and last points.
+        distance: f64,
+    },
+    /// A parameter that must be positive and finite is not.
+    NotPositive {
+        /// The argument's name.
+        argument: &'static str,
+        /// Its value.
+        value: f64,
+    },
     /// The Hermite (two-point) problem on one knot interval did not converge.
     HermiteFailed {
         /// The interval index `k` (between knots `k` and `k + 1`).
@@ -110,6 +152,38 @@ impl fmt::Display for Error {
                 f,
                 "periodic ends need rotations[0] == rotations[-1]; they differ by {angle:e} rad"
             ),
+            Error::NotOnManifold {
+                argument,
+                index,
+                defect,
+            } => write!(
+                f,
+                "`{argument}[{index}]` is not on the manifold (off by {defect:e})"
+            ),
+            Error::NotTangent {
+                argument,
+                index,
+                defect,
+            } => write!(
+                f,
+                "`{argument}[{index}]` is not tangent to the manifold at its point (normal part {defect:e})"
+            ),
+            Error::WrongDimension {
+                argument,
+                index,
+                expected,
+                got,
+            } => write!(
+                f,
+                "`{argument}[{index}]` has {got} components, expected {expected}"
+            ),
+            Error::NotClosed { distance } => write!(
+                f,
+                "periodic ends need points[0] == points[-1]; they differ by {distance:e}"
+            ),
+            Error::NotPositive { argument, value } => {
+                write!(f, "`{argument}` must be positive and finite, got {value}")
+            }
             Error::HermiteFailed { interval, residual } => write!(
                 f,
                 "the Hermite solve on interval {interval} did not converge (residual {residual:e})"

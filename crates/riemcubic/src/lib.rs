@@ -1,4 +1,5 @@
-//! Exact Riemannian cubic splines on SO(3).
+//! Exact Riemannian cubic splines on SO(3), rigid-body poses, spheres, hyperbolic and
+//! Euclidean space.
 //!
 //! A Riemannian cubic is a critical point of the mean squared covariant acceleration
 //! `Phi(x) = integral <D_t x', D_t x'> dt`; its Euler-Lagrange equation is
@@ -13,7 +14,11 @@
 //!   paper's problem), C1;
 //! - [`RotationSpline::interpolate`]: rotations only, C2 with natural, clamped or periodic ends:
 //!   the minimiser of `Phi` over C1 interpolants;
-//! - [`integrate_reduced`]: the reduced equation (4.2) of the paper on its own.
+//! - [`integrate_reduced`]: the reduced equation (4.2) of the paper on its own;
+//! - [`ManifoldSpline`]: the same two problems on any [`Manifold`] ([`Euclidean`], [`Sphere`],
+//!   [`Hyperbolic`]), in ambient coordinates, with the C2 assembly shared with SO(3);
+//! - [`PoseSpline`]: rigid-body poses in `R^3 x SO(3)` (equivalently SE(3) with the
+//!   left-invariant metric of unit inertia), position weighted by a length scale.
 //!
 //! Units are radians and seconds; angular velocities are in the body frame unless a
 //! [`Frame`] argument says otherwise.
@@ -34,10 +39,16 @@
 //! ```
 #![deny(missing_docs)]
 
+mod ambient;
+mod assembly;
 mod block_tridiagonal;
 mod error;
 mod hermite;
+pub mod manifold;
+mod manifold_hermite;
+mod manifold_spline;
 mod piece;
+mod pose;
 mod reduced;
 pub mod so3;
 mod spline;
@@ -45,5 +56,8 @@ mod taylor;
 mod validate;
 
 pub use error::{Error, Result};
+pub use manifold::{Euclidean, Hyperbolic, Manifold, Sphere, MEMBERSHIP_TOLERANCE};
+pub use manifold_spline::{CurveQuantity, ManifoldEnds, ManifoldSpline};
+pub use pose::{PoseEnds, PoseSpline};
 pub use reduced::{integrate_reduced, ReducedSample};
 pub use spline::{EndConditions, Frame, Quantity, RotationSpline};

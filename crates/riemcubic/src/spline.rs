@@ -1,10 +1,10 @@
 //! Riemannian cubic splines on SO(3): Hermite (C1, velocities given) and C2 interpolation.
 
-use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector3};
+use nalgebra::{DMatrix, DVector, UnitQuaternion, Vector3};
 
-use crate::block_tridiagonal::BlockTridiagonal;
+use crate::assembly::{self, Ends, Intervals, Linearisation, Sensitivity};
 use crate::error::{Error, Result};
-use crate::hermite::{self, HermiteData, HermiteSolution, Unknowns};
+use crate::hermite::{self, HermiteData, Unknowns};
 use crate::piece::Piece;
 use crate::so3;
 use crate::validate;
@@ -58,13 +58,6 @@ impl Quantity {
     }
 }
 
-/// C2 residuals relative to this (with a floor of 1 rad/s^2) end the iteration.
-const C2_TARGET: f64 = 1e-13;
-/// C2 residuals relative to this count as converged.
-const C2_ACCEPT: f64 = 1e-10;
-const MAX_ITERATIONS: usize = 50;
-const MIN_DAMPING: f64 = 1.0 / 1024.0;
-
 /// A Riemannian cubic spline on SO(3) with the bi-invariant metric `<A, B> = tr(A^T B) / 2`.
 ///
 /// On each knot interval the curve is a Riemannian cubic: a critical point of
@@ -76,156 +69,6 @@ pub struct RotationSpline {
     times: Vec<f64>,
     knot_velocities: Vec<Vector3<f64>>,
     pieces: Vec<Piece>,
-}
-
-/// One interval's solution linearised in the knot velocities (unscaled units).
-#[derive(Clone, Copy)]
-struct Linearisation {
-    /// `w'` at the start and the end of the interval.
-    start: Vector3<f64>,
-    end: Vector3<f64>,
-    /// Their derivatives with respect to the velocities at the first and second knot.
-    start_first: Matrix3<f64>,
-    start_second: Matrix3<f64>,
-    end_first: Matrix3<f64>,
-    end_second: Matrix3<f64>,
-}
-
-/// One solved interval of the C2 iteration.
-struct Interval {
-    unknowns: Unknowns,
-    /// Derivatives of the unknowns with respect to the scaled knot velocities.
-    unknowns_first: SMatrix<f64, 6, 3>,
-    unknowns_second: SMatrix<f64, 6, 3>,
-    linearisation: Linearisation,
-}
-
-impl Interval {
-    /// By the implicit function theorem from the shot's Jacobian.
-    fn new(solution: HermiteSolution<9>, h: f64) -> Option<Self> {
-        let shot = &solution.shot;
-        let lu = shot.jacobian.fixed_columns::<6>(3).into_owned().lu();
-        let residual_first: SMatrix<f64, 6, 3> = shot.jacobian.fixed_columns::<3>(0).into();
-        let mut residual_second = SMatrix::<f64, 6, 3>::zeros();
-        residual_second
-            .fixed_rows_mut::<3>(0)
-            .copy_from(&-Matrix3::identity());
-        let unknowns_first = -lu.solve(&residual_first)?;
-        let unknowns_second = -lu.solve(&residual_second)?;
-        let end_jac = &shot.end_acceleration_jacobian;
-        let end_unknowns = end_jac.fixed_columns::<6>(3);
-        let a0 = solution.unknowns.fixed_rows::<3>(0);
-        let linearisation = Linearisation {
-            start: a0 / (h * h),
-            end: shot.end_acceleration / (h * h),
-            start_first: unknowns_first.fixed_rows::<3>(0) / h,
-            start_second: unknowns_second.fixed_rows::<3>(0) / h,
-            end_first: (end_jac.fixed_columns::<3>(0) + end_unknowns * unknowns_first) / h,
-            end_second: (end_unknowns * unknowns_second) / h,
-        };
-        Some(Self {
-            unknowns: solution.unknowns,
-            unknowns_first,
-            unknowns_second,
-            linearisation,
-        })
-    }
-}
-
-impl Linearisation {
-    /// The linearised (Lie-algebra) cubic at the knot velocities `v0`, `v1`.
-    fn lie_algebra(chord: &Vector3<f64>, v0: &Vector3<f64>, v1: &Vector3<f64>, h: f64) -> Self {
-        let i = Matrix3::identity();
-        Self {
-            start: (6.0 * chord - 4.0 * h * v0 - 2.0 * h * v1) / (h * h),
-            end: (-6.0 * chord + 2.0 * h * v0 + 4.0 * h * v1) / (h * h),
-            start_first: -4.0 * i / h,
-            start_second: -2.0 * i / h,
-            end_first: 2.0 * i / h,
-            end_second: 4.0 * i / h,
-        }
-    }
-}
-
-/// Which knot velocities are unknown, and which C2 conditions hold, for each end condition.
-struct Layout {
-    ends: EndConditions,
-    intervals: usize,
-}
-
-impl Layout {
-    /// The knots whose velocities are unknown (one block row each).
-    fn unknown_knots(&self) -> std::ops::Range<usize> {
-        match self.ends {
-            EndConditions::Natural => 0..self.intervals + 1,
-            EndConditions::Clamped { .. } => 1..self.intervals,
-            EndConditions::Periodic => 0..self.intervals,
-        }
-    }
-
-    /// The C2 residuals at the unknown knots and their block tridiagonal Jacobian.
-    fn assemble(&self, lin: &[Linearisation]) -> (Vec<Vector3<f64>>, BlockTridiagonal, Vec<f64>) {
-        let n = self.intervals;
-        let knots = self.unknown_knots();
-        let mut residuals = Vec::with_capacity(knots.len());
-        let mut scales = Vec::with_capacity(knots.len());
-        let mut system = BlockTridiagonal::default();
-        for k in knots {
-            // The interval ending at knot k and the one starting there (cyclically if periodic).
-            let before = match (k, self.ends) {
-                (0, EndConditions::Periodic) => Some(n - 1),
-                (0, _) => None,
-                _ => Some(k - 1),
-            };
-            let after = if k < n { Some(k) } else { None };
-            let (mut lower, mut diag, mut upper) =
-                (Matrix3::zeros(), Matrix3::zeros(), Matrix3::zeros());
-            let mut residual = Vector3::zeros();
-            let mut scale: f64 = 1.0;
-            if let Some(b) = before {
-                residual += lin[b].end;
-                lower += lin[b].end_first;
-                diag += lin[b].end_second;
-                scale = scale.max(lin[b].end.amax());
-            }
-            if let Some(a) = after {
-                residual -= lin[a].start;
-                diag -= lin[a].start_first;
-                upper -= lin[a].start_second;
-                scale = scale.max(lin[a].start.amax());
-            }
-            residuals.push(residual);
-            scales.push(scale);
-            system.lower.push(lower);
-            system.diag.push(diag);
-            system.upper.push(upper);
-        }
-        (residuals, system, scales)
-    }
-
-    fn solve(&self, system: &BlockTridiagonal, rhs: &[Vector3<f64>]) -> Option<Vec<Vector3<f64>>> {
-        match self.ends {
-            EndConditions::Periodic => system.solve_cyclic(rhs),
-            _ => system.solve(rhs),
-        }
-    }
-
-    /// Adds `step` (one entry per unknown knot) to the knot velocities.
-    fn apply(
-        &self,
-        velocities: &[Vector3<f64>],
-        step: &[Vector3<f64>],
-        scale: f64,
-    ) -> Vec<Vector3<f64>> {
-        let mut v = velocities.to_vec();
-        for (k, dv) in self.unknown_knots().zip(step) {
-            v[k] += dv * scale;
-        }
-        if self.ends == EndConditions::Periodic {
-            v[self.intervals] = v[0];
-        }
-        v
-    }
 }
 
 fn interval_data(
@@ -245,6 +88,82 @@ fn interval_data(
 
 fn hermite_failure(interval: usize) -> impl Fn(f64) -> Error {
     move |residual| Error::HermiteFailed { interval, residual }
+}
+
+fn dynamic(v: &Vector3<f64>) -> DVector<f64> {
+    DVector::from_column_slice(v.as_slice())
+}
+
+fn fixed(v: &DVector<f64>) -> Vector3<f64> {
+    Vector3::from_column_slice(v.as_slice())
+}
+
+/// The intervals of a rotation spline for the shared assembly, solved by the reduced equation:
+/// knot velocities are body angular velocities, covariant accelerations the body `w'`.
+struct So3Intervals<'a> {
+    times: &'a [f64],
+    rotations: &'a [UnitQuaternion<f64>],
+}
+
+impl Intervals for So3Intervals<'_> {
+    fn dimension(&self) -> usize {
+        3
+    }
+
+    fn count(&self) -> usize {
+        self.times.len() - 1
+    }
+
+    fn length(&self, k: usize) -> f64 {
+        self.times[k + 1] - self.times[k]
+    }
+
+    /// The Lie-algebra cubic: the chord `log(x_k^-1 x_(k+1))` has the same body coordinates at
+    /// both knots.
+    fn chord_model(&self, k: usize, v: &[DVector<f64>]) -> Linearisation {
+        let chord = dynamic(&so3::log(
+            &(self.rotations[k].inverse() * self.rotations[k + 1]),
+        ));
+        let identity = DMatrix::identity(3, 3);
+        Linearisation::chord_model(
+            &chord,
+            &chord,
+            &identity,
+            &identity,
+            &v[k],
+            &v[k + 1],
+            self.length(k),
+        )
+    }
+
+    fn solve(
+        &self,
+        k: usize,
+        v: &[DVector<f64>],
+        guess: Option<DVector<f64>>,
+    ) -> Result<Sensitivity> {
+        let h = self.length(k);
+        let data = HermiteData {
+            x0: self.rotations[k],
+            x1: self.rotations[k + 1],
+            w0: fixed(&v[k]) * h,
+            w1: fixed(&v[k + 1]) * h,
+        };
+        let guess = guess.map(|g| Unknowns::from_column_slice(g.as_slice()));
+        let solution = hermite::solve::<9>(&data, guess).map_err(hermite_failure(k))?;
+        let shot = &solution.shot;
+        Sensitivity::new(
+            DVector::from_column_slice(solution.unknowns.as_slice()),
+            &DMatrix::from_column_slice(6, 9, shot.jacobian.as_slice()),
+            &dynamic(&shot.end_acceleration),
+            &DMatrix::from_column_slice(3, 9, shot.end_acceleration_jacobian.as_slice()),
+            h,
+        )
+        .ok_or(Error::HermiteFailed {
+            interval: k,
+            residual: f64::NAN,
+        })
+    }
 }
 
 impl RotationSpline {
@@ -296,118 +215,21 @@ impl RotationSpline {
             }
             EndConditions::Natural => {}
         }
-        let layout = Layout { ends, intervals: n };
-        let h: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).collect();
-        if layout.unknown_knots().is_empty() {
-            return Self::hermite(times, rotations, &velocities);
-        }
-
-        // First guess: the Euclidean cubic spline of the chords, i.e. one Newton step on the
-        // linearised problem.
-        let chords: Vec<Vector3<f64>> = (0..n)
-            .map(|k| so3::log(&(rotations[k].inverse() * rotations[k + 1])))
-            .collect();
-        let lie: Vec<Linearisation> = (0..n)
-            .map(|k| {
-                Linearisation::lie_algebra(&chords[k], &velocities[k], &velocities[k + 1], h[k])
-            })
-            .collect();
-        let (residuals, system, _) = layout.assemble(&lie);
-        let rhs: Vec<Vector3<f64>> = residuals.iter().map(|r| -r).collect();
-        let step = layout.solve(&system, &rhs).ok_or(Error::SplineFailed {
-            knot: 0,
-            residual: f64::NAN,
-        })?;
-        velocities = layout.apply(&velocities, &step, 1.0);
-
-        let solve_all = |v: &[Vector3<f64>],
-                         guesses: Option<Vec<Unknowns>>|
-         -> Result<Vec<Interval>> {
-            (0..n)
-                .map(|k| {
-                    let data = interval_data(times, rotations, v, k);
-                    let guess = guesses.as_ref().map(|g| g[k]);
-                    let solution = hermite::solve::<9>(&data, guess).map_err(hermite_failure(k))?;
-                    Interval::new(solution, h[k]).ok_or(Error::HermiteFailed {
-                        interval: k,
-                        residual: f64::NAN,
-                    })
-                })
-                .collect()
+        let layout = match ends {
+            EndConditions::Natural => Ends::Natural,
+            EndConditions::Clamped { .. } => Ends::Clamped,
+            EndConditions::Periodic => Ends::Periodic,
         };
-        let measure = |intervals: &[Interval]| {
-            let lin: Vec<Linearisation> = intervals.iter().map(|i| i.linearisation).collect();
-            let (residuals, system, scales) = layout.assemble(&lin);
-            let norm2: f64 = residuals.iter().map(|r| r.norm_squared()).sum();
-            let (worst, relative) = residuals
-                .iter()
-                .zip(&scales)
-                .map(|(r, s)| r.amax() / s)
-                .enumerate()
-                .fold(
-                    (0, 0.0),
-                    |best, (i, x)| if x > best.1 { (i, x) } else { best },
-                );
-            (residuals, system, norm2, worst, relative)
-        };
-
-        let mut intervals = solve_all(&velocities, None)?;
-        let (mut residuals, mut system, mut norm2, mut worst, mut relative) = measure(&intervals);
-        let knot_of = |row: usize| layout.unknown_knots().start + row;
-        for _ in 0..MAX_ITERATIONS {
-            if relative <= C2_TARGET {
-                break;
-            }
-            let rhs: Vec<Vector3<f64>> = residuals.iter().map(|r| -r).collect();
-            let Some(step) = layout.solve(&system, &rhs) else {
-                return Err(Error::SplineFailed {
-                    knot: knot_of(worst),
-                    residual: residuals[worst].amax(),
-                });
-            };
-            let full_step = layout.apply(&vec![Vector3::zeros(); n + 1], &step, 1.0);
-            let mut damping = 1.0;
-            loop {
-                let trial = layout.apply(&velocities, &step, damping);
-                // First-order prediction of each interval's unknowns from its sensitivities.
-                let guesses: Vec<Unknowns> = (0..n)
-                    .map(|k| {
-                        let i = &intervals[k];
-                        i.unknowns
-                            + i.unknowns_first * (full_step[k] * h[k] * damping)
-                            + i.unknowns_second * (full_step[k + 1] * h[k] * damping)
-                    })
-                    .collect();
-                if let Ok(next) = solve_all(&trial, Some(guesses)) {
-                    let m = measure(&next);
-                    if m.2 < norm2 {
-                        velocities = trial;
-                        intervals = next;
-                        (residuals, system, norm2, worst, relative) = m;
-                        break;
-                    }
-                }
-                damping *= 0.5;
-                if damping < MIN_DAMPING {
-                    break;
-                }
-            }
-            if damping < MIN_DAMPING {
-                break;
-            }
-        }
-        if relative > C2_ACCEPT {
-            return Err(Error::SplineFailed {
-                knot: knot_of(worst),
-                residual: residuals[worst].amax(),
-            });
-        }
-        let pieces = (0..n)
-            .map(|k| {
-                hermite::piece(
-                    &interval_data(times, rotations, &velocities, k),
-                    &intervals[k].unknowns,
-                )
+        let intervals = So3Intervals { times, rotations };
+        let given = velocities.iter().map(dynamic).collect();
+        let (solved_velocities, solved) = assembly::knot_velocities(&intervals, layout, given)?;
+        let velocities: Vec<Vector3<f64>> = solved_velocities.iter().map(fixed).collect();
+        let pieces = solved
+            .iter()
+            .enumerate()
+            .map(|(k, s)| {
+                let unknowns = Unknowns::from_column_slice(s.unknowns.as_slice());
+                hermite::piece(&interval_data(times, rotations, &velocities, k), &unknowns)
             })
             .collect();
         Ok(Self {
@@ -427,27 +249,6 @@ impl RotationSpline {
         &self.knot_velocities
     }
 
-    /// The interval holding `t` (at a knot, the one starting there; at the last knot, the last)
-    /// and the scaled time in it.
-    fn locate(&self, t: f64, index: usize) -> Result<(usize, f64)> {
-        let (start, end) = (self.times[0], self.times[self.times.len() - 1]);
-        if !(t >= start && t <= end) {
-            return Err(Error::OutOfRange {
-                index,
-                time: t,
-                start,
-                end,
-            });
-        }
-        let k = self
-            .times
-            .partition_point(|&x| x <= t)
-            .saturating_sub(1)
-            .min(self.pieces.len() - 1);
-        let h = self.times[k + 1] - self.times[k];
-        Ok((k, (t - self.times[k]) / h))
-    }
-
     fn sample(
         &self,
         t: f64,
@@ -456,7 +257,7 @@ impl RotationSpline {
         frame: Frame,
         out: &mut [f64],
     ) -> Result<()> {
-        let (k, s) = self.locate(t, index)?;
+        let (k, s) = validate::locate(&self.times, t, index)?;
         let piece = &self.pieces[k];
         let h = self.times[k + 1] - self.times[k];
         if quantity == Quantity::Rotation {
@@ -505,7 +306,7 @@ impl RotationSpline {
 
     /// The rotation at `t`.
     pub fn rotation(&self, t: f64) -> Result<UnitQuaternion<f64>> {
-        let (k, s) = self.locate(t, 0)?;
+        let (k, s) = validate::locate(&self.times, t, 0)?;
         Ok(self.pieces[k].rotation(s))
     }
 

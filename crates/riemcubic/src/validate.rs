@@ -45,3 +45,23 @@ pub(crate) fn vectors(argument: &'static str, v: &[Vector3<f64>], expected: usiz
     }
     Ok(())
 }
+
+/// The interval of the knot `times` holding the query `t` (number `index` of the query): at a
+/// knot the one starting there, at the last knot the last; and the scaled time in it.
+pub(crate) fn locate(times: &[f64], t: f64, index: usize) -> Result<(usize, f64)> {
+    let (start, end) = (times[0], times[times.len() - 1]);
+    if !(t >= start && t <= end) {
+        return Err(Error::OutOfRange {
+            index,
+            time: t,
+            start,
+            end,
+        });
+    }
+    let k = times
+        .partition_point(|&x| x <= t)
+        .saturating_sub(1)
+        .min(times.len() - 2);
+    let h = times[k + 1] - times[k];
+    Ok((k, (t - times[k]) / h))
+}

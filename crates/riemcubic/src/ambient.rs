@@ -1,0 +1,498 @@
+//! Taylor-series integration of the Euler-Lagrange system in ambient coordinates, with its
+//! variational equations and dense output.
+//!
+//! With `V1 = x'`, `V2 = D_t x'`, `V3 = D_t^2 x'` and `dY/dt = D_t Y - kappa <x', Y> x` on a
+//! space of constant curvature `kappa` (see [`Manifold`]), the system
+//! `D_t V1 = V2, D_t V2 = V3, D_t V3 = -R(V2, V1) V1` reads
+//!
+//! ```text
+//! x'  = V1
+//! V1' = V2 - kappa <V1, V1> x
+//! V2' = V3 - kappa <V1, V2> x
+//! V3' = -kappa (<V1, V1> V2 - <V1, V2> V1) - kappa <V1, V3> x
+//! ```
+//!
+//! Why a Taylor method: the right-hand side is a cubic polynomial, so its Taylor coefficients
+//! come from Cauchy products in O(order^2) per step, to any order, and the variational
+//! equations are expanded by the same recursion; order 20 with steps from the decay of the last
+//! coefficients (as [`crate::taylor`] does for SO(3)) reaches rounding level on unit intervals in
+//! a handful of steps, and the truncated series of each step is the dense output, exact to the
+//! same tolerance at every query, with the covariant derivatives `V2`, `V3` available directly.
+//! On `R^n` (`kappa = 0`) the series ends at degree 3 and one step is exact.
+
+use nalgebra::{DMatrix, DVector, RowDVector};
+
+use crate::manifold::Manifold;
+
+/// Order of the Taylor series of each step.
+const ORDER: usize = 20;
+/// Local truncation tolerance, relative to the size of the state.
+const TOLERANCE: f64 = 1e-16;
+/// More steps than this on one unit interval means the data are far outside any sensible range.
+const MAX_STEPS: usize = 20_000;
+
+/// The state `(x, V1, V2, V3)` in ambient coordinates (scaled time).
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct State {
+    pub y: [DVector<f64>; 4],
+}
+
+/// Derivatives of the state with respect to `D` parameters: one `m x D` matrix per component.
+#[derive(Clone, Debug)]
+pub(crate) struct Variation {
+    pub y: [DMatrix<f64>; 4],
+}
+
+/// The ambient form and curvature of the system.
+#[derive(Clone, Copy)]
+struct Form {
+    kappa: f64,
+    /// `true` for the Minkowski form `-u0 v0 + u1 v1 + ...`.
+    lorentzian: bool,
+}
+
+impl Form {
+    fn of<M: Manifold>(manifold: &M) -> Self {
+        let m = manifold.ambient_dimension();
+        let e0 = DVector::from_fn(m, |i, _| if i == 0 { 1.0 } else { 0.0 });
+        Self {
+            kappa: manifold.curvature_constant(),
+            lorentzian: manifold.inner(&e0, &e0) < 0.0,
+        }
+    }
+
+    /// `<u, v>` for columns of any matrices.
+    fn inner<'a>(&self, u: impl Iterator<Item = &'a f64>, v: impl Iterator<Item = &'a f64>) -> f64 {
+        let mut sum = 0.0;
+        for (i, (a, b)) in u.zip(v).enumerate() {
+            if i == 0 && self.lorentzian {
+                sum -= a * b;
+            } else {
+                sum += a * b;
+            }
+        }
+        sum
+    }
+
+    /// The row of `<u, v_j>` over the columns `v_j` of `v`.
+    fn inner_columns(&self, u: &DVector<f64>, v: &DMatrix<f64>) -> RowDVector<f64> {
+        let mut out = u.transpose() * v;
+        if self.lorentzian {
+            for j in 0..v.ncols() {
+                out[j] -= 2.0 * u[0] * v[(0, j)];
+            }
+        }
+        out
+    }
+}
+
+/// The three scalar products the system needs, by index into `V1, V2, V3`.
+const PRODUCTS: [(usize, usize); 3] = [(1, 1), (1, 2), (1, 3)];
+
+/// Taylor coefficients of one step of the base solution, in powers of the elapsed time.
+pub(crate) struct Expansion {
+    y: [Vec<DVector<f64>>; 4],
+    /// Coefficients of `<V1, V1>`, `<V1, V2>`, `<V1, V3>`.
+    s: [Vec<f64>; 3],
+}
+
+/// Coefficient `k` of the product of the scalar series `s` and the vector series `v`.
+fn cauchy(s: &[f64], v: &[DVector<f64>], k: usize) -> DVector<f64> {
+    let mut out = &v[k] * s[0];
+    for j in 1..=k {
+        out.axpy(s[j], &v[k - j], 1.0);
+    }
+    out
+}
+
+impl Expansion {
+    fn new(form: Form, start: &State) -> Self {
+        let mut y: [Vec<DVector<f64>>; 4] =
+            std::array::from_fn(|i| Vec::from([start.y[i].clone()]));
+        let mut s: [Vec<f64>; 3] = std::array::from_fn(|_| Vec::with_capacity(ORDER + 1));
+        for k in 0..ORDER {
+            for (p, &(a, b)) in PRODUCTS.iter().enumerate() {
+                let value = (0..=k)
+                    .map(|j| form.inner(y[a][j].iter(), y[b][k - j].iter()))
+                    .sum();
+                s[p].push(value);
+            }
+            let scale = 1.0 / (k + 1) as f64;
+            let mut next: [DVector<f64>; 4] = [
+                y[1][k].clone(),
+                y[2][k].clone(),
+                y[3][k].clone(),
+                DVector::zeros(start.y[0].len()),
+            ];
+            if form.kappa != 0.0 {
+                let kappa = form.kappa;
+                next[1] -= cauchy(&s[0], &y[0], k) * kappa;
+                next[2] -= cauchy(&s[1], &y[0], k) * kappa;
+                next[3] -= (cauchy(&s[0], &y[2], k) - cauchy(&s[1], &y[1], k)
+                    + cauchy(&s[2], &y[0], k))
+                    * kappa;
+            }
+            for (series, value) in y.iter_mut().zip(next) {
+                series.push(value * scale);
+            }
+        }
+        Self { y, s }
+    }
+
+    /// The largest step whose truncation error stays below the tolerance.
+    fn step_bound(&self, scale: f64) -> f64 {
+        let mut bound = f64::INFINITY;
+        for k in [ORDER - 1, ORDER] {
+            let size = self.y.iter().map(|c| c[k].amax()).fold(0.0, f64::max) / scale;
+            if size > 0.0 {
+                bound = bound.min((TOLERANCE / size).powf(1.0 / k as f64));
+            }
+        }
+        bound
+    }
+
+    fn state_at(&self, h: f64) -> State {
+        State {
+            y: std::array::from_fn(|i| horner(&self.y[i], h)),
+        }
+    }
+}
+
+fn horner<T>(coefficients: &[T], h: f64) -> T
+where
+    T: Clone + std::ops::Mul<f64, Output = T> + for<'a> std::ops::Add<&'a T, Output = T>,
+{
+    let mut out = coefficients[ORDER].clone();
+    for c in coefficients[..ORDER].iter().rev() {
+        out = out * h + c;
+    }
+    out
+}
+
+/// Coefficient `k` of `s * V + sigma * X` for base series `s`, `X` and variation series
+/// `sigma` (scalar rows), `V` (matrices): the variation of the product `s X`.
+fn cauchy_variation(
+    s: &[f64],
+    dv: &[DMatrix<f64>],
+    sigma: &[RowDVector<f64>],
+    x: &[DVector<f64>],
+    k: usize,
+) -> DMatrix<f64> {
+    let mut out = &dv[k] * s[0];
+    for j in 0..=k {
+        if j > 0 {
+            out += &dv[k - j] * s[j];
+        }
+        out += &x[k - j] * &sigma[j];
+    }
+    out
+}
+
+impl Variation {
+    /// Carries the variation across one step of length `h` of the expansion `e`.
+    fn advance(&self, form: Form, e: &Expansion, h: f64) -> Self {
+        let d = self.y[0].ncols();
+        let m = self.y[0].nrows();
+        let mut dy: [Vec<DMatrix<f64>>; 4] =
+            std::array::from_fn(|i| Vec::from([self.y[i].clone()]));
+        let mut sigma: [Vec<RowDVector<f64>>; 3] = std::array::from_fn(|_| Vec::new());
+        for k in 0..ORDER {
+            if form.kappa != 0.0 {
+                for (p, &(a, b)) in PRODUCTS.iter().enumerate() {
+                    // d<Va, Vb> = <dVa, Vb> + <Va, dVb>.
+                    let mut value = RowDVector::zeros(d);
+                    for j in 0..=k {
+                        value += form.inner_columns(&e.y[b][k - j], &dy[a][j]);
+                        value += form.inner_columns(&e.y[a][j], &dy[b][k - j]);
+                    }
+                    sigma[p].push(value);
+                }
+            }
+            let scale = 1.0 / (k + 1) as f64;
+            let mut next: [DMatrix<f64>; 4] = [
+                dy[1][k].clone(),
+                dy[2][k].clone(),
+                dy[3][k].clone(),
+                DMatrix::zeros(m, d),
+            ];
+            if form.kappa != 0.0 {
+                let kappa = form.kappa;
+                let (s, y) = (&e.s, &e.y);
+                next[1] -= cauchy_variation(&s[0], &dy[0], &sigma[0], &y[0], k) * kappa;
+                next[2] -= cauchy_variation(&s[1], &dy[0], &sigma[1], &y[0], k) * kappa;
+                next[3] -= (cauchy_variation(&s[0], &dy[2], &sigma[0], &y[2], k)
+                    - cauchy_variation(&s[1], &dy[1], &sigma[1], &y[1], k)
+                    + cauchy_variation(&s[2], &dy[0], &sigma[2], &y[0], k))
+                    * kappa;
+            }
+            for (series, value) in dy.iter_mut().zip(next) {
+                series.push(value * scale);
+            }
+        }
+        Self {
+            y: std::array::from_fn(|i| horner(&dy[i], h)),
+        }
+    }
+}
+
+/// One step of the dense output: the Taylor coefficients scaled to `u = (s - start) / length`.
+#[derive(Clone, Debug)]
+pub(crate) struct Segment {
+    pub start: f64,
+    pub length: f64,
+    y: [Vec<DVector<f64>>; 4],
+}
+
+impl Segment {
+    fn new(e: &Expansion, start: f64, length: f64) -> Self {
+        let y = std::array::from_fn(|i| {
+            let mut scale = 1.0;
+            e.y[i]
+                .iter()
+                .map(|c| {
+                    let scaled = c * scale;
+                    scale *= length;
+                    scaled
+                })
+                .collect()
+        });
+        Self { start, length, y }
+    }
+
+    /// Component `i` (0: `x`, 1: `V1`, 2: `V2`, 3: `V3`) at `u`.
+    pub fn component(&self, i: usize, u: f64) -> DVector<f64> {
+        horner(&self.y[i], u)
+    }
+
+    /// `integral <V2, V2> ds` over the segment, exactly for the truncated series.
+    fn acceleration_energy<M: Manifold>(&self, manifold: &M) -> f64 {
+        let c = &self.y[2];
+        let mut total = 0.0;
+        for k in 0..=ORDER {
+            for l in 0..=ORDER {
+                total += manifold.inner(&c[k], &c[l]) / (k + l + 1) as f64;
+            }
+        }
+        total * self.length.abs()
+    }
+}
+
+/// The dense output of one interval in scaled time `s` in `[0, 1]`.
+#[derive(Clone, Debug)]
+pub(crate) struct Trajectory {
+    segments: Vec<Segment>,
+}
+
+impl Trajectory {
+    /// Component `i` (0: `x`, 1: `V1`, 2: `V2`, 3: `V3`) at `s`.
+    pub fn component(&self, i: usize, s: f64) -> DVector<f64> {
+        let k = self
+            .segments
+            .partition_point(|seg| seg.start <= s)
+            .saturating_sub(1);
+        let seg = &self.segments[k];
+        seg.component(i, (s - seg.start) / seg.length)
+    }
+
+    /// `integral_0^1 <V2, V2> ds`.
+    pub fn acceleration_energy<M: Manifold>(&self, manifold: &M) -> f64 {
+        self.segments
+            .iter()
+            .map(|s| s.acceleration_energy(manifold))
+            .sum()
+    }
+}
+
+/// Integrates over `s` in `[0, 1]` from `start`, carrying `variation` along if given, and
+/// recording the dense output if asked. `None` if the solution needs an absurd number of steps
+/// or stops being finite.
+pub(crate) fn flow<M: Manifold>(
+    manifold: &M,
+    start: &State,
+    mut variation: Option<Variation>,
+    record: bool,
+) -> Option<(State, Option<Variation>, Option<Trajectory>)> {
+    let form = Form::of(manifold);
+    let scale = start.y.iter().map(|v| v.amax()).fold(1.0, f64::max);
+    let mut state = start.clone();
+    let mut segments = Vec::new();
+    let mut s = 0.0;
+    for _ in 0..MAX_STEPS {
+        let e = Expansion::new(form, &state);
+        let bound = e.step_bound(scale);
+        if bound.is_nan() || bound <= 0.0 {
+            return None;
+        }
+        let remaining = 1.0 - s;
+        let last = remaining <= bound;
+        let h = if last { remaining } else { bound };
+        if let Some(v) = variation.as_mut() {
+            *v = v.advance(form, &e, h);
+        }
+        if record {
+            segments.push(Segment::new(&e, s, h));
+        }
+        state = e.state_at(h);
+        if !state.y.iter().all(|v| v.iter().all(|c| c.is_finite())) {
+            return None;
+        }
+        if last {
+            let trajectory = record.then_some(Trajectory { segments });
+            return Some((state, variation, trajectory));
+        }
+        s += h;
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::manifold::{Hyperbolic, Sphere};
+
+    fn sphere_start() -> State {
+        let x = DVector::from_vec(vec![0.0, 0.6, 0.8]);
+        let p = |v: Vec<f64>| {
+            let v = DVector::from_vec(v);
+            &v - &x * x.dot(&v)
+        };
+        State {
+            y: [
+                x.clone(),
+                p(vec![1.5, -0.4, 0.3]),
+                p(vec![-2.0, 1.0, 0.5]),
+                p(vec![3.0, 2.0, -1.0]),
+            ],
+        }
+    }
+
+    fn hyperbolic_start() -> State {
+        let x = DVector::from_vec(vec![(1.0f64 + 0.25 + 0.09).sqrt(), 0.5, -0.3]);
+        let h = Hyperbolic::new(2);
+        let p = |v: Vec<f64>| h.project_tangent(&x, &DVector::from_vec(v));
+        State {
+            y: [
+                x.clone(),
+                p(vec![0.0, 1.2, 0.7]),
+                p(vec![0.0, -1.0, 2.0]),
+                p(vec![0.0, 3.0, 1.0]),
+            ],
+        }
+    }
+
+    /// Fixed-step RK4 on the same ambient system.
+    fn rk4<M: Manifold>(m: &M, start: &State, steps: usize) -> State {
+        let kappa = m.curvature_constant();
+        let f = |y: &[DVector<f64>; 4]| -> [DVector<f64>; 4] {
+            let (x, v1, v2, v3) = (&y[0], &y[1], &y[2], &y[3]);
+            let (s11, s12, s13) = (m.inner(v1, v1), m.inner(v1, v2), m.inner(v1, v3));
+            [
+                v1.clone(),
+                v2 - x * (kappa * s11),
+                v3 - x * (kappa * s12),
+                -(v2 * s11 - v1 * s12) * kappa - x * (kappa * s13),
+            ]
+        };
+        let add = |y: &[DVector<f64>; 4], k: &[DVector<f64>; 4], h: f64| -> [DVector<f64>; 4] {
+            std::array::from_fn(|i| &y[i] + &k[i] * h)
+        };
+        let h = 1.0 / steps as f64;
+        let mut y = start.y.clone();
+        for _ in 0..steps {
+            let k1 = f(&y);
+            let k2 = f(&add(&y, &k1, h / 2.0));
+            let k3 = f(&add(&y, &k2, h / 2.0));
+            let k4 = f(&add(&y, &k3, h));
+            y = std::array::from_fn(|i| {
+                &y[i] + (&k1[i] + &k2[i] * 2.0 + &k3[i] * 2.0 + &k4[i]) * (h / 6.0)
+            });
+        }
+        State { y }
+    }
+
+    fn distance(a: &State, b: &State) -> f64 {
+        (0..4)
+            .map(|i| (&a.y[i] - &b.y[i]).amax())
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn rk4_converges_to_the_taylor_solution_at_fourth_order() {
+        for (m, start) in [
+            (Sphere::new(2).curvature_constant(), sphere_start()),
+            (-1.0, hyperbolic_start()),
+        ] {
+            let check = |exact: State, errors: Vec<f64>| {
+                for pair in errors.windows(2) {
+                    let order = (pair[0] / pair[1]).log2();
+                    assert!((order - 4.0).abs() < 0.15, "order {order}: {errors:?}");
+                }
+                exact
+            };
+            if m > 0.0 {
+                let s = Sphere::new(2);
+                let exact = flow(&s, &start, None, false).unwrap().0;
+                let errors = [100, 200, 400]
+                    .iter()
+                    .map(|&n| distance(&rk4(&s, &start, n), &exact))
+                    .collect();
+                check(exact, errors);
+            } else {
+                let h = Hyperbolic::new(2);
+                let exact = flow(&h, &start, None, false).unwrap().0;
+                let errors = [100, 200, 400]
+                    .iter()
+                    .map(|&n| distance(&rk4(&h, &start, n), &exact))
+                    .collect();
+                check(exact, errors);
+            }
+        }
+    }
+
+    #[test]
+    fn the_solution_stays_on_the_sphere_with_tangent_fields() {
+        let s = Sphere::new(2);
+        let (_, _, trajectory) = flow(&s, &sphere_start(), None, true).unwrap();
+        let trajectory = trajectory.unwrap();
+        for i in 0..=50 {
+            let u = i as f64 / 50.0;
+            let x = trajectory.component(0, u);
+            assert!((x.norm() - 1.0).abs() < 1e-13);
+            for c in 1..4 {
+                assert!(x.dot(&trajectory.component(c, u)).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn variation_matches_finite_differences() {
+        let s = Sphere::new(2);
+        let start = sphere_start();
+        let basis = s.tangent_basis(&start.y[0]);
+        // Vary V1, V2, V3 in the tangent basis: 6 columns.
+        let mut v = Variation {
+            y: std::array::from_fn(|_| DMatrix::zeros(3, 6)),
+        };
+        for c in 0..6 {
+            v.y[1 + c / 2].set_column(c, &basis.column(c % 2));
+        }
+        let (_, var, _) = flow(&s, &start, Some(v), false).unwrap();
+        let var = var.unwrap();
+        let eps = 1e-6;
+        for c in 0..6 {
+            let shifted = |sign: f64| {
+                let mut p = start.clone();
+                p.y[1 + c / 2] += basis.column(c % 2) * (sign * eps);
+                flow(&s, &p, None, false).unwrap().0
+            };
+            let (plus, minus) = (shifted(1.0), shifted(-1.0));
+            for i in 0..4 {
+                let fd = (&plus.y[i] - &minus.y[i]) / (2.0 * eps);
+                assert!(
+                    (fd - var.y[i].column(c)).amax() < 1e-7,
+                    "column {c}, part {i}"
+                );
+            }
+        }
+    }
+}

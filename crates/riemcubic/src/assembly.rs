@@ -1,0 +1,354 @@
+//! The C2 spline assembly shared by every space: Newton's method on the knot velocities.
+//!
+//! Each knot has a tangent space of dimension `d` with a fixed orthonormal basis; knot velocities
+//! and covariant accelerations are coordinate vectors in it. An interval's Hermite solve gives
+//! its covariant accelerations at both ends; by the implicit function theorem, their derivatives
+//! with respect to the two knot velocities follow from the shooting Jacobian. The C2 conditions
+//! (equal accelerations on both sides of every interior knot, plus the end conditions) then have
+//! a block tridiagonal Jacobian (block cyclic if periodic), solved in O(N).
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::block_tridiagonal::BlockTridiagonal;
+use crate::error::{Error, Result};
+
+/// C2 residuals relative to this (with a floor of 1) end the iteration.
+const C2_TARGET: f64 = 1e-13;
+/// C2 residuals relative to this count as converged.
+const C2_ACCEPT: f64 = 1e-10;
+const MAX_ITERATIONS: usize = 50;
+const MIN_DAMPING: f64 = 1.0 / 1024.0;
+
+/// Which knot velocities are unknown and which conditions close the system.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Ends {
+    /// Zero covariant acceleration at both ends; every knot velocity unknown.
+    Natural,
+    /// The end velocities are given.
+    Clamped,
+    /// The last knot is the first; its velocity and acceleration are those of the first.
+    Periodic,
+}
+
+/// One interval's covariant accelerations (unscaled) at its start and end, linearised in the
+/// velocities at its first and second knot.
+#[derive(Clone, Debug)]
+pub(crate) struct Linearisation {
+    pub start: DVector<f64>,
+    pub end: DVector<f64>,
+    pub start_first: DMatrix<f64>,
+    pub start_second: DMatrix<f64>,
+    pub end_first: DMatrix<f64>,
+    pub end_second: DMatrix<f64>,
+}
+
+impl Linearisation {
+    /// The cubic of the linearised problem, in the tangent spaces of both knots: the chord
+    /// seen from the first knot `chord_start` and from the second `chord_end`, velocity
+    /// coordinates carried between the knots' bases by `to_start` (second to first) and `to_end`
+    /// (first to second), and the interval length `h`.
+    pub fn chord_model(
+        chord_start: &DVector<f64>,
+        chord_end: &DVector<f64>,
+        to_start: &DMatrix<f64>,
+        to_end: &DMatrix<f64>,
+        v0: &DVector<f64>,
+        v1: &DVector<f64>,
+        h: f64,
+    ) -> Self {
+        let h2 = h * h;
+        Self {
+            start: (chord_start * 6.0 - v0 * (4.0 * h) - to_start * v1 * (2.0 * h)) / h2,
+            end: (chord_end * -6.0 + to_end * v0 * (2.0 * h) + v1 * (4.0 * h)) / h2,
+            start_first: DMatrix::identity(v0.len(), v0.len()) * (-4.0 / h),
+            start_second: to_start * (-2.0 / h),
+            end_first: to_end * (2.0 / h),
+            end_second: DMatrix::identity(v0.len(), v0.len()) * (4.0 / h),
+        }
+    }
+}
+
+/// A solved interval's unknowns and their sensitivities to the two knot velocities.
+#[derive(Clone, Debug)]
+pub(crate) struct Sensitivity {
+    /// The shooting unknowns; the first `d` are the scaled covariant acceleration at the start.
+    pub unknowns: DVector<f64>,
+    /// Their derivatives with respect to the scaled velocities at the first and second knot.
+    first: DMatrix<f64>,
+    second: DMatrix<f64>,
+    pub linearisation: Linearisation,
+}
+
+impl Sensitivity {
+    /// By the implicit function theorem. The shooting residual is `(velocity, position)` of
+    /// length `2d`, the velocity part `V1(1) - W1` in the second knot's basis; `jacobian` is its
+    /// derivative with respect to the scaled first-knot velocity (`d` columns) and then the `2d`
+    /// unknowns; `end` is the scaled covariant acceleration at the end, `end_jacobian` its
+    /// derivative with respect to the same `3d` parameters. `h` is the interval length.
+    pub fn new(
+        unknowns: DVector<f64>,
+        jacobian: &DMatrix<f64>,
+        end: &DVector<f64>,
+        end_jacobian: &DMatrix<f64>,
+        h: f64,
+    ) -> Option<Self> {
+        let d = end.len();
+        let lu = jacobian.columns(d, 2 * d).into_owned().lu();
+        let mut first = lu.solve(&jacobian.columns(0, d).into_owned())?;
+        first.neg_mut();
+        let mut residual_second = DMatrix::zeros(2 * d, d);
+        residual_second
+            .rows_mut(0, d)
+            .copy_from(&-DMatrix::identity(d, d));
+        let mut second = lu.solve(&residual_second)?;
+        second.neg_mut();
+        let end_unknowns = end_jacobian.columns(d, 2 * d);
+        let h2 = h * h;
+        let linearisation = Linearisation {
+            start: unknowns.rows(0, d) / h2,
+            end: end / h2,
+            start_first: first.rows(0, d) / h,
+            start_second: second.rows(0, d) / h,
+            end_first: (end_jacobian.columns(0, d) + end_unknowns * &first) / h,
+            end_second: (end_unknowns * &second) / h,
+        };
+        Some(Self {
+            unknowns,
+            first,
+            second,
+            linearisation,
+        })
+    }
+
+    /// First-order prediction of the unknowns after the (unscaled) knot velocities change by
+    /// `dv0`, `dv1`.
+    pub fn predict(&self, dv0: &DVector<f64>, dv1: &DVector<f64>, h: f64) -> DVector<f64> {
+        &self.unknowns + (&self.first * dv0 + &self.second * dv1) * h
+    }
+}
+
+/// The per-interval solves of one space, as the assembly sees them.
+pub(crate) trait Intervals {
+    /// Tangent dimension `d`.
+    fn dimension(&self) -> usize;
+    /// Number of intervals.
+    fn count(&self) -> usize;
+    /// The linearised model of interval `k` at knot velocities `v` (the first guess).
+    fn chord_model(&self, k: usize, v: &[DVector<f64>]) -> Linearisation;
+    /// Solves interval `k` at knot velocities `v`, started from `guess` if given.
+    fn solve(
+        &self,
+        k: usize,
+        v: &[DVector<f64>],
+        guess: Option<DVector<f64>>,
+    ) -> Result<Sensitivity>;
+    /// The length of interval `k`.
+    fn length(&self, k: usize) -> f64;
+}
+
+/// Which knot velocities are unknown, and which C2 conditions hold, for each end condition.
+pub(crate) struct Layout {
+    pub ends: Ends,
+    pub intervals: usize,
+}
+
+impl Layout {
+    /// The knots whose velocities are unknown (one block row each).
+    pub fn unknown_knots(&self) -> std::ops::Range<usize> {
+        match self.ends {
+            Ends::Natural => 0..self.intervals + 1,
+            Ends::Clamped => 1..self.intervals,
+            Ends::Periodic => 0..self.intervals,
+        }
+    }
+
+    /// The C2 residuals at the unknown knots, their block tridiagonal Jacobian, and the scale of
+    /// each residual.
+    fn assemble(
+        &self,
+        lin: &[&Linearisation],
+        d: usize,
+    ) -> (Vec<DVector<f64>>, BlockTridiagonal, Vec<f64>) {
+        let n = self.intervals;
+        let knots = self.unknown_knots();
+        let mut residuals = Vec::with_capacity(knots.len());
+        let mut scales = Vec::with_capacity(knots.len());
+        let mut system = BlockTridiagonal::default();
+        for k in knots {
+            // The interval ending at knot k and the one starting there (cyclically if periodic).
+            let before = match (k, self.ends) {
+                (0, Ends::Periodic) => Some(n - 1),
+                (0, _) => None,
+                _ => Some(k - 1),
+            };
+            let after = (k < n).then_some(k);
+            let (mut lower, mut diag, mut upper) = (
+                DMatrix::zeros(d, d),
+                DMatrix::zeros(d, d),
+                DMatrix::zeros(d, d),
+            );
+            let mut residual = DVector::zeros(d);
+            let mut scale: f64 = 1.0;
+            if let Some(b) = before {
+                residual += &lin[b].end;
+                lower += &lin[b].end_first;
+                diag += &lin[b].end_second;
+                scale = scale.max(lin[b].end.amax());
+            }
+            if let Some(a) = after {
+                residual -= &lin[a].start;
+                diag -= &lin[a].start_first;
+                upper -= &lin[a].start_second;
+                scale = scale.max(lin[a].start.amax());
+            }
+            residuals.push(residual);
+            scales.push(scale);
+            system.lower.push(lower);
+            system.diag.push(diag);
+            system.upper.push(upper);
+        }
+        (residuals, system, scales)
+    }
+
+    fn solve(&self, system: &BlockTridiagonal, rhs: &[DVector<f64>]) -> Option<Vec<DVector<f64>>> {
+        match self.ends {
+            Ends::Periodic => system.solve_cyclic(rhs),
+            _ => system.solve(rhs),
+        }
+    }
+
+    /// Adds `step` (one entry per unknown knot) times `scale` to the knot velocities.
+    fn apply(
+        &self,
+        velocities: &[DVector<f64>],
+        step: &[DVector<f64>],
+        scale: f64,
+    ) -> Vec<DVector<f64>> {
+        let mut v = velocities.to_vec();
+        for (k, dv) in self.unknown_knots().zip(step) {
+            v[k] += dv * scale;
+        }
+        if self.ends == Ends::Periodic {
+            v[self.intervals] = v[0].clone();
+        }
+        v
+    }
+}
+
+/// The residuals, Jacobian, squared norm, worst row and its relative size at one iterate.
+struct Measure {
+    residuals: Vec<DVector<f64>>,
+    system: BlockTridiagonal,
+    norm2: f64,
+    worst: usize,
+    relative: f64,
+}
+
+impl Layout {
+    fn measure(&self, solved: &[Sensitivity], d: usize) -> Measure {
+        let lin: Vec<&Linearisation> = solved.iter().map(|s| &s.linearisation).collect();
+        let (residuals, system, scales) = self.assemble(&lin, d);
+        let norm2 = residuals.iter().map(|r| r.norm_squared()).sum();
+        let (worst, relative) = residuals
+            .iter()
+            .zip(&scales)
+            .map(|(r, s)| r.amax() / s)
+            .enumerate()
+            .fold(
+                (0, 0.0),
+                |best, (i, x)| if x > best.1 { (i, x) } else { best },
+            );
+        Measure {
+            residuals,
+            system,
+            norm2,
+            worst,
+            relative,
+        }
+    }
+}
+
+/// Solves the C2 conditions for the knot velocities: `velocities` holds the given ones (clamped
+/// ends) and zeros elsewhere. Returns the knot velocities and each interval's solution.
+pub(crate) fn knot_velocities<I: Intervals>(
+    intervals: &I,
+    ends: Ends,
+    mut velocities: Vec<DVector<f64>>,
+) -> Result<(Vec<DVector<f64>>, Vec<Sensitivity>)> {
+    let n = intervals.count();
+    let d = intervals.dimension();
+    let layout = Layout { ends, intervals: n };
+    let solve_all = |v: &[DVector<f64>], guesses: Option<Vec<DVector<f64>>>| {
+        let mut guesses = guesses.map(|g| g.into_iter());
+        (0..n)
+            .map(|k| intervals.solve(k, v, guesses.as_mut().and_then(|g| g.next())))
+            .collect::<Result<Vec<_>>>()
+    };
+    if layout.unknown_knots().is_empty() {
+        return Ok((velocities.clone(), solve_all(&velocities, None)?));
+    }
+    let failure = |m: &Measure| Error::SplineFailed {
+        knot: layout.unknown_knots().start + m.worst,
+        residual: m.residuals[m.worst].amax(),
+    };
+
+    // First guess: one Newton step on the linearised problem (the Euclidean cubic spline of the
+    // chords).
+    let models: Vec<Linearisation> = (0..n)
+        .map(|k| intervals.chord_model(k, &velocities))
+        .collect();
+    let (residuals, system, _) = layout.assemble(&models.iter().collect::<Vec<_>>(), d);
+    let rhs: Vec<DVector<f64>> = residuals.iter().map(|r| -r).collect();
+    let step = layout.solve(&system, &rhs).ok_or(Error::SplineFailed {
+        knot: 0,
+        residual: f64::NAN,
+    })?;
+    velocities = layout.apply(&velocities, &step, 1.0);
+
+    let mut solved = solve_all(&velocities, None)?;
+    let mut m = layout.measure(&solved, d);
+    for _ in 0..MAX_ITERATIONS {
+        if m.relative <= C2_TARGET {
+            break;
+        }
+        let rhs: Vec<DVector<f64>> = m.residuals.iter().map(|r| -r).collect();
+        let Some(step) = layout.solve(&m.system, &rhs) else {
+            return Err(failure(&m));
+        };
+        let zeros = vec![DVector::zeros(d); n + 1];
+        let full_step = layout.apply(&zeros, &step, 1.0);
+        let mut damping = 1.0;
+        let mut accepted = false;
+        while damping >= MIN_DAMPING {
+            let trial = layout.apply(&velocities, &step, damping);
+            // First-order prediction of each interval's unknowns from its sensitivities.
+            let guesses = (0..n)
+                .map(|k| {
+                    solved[k].predict(
+                        &(&full_step[k] * damping),
+                        &(&full_step[k + 1] * damping),
+                        intervals.length(k),
+                    )
+                })
+                .collect();
+            if let Ok(next) = solve_all(&trial, Some(guesses)) {
+                let trial_measure = layout.measure(&next, d);
+                if trial_measure.norm2 < m.norm2 {
+                    velocities = trial;
+                    solved = next;
+                    m = trial_measure;
+                    accepted = true;
+                    break;
+                }
+            }
+            damping *= 0.5;
+        }
+        if !accepted {
+            break;
+        }
+    }
+    if m.relative > C2_ACCEPT {
+        return Err(failure(&m));
+    }
+    Ok((velocities, solved))
+}

@@ -1,0 +1,507 @@
+//! Riemannian cubic splines on any [`Manifold`]: Hermite (C1) and C2 interpolation.
+
+use nalgebra::DVector;
+
+use crate::ambient::Trajectory;
+use crate::assembly::{self, Ends, Intervals, Linearisation, Sensitivity};
+use crate::error::{Error, Result};
+use crate::manifold::{Manifold, MEMBERSHIP_TOLERANCE};
+use crate::manifold_hermite::{self, HermiteData, Knot};
+use crate::validate;
+
+/// End conditions of a C2 interpolating spline on a manifold.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ManifoldEnds {
+    /// Zero covariant acceleration at both ends.
+    Natural,
+    /// Given velocities (ambient coordinates, tangent) at the first and last knots.
+    Clamped {
+        /// Velocity at the first knot.
+        start: DVector<f64>,
+        /// Velocity at the last knot.
+        end: DVector<f64>,
+    },
+    /// A closed curve: the first and last points agree and the curve is C2 across them.
+    Periodic,
+}
+
+/// What to evaluate on a curve in a manifold; every value is in ambient coordinates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CurveQuantity {
+    /// The point `x(t)`.
+    Point = 0,
+    /// The velocity `x'(t)`.
+    Velocity = 1,
+    /// The covariant acceleration `D_t x'`.
+    Acceleration = 2,
+    /// The covariant jerk `D_t^2 x'` (it may jump at the knots).
+    Jerk = 3,
+}
+
+/// A Riemannian cubic spline on a manifold `M`: on each knot interval a critical point of
+/// `Phi = integral <D_t x', D_t x'> dt`, solved to solver tolerance in ambient coordinates.
+/// Evaluation is O(1) per query after locating the interval (Taylor coefficients of the steps).
+#[derive(Clone, Debug)]
+pub struct ManifoldSpline<M: Manifold> {
+    manifold: M,
+    times: Vec<f64>,
+    knot_velocities: Vec<DVector<f64>>,
+    pieces: Vec<Trajectory>,
+}
+
+/// Checks (or, with `project`, projects) the points.
+fn points<M: Manifold>(
+    manifold: &M,
+    argument: &'static str,
+    given: &[DVector<f64>],
+    project: bool,
+) -> Result<Vec<DVector<f64>>> {
+    given
+        .iter()
+        .enumerate()
+        .map(|(index, x)| {
+            finite_vector(manifold, argument, index, x)?;
+            let defect = manifold.point_defect(x);
+            if defect <= MEMBERSHIP_TOLERANCE && !project {
+                return Ok(x.clone());
+            }
+            match manifold.project_point(x) {
+                Some(p) if project => Ok(p),
+                _ => Err(Error::NotOnManifold {
+                    argument,
+                    index,
+                    defect,
+                }),
+            }
+        })
+        .collect()
+}
+
+/// Checks (or, with `project`, projects) tangent vectors at the points `at`.
+fn tangents<M: Manifold>(
+    manifold: &M,
+    argument: &'static str,
+    given: &[DVector<f64>],
+    at: &[&DVector<f64>],
+    project: bool,
+) -> Result<Vec<DVector<f64>>> {
+    given
+        .iter()
+        .zip(at)
+        .enumerate()
+        .map(|(index, (v, x))| {
+            finite_vector(manifold, argument, index, v)?;
+            if project {
+                return Ok(manifold.project_tangent(x, v));
+            }
+            let defect = manifold.tangent_defect(x, v);
+            if defect > MEMBERSHIP_TOLERANCE {
+                return Err(Error::NotTangent {
+                    argument,
+                    index,
+                    defect,
+                });
+            }
+            Ok(v.clone())
+        })
+        .collect()
+}
+
+fn finite_vector<M: Manifold>(
+    manifold: &M,
+    argument: &'static str,
+    index: usize,
+    v: &DVector<f64>,
+) -> Result<()> {
+    if v.len() != manifold.ambient_dimension() {
+        return Err(Error::WrongDimension {
+            argument,
+            index,
+            expected: manifold.ambient_dimension(),
+            got: v.len(),
+        });
+    }
+    if !v.iter().all(|c| c.is_finite()) {
+        return Err(Error::NonFinite { argument, index });
+    }
+    Ok(())
+}
+
+/// The intervals of a spline on a manifold, for the shared assembly.
+struct ManifoldIntervals<'a, M: Manifold> {
+    manifold: &'a M,
+    times: &'a [f64],
+    knots: &'a [Knot],
+}
+
+impl<M: Manifold> ManifoldIntervals<'_, M> {
+    fn data(&self, k: usize, v: &[DVector<f64>]) -> HermiteData<'_, M> {
+        let h = self.length(k);
+        let (start, end) = (&self.knots[k], &self.knots[k + 1]);
+        HermiteData {
+            manifold: self.manifold,
+            start,
+            end,
+            w0: &start.basis * &v[k] * h,
+            w1: &end.basis * &v[k + 1] * h,
+        }
+    }
+}
+
+impl<M: Manifold> Intervals for ManifoldIntervals<'_, M> {
+    fn dimension(&self) -> usize {
+        self.manifold.dimension()
+    }
+
+    fn count(&self) -> usize {
+        self.knots.len() - 1
+    }
+
+    fn length(&self, k: usize) -> f64 {
+        self.times[k + 1] - self.times[k]
+    }
+
+    fn chord_model(&self, k: usize, v: &[DVector<f64>]) -> Linearisation {
+        let (a, b) = (&self.knots[k], &self.knots[k + 1]);
+        let m = self.manifold;
+        let zero = || DVector::zeros(a.x.len());
+        let chord_start = &a.dual * m.log(&a.x, &b.x).unwrap_or_else(zero);
+        let chord_end = -(&b.dual * m.log(&b.x, &a.x).unwrap_or_else(zero));
+        Linearisation::chord_model(
+            &chord_start,
+            &chord_end,
+            &(&a.dual * &b.basis),
+            &(&b.dual * &a.basis),
+            &v[k],
+            &v[k + 1],
+            self.length(k),
+        )
+    }
+
+    fn solve(
+        &self,
+        k: usize,
+        v: &[DVector<f64>],
+        guess: Option<DVector<f64>>,
+    ) -> Result<Sensitivity> {
+        let failed = |residual| Error::HermiteFailed {
+            interval: k,
+            residual,
+        };
+        let solution = manifold_hermite::solve(&self.data(k, v), guess, true).map_err(failed)?;
+        let shot = &solution.shot;
+        Sensitivity::new(
+            solution.unknowns.clone(),
+            &shot.jacobian,
+            &shot.end_acceleration,
+            &shot.end_acceleration_jacobian,
+            self.length(k),
+        )
+        .ok_or(failed(f64::NAN))
+    }
+}
+
+impl<M: Manifold> ManifoldSpline<M> {
+    /// The Hermite spline: on each interval the Riemannian cubic with the given points and
+    /// velocities (ambient coordinates, tangent) at its ends; C1 at the knots. With `project`,
+    /// points and velocities are projected onto the manifold and its tangent spaces instead of
+    /// checked.
+    pub fn hermite(
+        manifold: M,
+        times: &[f64],
+        points: &[DVector<f64>],
+        velocities: &[DVector<f64>],
+        project: bool,
+    ) -> Result<Self> {
+        validate::keyframes(times, points.len())?;
+        if velocities.len() != times.len() {
+            return Err(Error::LengthMismatch {
+                argument: "velocities",
+                expected: times.len(),
+                got: velocities.len(),
+            });
+        }
+        let points = self::points(&manifold, "points", points, project)?;
+        let at: Vec<&DVector<f64>> = points.iter().collect();
+        let velocities = tangents(&manifold, "velocities", velocities, &at, project)?;
+        let knots: Vec<Knot> = points
+            .into_iter()
+            .map(|x| Knot::new(&manifold, x))
+            .collect();
+        let pieces = (0..times.len() - 1)
+            .map(|k| {
+                let h = times[k + 1] - times[k];
+                let data = HermiteData {
+                    manifold: &manifold,
+                    start: &knots[k],
+                    end: &knots[k + 1],
+                    w0: &velocities[k] * h,
+                    w1: &velocities[k + 1] * h,
+                };
+                let solution = manifold_hermite::solve(&data, None, false).map_err(|residual| {
+                    Error::HermiteFailed {
+                        interval: k,
+                        residual,
+                    }
+                })?;
+                Ok(data.trajectory(&solution.unknowns))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Self {
+            manifold,
+            times: times.to_vec(),
+            knot_velocities: velocities,
+            pieces,
+        })
+    }
+
+    /// The C2 interpolating spline: the minimiser of `Phi` over C1 interpolants of the points,
+    /// with the given end conditions (see [`ManifoldSpline::hermite`] for `project`).
+    pub fn interpolate(
+        manifold: M,
+        times: &[f64],
+        points: &[DVector<f64>],
+        ends: ManifoldEnds,
+        project: bool,
+    ) -> Result<Self> {
+        validate::keyframes(times, points.len())?;
+        let mut points = self::points(&manifold, "points", points, project)?;
+        let n = times.len() - 1;
+        let d = manifold.dimension();
+        let mut knots: Vec<Knot> = points
+            .iter()
+            .map(|x| Knot::new(&manifold, x.clone()))
+            .collect();
+        let mut velocities = vec![DVector::zeros(d); n + 1];
+        let layout = match &ends {
+            ManifoldEnds::Natural => Ends::Natural,
+            ManifoldEnds::Clamped { start, end } => {
+                let given = [start.clone(), end.clone()];
+                let at = [&points[0], &points[n]];
+                let ends = tangents(&manifold, "end_velocities", &given, &at, project)?;
+                velocities[0] = &knots[0].dual * &ends[0];
+                velocities[n] = &knots[n].dual * &ends[1];
+                Ends::Clamped
+            }
+            ManifoldEnds::Periodic => {
+                let distance = (&points[n] - &points[0]).amax();
+                if distance > 1e-12 {
+                    return Err(Error::NotClosed { distance });
+                }
+                points[n] = points[0].clone();
+                knots[n] = knots[0].clone();
+                Ends::Periodic
+            }
+        };
+        let intervals = ManifoldIntervals {
+            manifold: &manifold,
+            times,
+            knots: &knots,
+        };
+        let (velocities, solved) = assembly::knot_velocities(&intervals, layout, velocities)?;
+        let pieces = solved
+            .iter()
+            .enumerate()
+            .map(|(k, s)| intervals.data(k, &velocities).trajectory(&s.unknowns))
+            .collect();
+        let knot_velocities = knots
+            .iter()
+            .zip(&velocities)
+            .map(|(knot, v)| &knot.basis * v)
+            .collect();
+        Ok(Self {
+            manifold,
+            times: times.to_vec(),
+            knot_velocities,
+            pieces,
+        })
+    }
+
+    /// The manifold.
+    pub fn manifold(&self) -> &M {
+        &self.manifold
+    }
+
+    /// The knot times (s).
+    pub fn times(&self) -> &[f64] {
+        &self.times
+    }
+
+    /// The velocities at the knots (ambient coordinates): given or solved for.
+    pub fn knot_velocities(&self) -> &[DVector<f64>] {
+        &self.knot_velocities
+    }
+
+    /// `quantity` at `t` (ambient coordinates).
+    pub fn evaluate(&self, t: f64, quantity: CurveQuantity) -> Result<DVector<f64>> {
+        self.sample(t, 0, quantity)
+    }
+
+    fn sample(&self, t: f64, index: usize, quantity: CurveQuantity) -> Result<DVector<f64>> {
+        let (k, s) = validate::locate(&self.times, t, index)?;
+        let h = self.times[k + 1] - self.times[k];
+        // The discriminant is the order: the component of the state `(x, V1, V2, V3)`.
+        let order = quantity as usize;
+        Ok(self.pieces[k].component(order, s) / h.powi(order as i32))
+    }
+
+    /// Evaluates `quantity` at every time in `times`, writing `m` values per time (the ambient
+    /// dimension) into `out`. Times must lie in `[t_0, t_N]`.
+    pub fn evaluate_into(
+        &self,
+        times: &[f64],
+        quantity: CurveQuantity,
+        out: &mut [f64],
+    ) -> Result<()> {
+        let width = self.manifold.ambient_dimension();
+        if out.len() != width * times.len() {
+            return Err(Error::LengthMismatch {
+                argument: "out",
+                expected: width * times.len(),
+                got: out.len(),
+            });
+        }
+        for (i, (&t, chunk)) in times.iter().zip(out.chunks_exact_mut(width)).enumerate() {
+            chunk.copy_from_slice(self.sample(t, i, quantity)?.as_slice());
+        }
+        Ok(())
+    }
+
+    /// `Phi` on each interval: `integral <D_t x', D_t x'> dt`.
+    pub fn interval_energies(&self) -> Vec<f64> {
+        self.pieces
+            .iter()
+            .zip(self.times.windows(2))
+            .map(|(p, w)| p.acceleration_energy(&self.manifold) / (w[1] - w[0]).powi(3))
+            .collect()
+    }
+
+    /// `Phi = integral <D_t x', D_t x'> dt` over `[t_0, t_N]`.
+    pub fn energy(&self) -> f64 {
+        self.interval_energies().iter().sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::manifold::{Hyperbolic, Sphere};
+
+    fn on_sphere(v: [f64; 3]) -> DVector<f64> {
+        DVector::from_column_slice(&v).normalize()
+    }
+
+    fn check_c2<M: Manifold>(spline: &ManifoldSpline<M>, points: &[DVector<f64>]) {
+        let times = spline.times().to_vec();
+        for (k, &t) in times.iter().enumerate() {
+            let x = spline.evaluate(t, CurveQuantity::Point).unwrap();
+            assert!((x - &points[k]).amax() < 1e-12, "knot {k}");
+        }
+        for k in 1..times.len() - 1 {
+            let before = times[k] - (times[k] - times[k - 1]) * 1e-9;
+            for q in [CurveQuantity::Velocity, CurveQuantity::Acceleration] {
+                let left = spline.evaluate(before, q).unwrap();
+                let right = spline.evaluate(times[k], q).unwrap();
+                assert!((left - right).amax() < 1e-7, "knot {k}, {q:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn natural_and_periodic_splines_are_c2_on_the_sphere() {
+        let points: Vec<_> = [
+            [1.0, 0.0, 0.0],
+            [0.3, 1.0, 0.2],
+            [-0.5, 0.4, 1.0],
+            [0.2, -1.0, 0.5],
+        ]
+        .iter()
+        .map(|v| on_sphere(*v))
+        .collect();
+        let times = [0.0, 1.0, 2.2, 3.0];
+        let natural = ManifoldSpline::interpolate(
+            Sphere::new(2),
+            &times,
+            &points,
+            ManifoldEnds::Natural,
+            false,
+        )
+        .unwrap();
+        check_c2(&natural, &points);
+        for t in [0.0, 3.0] {
+            assert!(
+                natural
+                    .evaluate(t, CurveQuantity::Acceleration)
+                    .unwrap()
+                    .amax()
+                    < 1e-10
+            );
+        }
+        let mut closed = points.clone();
+        closed.push(points[0].clone());
+        let times = [0.0, 1.0, 2.2, 3.0, 4.5];
+        let periodic = ManifoldSpline::interpolate(
+            Sphere::new(2),
+            &times,
+            &closed,
+            ManifoldEnds::Periodic,
+            false,
+        )
+        .unwrap();
+        check_c2(&periodic, &closed);
+        for q in [CurveQuantity::Velocity, CurveQuantity::Acceleration] {
+            let start = periodic.evaluate(0.0, q).unwrap();
+            let end = periodic.evaluate(4.5 - 1.5e-9, q).unwrap();
+            assert!((start - end).amax() < 1e-7, "{q:?}");
+        }
+    }
+
+    #[test]
+    fn clamped_spline_on_the_hyperboloid_meets_its_end_velocities() {
+        let h = Hyperbolic::new(2);
+        let points: Vec<_> = [[0.0f64, 0.0], [1.0, 0.5], [0.5, 2.0]]
+            .iter()
+            .map(|p| DVector::from_vec(vec![(1.0 + p[0] * p[0] + p[1] * p[1]).sqrt(), p[0], p[1]]))
+            .collect();
+        let start = h.project_tangent(&points[0], &DVector::from_vec(vec![0.0, 1.0, -1.0]));
+        let end = h.project_tangent(&points[2], &DVector::from_vec(vec![0.0, 0.5, 0.5]));
+        let ends = ManifoldEnds::Clamped {
+            start: start.clone(),
+            end: end.clone(),
+        };
+        let spline =
+            ManifoldSpline::interpolate(h, &[0.0, 1.0, 2.0], &points, ends, false).unwrap();
+        check_c2(&spline, &points);
+        assert!((spline.evaluate(0.0, CurveQuantity::Velocity).unwrap() - start).amax() < 1e-10);
+        assert!((spline.evaluate(2.0, CurveQuantity::Velocity).unwrap() - end).amax() < 1e-10);
+    }
+
+    #[test]
+    fn bad_points_and_velocities_are_named() {
+        let s = Sphere::new(2);
+        let good = on_sphere([1.0, 0.0, 0.0]);
+        let off = DVector::from_vec(vec![0.0, 1.0 + 1e-6, 0.0]);
+        let times = [0.0, 1.0];
+        let err = ManifoldSpline::interpolate(
+            s,
+            &times,
+            &[good.clone(), off.clone()],
+            ManifoldEnds::Natural,
+            false,
+        );
+        assert!(matches!(err, Err(Error::NotOnManifold { index: 1, .. })));
+        assert!(ManifoldSpline::interpolate(
+            s,
+            &times,
+            &[good.clone(), off],
+            ManifoldEnds::Natural,
+            true
+        )
+        .is_ok());
+        let not_tangent = DVector::from_vec(vec![0.1, 1.0, 0.0]);
+        let zero = DVector::zeros(3);
+        let y = on_sphere([0.0, 1.0, 0.0]);
+        let err = ManifoldSpline::hermite(s, &times, &[good, y], &[not_tangent, zero], false);
+        assert!(matches!(err, Err(Error::NotTangent { index: 0, .. })));
+    }
+}
