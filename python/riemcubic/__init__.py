@@ -5,10 +5,25 @@ A Riemannian cubic minimises the mean squared covariant acceleration
 Paden, 1989). On SO(3) with the bi-invariant metric, ``Phi = integral |w'|^2 dt`` with ``w``
 the body angular velocity. Units are radians and seconds; angular velocities are in the body
 frame unless a ``frame="spatial"`` argument says otherwise.
+
+Beyond SO(3): `ManifoldSpline` on `Euclidean`, `Sphere` and `Hyperbolic` space (ambient
+coordinates), and `PoseSpline` for rigid-body poses in ``R^3 x SO(3)``.
 """
 
 from riemcubic._core import SolverError
+from riemcubic._manifold_spline import Euclidean, Hyperbolic, ManifoldSpline, Sphere
+from riemcubic._pose_spline import PoseSpline
 from riemcubic._reduced import ReducedSolution, integrate_reduced
 from riemcubic._rotation_spline import RotationSpline
 
-__all__ = ["RotationSpline", "ReducedSolution", "SolverError", "integrate_reduced"]
+__all__ = [
+    "Euclidean",
+    "Hyperbolic",
+    "ManifoldSpline",
+    "PoseSpline",
+    "ReducedSolution",
+    "RotationSpline",
+    "SolverError",
+    "Sphere",
+    "integrate_reduced",
+]

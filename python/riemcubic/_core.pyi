@@ -28,3 +28,55 @@ class RotationSplineCore:
 def integrate_reduced(
     w0: list[float], dw0: list[float], c: list[float], times: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]: ...
+
+class ManifoldSplineCore:
+    @staticmethod
+    def hermite(
+        kind: str,
+        n: int,
+        times: NDArray[np.float64],
+        points: NDArray[np.float64],
+        velocities: NDArray[np.float64],
+        project: bool,
+    ) -> ManifoldSplineCore: ...
+    @staticmethod
+    def interpolate(
+        kind: str,
+        n: int,
+        times: NDArray[np.float64],
+        points: NDArray[np.float64],
+        bc: str,
+        project: bool,
+        start: list[float] | None = None,
+        end: list[float] | None = None,
+    ) -> ManifoldSplineCore: ...
+    def evaluate(self, times: NDArray[np.float64], quantity: str) -> NDArray[np.float64]: ...
+    def energy(self) -> float: ...
+    def interval_energies(self) -> NDArray[np.float64]: ...
+    def knot_velocities(self) -> NDArray[np.float64]: ...
+    def times(self) -> NDArray[np.float64]: ...
+
+class PoseSplineCore:
+    @staticmethod
+    def hermite(
+        times: NDArray[np.float64],
+        positions: NDArray[np.float64],
+        quaternions: NDArray[np.float64],
+        linear_velocities: NDArray[np.float64],
+        angular_velocities: NDArray[np.float64],
+        length_scale: float,
+    ) -> PoseSplineCore: ...
+    @staticmethod
+    def interpolate(
+        times: NDArray[np.float64],
+        positions: NDArray[np.float64],
+        quaternions: NDArray[np.float64],
+        bc: str,
+        length_scale: float,
+        ends: list[list[float]] | None = None,
+    ) -> PoseSplineCore: ...
+    def position(self) -> ManifoldSplineCore: ...
+    def orientation(self) -> RotationSplineCore: ...
+    def length_scale(self) -> float: ...
+    def energy(self) -> float: ...
+    def interval_energies(self) -> NDArray[np.float64]: ...

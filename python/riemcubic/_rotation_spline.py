@@ -114,6 +114,12 @@ class RotationSpline:
             self._core = RotationSplineCore.interpolate(t, quats, bc)
         self._kind = bc
 
+    @classmethod
+    def _from_core(cls, core: RotationSplineCore, kind: str) -> RotationSpline:
+        spline = cls.__new__(cls)
+        spline._core, spline._kind = core, kind
+        return spline
+
     @property
     def times(self) -> np.ndarray:
         """Knot times (s), shape (N,)."""

@@ -1,10 +1,13 @@
 //! Python bindings of the `riemcubic` core: conversions and error mapping only.
 
-use nalgebra::Vector3;
+use nalgebra::{DVector, Vector3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
-use riemcubic::{EndConditions, Error, Frame, Quantity, RotationSpline};
+use riemcubic::{
+    CurveQuantity, EndConditions, Error, Euclidean, Frame, Hyperbolic, ManifoldEnds,
+    ManifoldSpline, PoseEnds, PoseSpline, Quantity, RotationSpline, Sphere,
+};
 
 pyo3::create_exception!(
     riemcubic._core,
@@ -192,6 +195,318 @@ impl RotationSplineCore {
     }
 }
 
+/// The rows of an (N, m) array as vectors.
+fn dynamic_rows(array: &PyReadonlyArray2<'_, f64>) -> Vec<DVector<f64>> {
+    array
+        .as_array()
+        .rows()
+        .into_iter()
+        .map(|r| DVector::from_iterator(r.len(), r.iter().copied()))
+        .collect()
+}
+
+/// A spline on one of the model spaces.
+#[derive(Clone)]
+enum AnySpline {
+    Euclidean(ManifoldSpline<Euclidean>),
+    Sphere(ManifoldSpline<Sphere>),
+    Hyperbolic(ManifoldSpline<Hyperbolic>),
+}
+
+/// Runs `$body` with `$s` bound to the spline inside an `AnySpline`.
+macro_rules! with_spline {
+    ($any:expr, $s:ident => $body:expr) => {
+        match $any {
+            AnySpline::Euclidean($s) => $body,
+            AnySpline::Sphere($s) => $body,
+            AnySpline::Hyperbolic($s) => $body,
+        }
+    };
+}
+
+/// A model space by name and dimension.
+#[derive(Clone, Copy)]
+enum Space {
+    Euclidean(usize),
+    Sphere(usize),
+    Hyperbolic(usize),
+}
+
+fn parse_space(kind: &str, n: usize) -> PyResult<Space> {
+    match kind {
+        "euclidean" if n >= 1 => Ok(Space::Euclidean(n)),
+        "sphere" if n >= 2 => Ok(Space::Sphere(n)),
+        "hyperbolic" if n >= 2 => Ok(Space::Hyperbolic(n)),
+        _ => Err(PyValueError::new_err(format!(
+            "no manifold {kind:?} of dimension {n}"
+        ))),
+    }
+}
+
+/// Builds a spline on `space` with `$build`, an expression in the manifold `$m` (a macro,
+/// since closures cannot be generic).
+macro_rules! on_space {
+    ($space:expr, $m:ident => $build:expr) => {
+        match $space {
+            Space::Euclidean(n) => {
+                let $m = Euclidean::new(n);
+                $build.map(AnySpline::Euclidean)
+            }
+            Space::Sphere(n) => {
+                let $m = Sphere::new(n);
+                $build.map(AnySpline::Sphere)
+            }
+            Space::Hyperbolic(n) => {
+                let $m = Hyperbolic::new(n);
+                $build.map(AnySpline::Hyperbolic)
+            }
+        }
+    };
+}
+
+fn parse_curve_quantity(quantity: &str) -> PyResult<CurveQuantity> {
+    match quantity {
+        "point" => Ok(CurveQuantity::Point),
+        "velocity" => Ok(CurveQuantity::Velocity),
+        "acceleration" => Ok(CurveQuantity::Acceleration),
+        "jerk" => Ok(CurveQuantity::Jerk),
+        _ => Err(PyValueError::new_err(format!(
+            "unknown quantity {quantity:?}"
+        ))),
+    }
+}
+
+/// The compiled manifold spline; `riemcubic.ManifoldSpline` wraps it.
+#[pyclass(module = "riemcubic._core", frozen)]
+struct ManifoldSplineCore {
+    inner: AnySpline,
+}
+
+#[pymethods]
+impl ManifoldSplineCore {
+    /// Hermite spline on the space `kind` ('euclidean', 'sphere', 'hyperbolic') of dimension
+    /// `n`, from times (N,), points (N, m) and velocities (N, m).
+    #[staticmethod]
+    fn hermite(
+        py: Python<'_>,
+        kind: &str,
+        n: usize,
+        times: PyReadonlyArray1<'_, f64>,
+        points: PyReadonlyArray2<'_, f64>,
+        velocities: PyReadonlyArray2<'_, f64>,
+        project: bool,
+    ) -> PyResult<Self> {
+        let space = parse_space(kind, n)?;
+        let times = times.as_array().to_vec();
+        let (points, velocities) = (dynamic_rows(&points), dynamic_rows(&velocities));
+        let inner = py
+            .detach(|| {
+                on_space!(space, m => ManifoldSpline::hermite(m, &times, &points, &velocities, project))
+            })
+            .map_err(to_py_err)?;
+        Ok(Self { inner })
+    }
+
+    /// C2 spline; `bc` is 'natural', 'clamped' (with `start`, `end`) or 'periodic'.
+    #[staticmethod]
+    #[pyo3(signature = (kind, n, times, points, bc, project, start=None, end=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn interpolate(
+        py: Python<'_>,
+        kind: &str,
+        n: usize,
+        times: PyReadonlyArray1<'_, f64>,
+        points: PyReadonlyArray2<'_, f64>,
+        bc: &str,
+        project: bool,
+        start: Option<Vec<f64>>,
+        end: Option<Vec<f64>>,
+    ) -> PyResult<Self> {
+        let ends = match (bc, start, end) {
+            ("natural", _, _) => ManifoldEnds::Natural,
+            ("periodic", _, _) => ManifoldEnds::Periodic,
+            ("clamped", Some(s), Some(e)) => ManifoldEnds::Clamped {
+                start: DVector::from_vec(s),
+                end: DVector::from_vec(e),
+            },
+            ("clamped", _, _) => {
+                return Err(PyValueError::new_err(
+                    "bc='clamped' needs both end velocities",
+                ))
+            }
+            _ => return Err(PyValueError::new_err(format!("unknown bc {bc:?}"))),
+        };
+        let space = parse_space(kind, n)?;
+        let times = times.as_array().to_vec();
+        let points = dynamic_rows(&points);
+        let inner = py
+            .detach(|| {
+                on_space!(space, m => ManifoldSpline::interpolate(m, &times, &points, ends.clone(), project))
+            })
+            .map_err(to_py_err)?;
+        Ok(Self { inner })
+    }
+
+    /// Samples `quantity` ('point', 'velocity', 'acceleration', 'jerk') at `times`: (M, m).
+    fn evaluate<'py>(
+        &self,
+        py: Python<'py>,
+        times: PyReadonlyArray1<'py, f64>,
+        quantity: &str,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let quantity = parse_curve_quantity(quantity)?;
+        let times = times.as_array().to_vec();
+        let width = with_spline!(&self.inner, s => s.knot_velocities()[0].len());
+        let out = PyArray2::<f64>::zeros(py, [times.len(), width], false);
+        {
+            let mut write = out.readwrite();
+            let buffer = write
+                .as_slice_mut()
+                .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+            py.detach(|| with_spline!(&self.inner, s => s.evaluate_into(&times, quantity, buffer)))
+                .map_err(to_py_err)?;
+        }
+        Ok(out)
+    }
+
+    /// Phi over the whole span.
+    fn energy(&self) -> f64 {
+        with_spline!(&self.inner, s => s.energy())
+    }
+
+    /// Phi on each interval.
+    fn interval_energies<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        with_spline!(&self.inner, s => s.interval_energies()).into_pyarray(py)
+    }
+
+    /// Velocities at the knots, (N, m).
+    fn knot_velocities<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let rows = with_spline!(&self.inner, s => s.knot_velocities().to_vec());
+        let width = rows[0].len();
+        let flat: Vec<f64> = rows.iter().flat_map(|r| r.iter().copied()).collect();
+        numpy::ndarray::Array2::from_shape_vec((rows.len(), width), flat)
+            .expect("N rows of m values")
+            .into_pyarray(py)
+    }
+
+    /// The knot times.
+    fn times<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        with_spline!(&self.inner, s => s.times().to_vec()).into_pyarray(py)
+    }
+}
+
+/// The compiled pose spline; `riemcubic.PoseSpline` wraps it.
+#[pyclass(module = "riemcubic._core", frozen)]
+struct PoseSplineCore {
+    inner: PoseSpline,
+}
+
+#[pymethods]
+impl PoseSplineCore {
+    /// Hermite pose spline from times (N,), positions (N, 3), quaternions (N, 4) as
+    /// (x, y, z, w), linear velocities (N, 3) and body angular velocities (N, 3).
+    #[staticmethod]
+    fn hermite(
+        py: Python<'_>,
+        times: PyReadonlyArray1<'_, f64>,
+        positions: PyReadonlyArray2<'_, f64>,
+        quaternions: PyReadonlyArray2<'_, f64>,
+        linear_velocities: PyReadonlyArray2<'_, f64>,
+        angular_velocities: PyReadonlyArray2<'_, f64>,
+        length_scale: f64,
+    ) -> PyResult<Self> {
+        let times = times.as_array().to_vec();
+        let positions = vectors("positions", &positions)?;
+        let rotations =
+            riemcubic::so3::unit_quaternions_xyzw(&rows::<4>("rotations", &quaternions)?)
+                .map_err(to_py_err)?;
+        let linear = vectors("linear_velocities", &linear_velocities)?;
+        let angular = vectors("angular_velocities", &angular_velocities)?;
+        let inner = py
+            .detach(|| {
+                PoseSpline::hermite(
+                    &times,
+                    &positions,
+                    &rotations,
+                    &linear,
+                    &angular,
+                    length_scale,
+                )
+            })
+            .map_err(to_py_err)?;
+        Ok(Self { inner })
+    }
+
+    /// C2 pose spline; `bc` is 'natural', 'clamped' (with `ends` = (linear start, linear end,
+    /// angular start, angular end)) or 'periodic'.
+    #[staticmethod]
+    #[pyo3(signature = (times, positions, quaternions, bc, length_scale, ends=None))]
+    fn interpolate(
+        py: Python<'_>,
+        times: PyReadonlyArray1<'_, f64>,
+        positions: PyReadonlyArray2<'_, f64>,
+        quaternions: PyReadonlyArray2<'_, f64>,
+        bc: &str,
+        length_scale: f64,
+        ends: Option<[[f64; 3]; 4]>,
+    ) -> PyResult<Self> {
+        let ends = match (bc, ends) {
+            ("natural", _) => PoseEnds::Natural,
+            ("periodic", _) => PoseEnds::Periodic,
+            ("clamped", Some([a, b, c, d])) => PoseEnds::Clamped {
+                linear_start: a.into(),
+                linear_end: b.into(),
+                angular_start: c.into(),
+                angular_end: d.into(),
+            },
+            ("clamped", None) => {
+                return Err(PyValueError::new_err(
+                    "bc='clamped' needs the end velocities",
+                ))
+            }
+            _ => return Err(PyValueError::new_err(format!("unknown bc {bc:?}"))),
+        };
+        let times = times.as_array().to_vec();
+        let positions = vectors("positions", &positions)?;
+        let rotations =
+            riemcubic::so3::unit_quaternions_xyzw(&rows::<4>("rotations", &quaternions)?)
+                .map_err(to_py_err)?;
+        let inner = py
+            .detach(|| PoseSpline::interpolate(&times, &positions, &rotations, ends, length_scale))
+            .map_err(to_py_err)?;
+        Ok(Self { inner })
+    }
+
+    /// The position part.
+    fn position(&self) -> ManifoldSplineCore {
+        ManifoldSplineCore {
+            inner: AnySpline::Euclidean(self.inner.position_spline().clone()),
+        }
+    }
+
+    /// The orientation part.
+    fn orientation(&self) -> RotationSplineCore {
+        RotationSplineCore {
+            inner: self.inner.orientation_spline().clone(),
+        }
+    }
+
+    /// The length scale L.
+    fn length_scale(&self) -> f64 {
+        self.inner.length_scale()
+    }
+
+    /// Phi = Phi_rotation + Phi_position / L^2 over the whole span.
+    fn energy(&self) -> f64 {
+        self.inner.energy()
+    }
+
+    /// Phi on each interval.
+    fn interval_energies<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.inner.interval_energies().into_pyarray(py)
+    }
+}
+
 fn vector3(name: &'static str, v: Vec<f64>) -> PyResult<Vector3<f64>> {
     if v.len() != 3 {
         return Err(PyValueError::new_err(format!(
@@ -232,6 +547,8 @@ fn integrate_reduced<'py>(
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<RotationSplineCore>()?;
+    m.add_class::<ManifoldSplineCore>()?;
+    m.add_class::<PoseSplineCore>()?;
     m.add_function(wrap_pyfunction!(integrate_reduced, m)?)?;
     m.add("SolverError", m.py().get_type::<SolverError>())?;
     Ok(())

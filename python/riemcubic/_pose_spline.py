@@ -1,0 +1,201 @@
+"""Riemannian cubic splines of rigid-body poses in R^3 x SO(3)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import transform as _transform
+from scipy.spatial.transform import Rotation
+
+from riemcubic import _validation as check
+from riemcubic._core import PoseSplineCore
+from riemcubic._manifold_spline import Euclidean, ManifoldSpline
+from riemcubic._rotation_spline import BOUNDARY_CONDITIONS, RotationSpline
+
+#: scipy's ``RigidTransform`` where the installed scipy has it (1.16 on), else ``None``.
+RigidTransform = getattr(_transform, "RigidTransform", None)
+
+
+class PoseSpline:
+    """Exact Riemannian cubic spline of rigid-body poses (position, orientation).
+
+    The metric of ``R^3 x SO(3)`` weighs positions by a length scale ``L``: a pose velocity
+    with linear velocity ``p'`` and body angular velocity ``w`` has squared norm
+    ``|w|^2 + |p'|^2 / L^2``, so
+
+    ``Phi = integral |w'|^2 dt + integral |p''|^2 dt / L^2``.
+
+    This is also SE(3) with the left-invariant metric of unit inertia (the body velocity
+    ``(w, R^T p')`` has the same norm, ``R`` being orthogonal). The Euler-Lagrange equation
+    splits: the position is the classical cubic spline of the positions and the orientation the
+    Riemannian cubic spline of the rotations (`RotationSpline`), whatever ``L``; ``L`` weighs
+    the two parts of ``Phi`` only.
+
+    Parameters
+    ----------
+    times : array_like, shape (N,)
+        Knot times (s), strictly increasing, N >= 2.
+    positions : array_like, shape (N, 3), or scipy RigidTransform of length N
+        Positions (m). A ``RigidTransform`` gives both positions and rotations (then
+        ``rotations`` must be None).
+    rotations : scipy.spatial.transform.Rotation, length N
+        Orientations.
+    linear_velocities, angular_velocities : array_like, shape (N, 3), optional
+        Velocities at the knots (both or neither): linear in m/s, angular in rad/s in the body
+        frame unless ``frame="spatial"``. Given, the spline is the Hermite spline (C1).
+    bc : {"natural", "clamped", "periodic"}, optional
+        End conditions of the C2 spline without velocities. "clamped" needs
+        ``end_linear_velocities`` and ``end_angular_velocities``; "periodic" needs the first and
+        last poses to agree.
+    length_scale : float, optional
+        ``L`` (m), positive. Default 1.
+    end_linear_velocities, end_angular_velocities : tuple of two array_like of shape (3,)
+        ``(start, end)`` velocities for ``bc="clamped"``.
+    frame : {"body", "spatial"}, optional
+        Frame of the given angular velocities. Default "body".
+
+    Raises
+    ------
+    ValueError
+        For bad input, naming the argument and index.
+    riemcubic.SolverError
+        If a solve fails.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scipy.spatial.transform import Rotation
+    >>> from riemcubic import PoseSpline
+    >>> times = [0.0, 1.0, 2.0, 3.0]
+    >>> positions = [[0, 0, 0], [1, 0, 0], [1, 1, 0], [1, 1, 1]]
+    >>> rotations = Rotation.from_rotvec([[0, 0, 0], [0, 0, 0.5], [0.3, 0, 1.0], [0.3, 0.4, 1.2]])
+    >>> spline = PoseSpline(times, positions, rotations, length_scale=0.5)
+    >>> p, r = spline(np.linspace(0, 3, 4))
+    >>> p.shape, len(r)
+    ((4, 3), 4)
+    >>> bool(np.isclose(spline.energy(), spline.orientation_spline.energy()
+    ...                 + spline.position_spline.energy() / 0.5**2))
+    True
+    """
+
+    def __init__(
+        self,
+        times,
+        positions,
+        rotations: Rotation | None = None,
+        linear_velocities=None,
+        angular_velocities=None,
+        bc: str = "natural",
+        length_scale: float = 1.0,
+        *,
+        end_linear_velocities=None,
+        end_angular_velocities=None,
+        frame: str = "body",
+    ):
+        t = check.knot_times(times)
+        if RigidTransform is not None and isinstance(positions, RigidTransform):
+            if rotations is not None:
+                raise ValueError("`rotations` must be None when `positions` is a RigidTransform")
+            if positions.single or len(positions) != t.size:
+                got = 1 if positions.single else len(positions)
+                raise ValueError(f"`positions` must hold {t.size} transforms (one per time), got {got}")
+            positions, rotations = positions.translation, positions.rotation
+        p = check.vectors(positions, t.size, "positions")
+        rots = check.rotations(rotations, t.size)
+        frame = check.frame(frame)
+        scale = float(length_scale)
+        if not (np.isfinite(scale) and scale > 0):
+            raise ValueError(f"`length_scale` must be positive and finite, got {length_scale!r}")
+        quats = np.ascontiguousarray(rots.as_quat())
+        if (linear_velocities is None) != (angular_velocities is None):
+            raise ValueError("give both `linear_velocities` and `angular_velocities`, or neither")
+        if bc not in BOUNDARY_CONDITIONS:
+            raise ValueError(f"`bc` must be one of {BOUNDARY_CONDITIONS}, got {bc!r}")
+        clamped = (end_linear_velocities, end_angular_velocities)
+        if linear_velocities is not None:
+            if bc != "natural" or clamped != (None, None):
+                raise ValueError("`bc` and end velocities do not apply when velocities are given")
+            v = check.vectors(linear_velocities, t.size, "linear_velocities")
+            w = check.vectors(angular_velocities, t.size, "angular_velocities")
+            if frame == "spatial":
+                w = rots.inv().apply(w)
+            self._core = PoseSplineCore.hermite(t, p, quats, v, np.ascontiguousarray(w), scale)
+            self._kind = "hermite"
+            return
+        if bc == "clamped":
+            if None in clamped:
+                raise ValueError("bc='clamped' needs `end_linear_velocities` and `end_angular_velocities`")
+            v = check.vectors(end_linear_velocities, 2, "end_linear_velocities")
+            w = check.vectors(end_angular_velocities, 2, "end_angular_velocities")
+            if frame == "spatial":
+                w = rots[[0, -1]].inv().apply(w)
+            ends = [list(v[0]), list(v[1]), list(w[0]), list(w[1])]
+            self._core = PoseSplineCore.interpolate(t, p, quats, bc, scale, ends)
+        else:
+            if clamped != (None, None):
+                raise ValueError(f"end velocities apply only to bc='clamped', not {bc!r}")
+            self._core = PoseSplineCore.interpolate(t, p, quats, bc, scale)
+        self._kind = bc
+
+    @property
+    def kind(self) -> str:
+        """``"hermite"``, ``"natural"``, ``"clamped"`` or ``"periodic"``."""
+        return self._kind
+
+    @property
+    def length_scale(self) -> float:
+        """The length scale ``L`` (m)."""
+        return self._core.length_scale()
+
+    @property
+    def position_spline(self) -> ManifoldSpline:
+        """The position part: the classical cubic spline, a `ManifoldSpline` on ``Euclidean(3)``."""
+        return ManifoldSpline._from_core(Euclidean(3), self._core.position(), self._kind)
+
+    @property
+    def orientation_spline(self) -> RotationSpline:
+        """The orientation part: a `RotationSpline`."""
+        return RotationSpline._from_core(self._core.orientation(), self._kind)
+
+    @property
+    def times(self) -> np.ndarray:
+        """Knot times (s), shape (N,)."""
+        return self.orientation_spline.times
+
+    def __call__(self, t):
+        """Poses at ``t``: ``(positions, rotations)``, positions of shape (3,) or (M, 3) (m)."""
+        return self.position_spline(t), self.orientation_spline(t)
+
+    def transform(self, t):
+        """Poses at ``t`` as a scipy ``RigidTransform`` (needs scipy >= 1.16)."""
+        if RigidTransform is None:
+            raise RuntimeError("the installed scipy has no RigidTransform (scipy >= 1.16 has)")
+        p, r = self(t)
+        return RigidTransform.from_components(p, r)
+
+    def linear_velocity(self, t) -> np.ndarray:
+        """Linear velocity ``p'`` (m/s), shape (3,) or (M, 3)."""
+        return self.position_spline.velocity(t)
+
+    def linear_acceleration(self, t) -> np.ndarray:
+        """Linear acceleration ``p''`` (m/s^2), shape (3,) or (M, 3)."""
+        return self.position_spline.acceleration(t)
+
+    def angular_velocity(self, t, frame: str = "body") -> np.ndarray:
+        """Angular velocity (rad/s) in ``frame``, shape (3,) or (M, 3)."""
+        return self.orientation_spline.angular_velocity(t, frame)
+
+    def angular_acceleration(self, t, frame: str = "body") -> np.ndarray:
+        """Covariant angular acceleration (rad/s^2) in ``frame``, shape (3,) or (M, 3)."""
+        return self.orientation_spline.angular_acceleration(t, frame)
+
+    def energy(self) -> float:
+        """``Phi = integral |w'|^2 dt + integral |p''|^2 dt / L^2`` over the whole span."""
+        return self._core.energy()
+
+    def interval_energies(self) -> np.ndarray:
+        """``Phi`` on each knot interval, shape (N - 1,)."""
+        return self._core.interval_energies()
+
+    def __repr__(self) -> str:
+        t = self.times
+        return f"PoseSpline({self._kind}, {t.size} keyframes on [{float(t[0])!r}, {float(t[-1])!r}] s)"
