@@ -266,3 +266,66 @@ def test_geodesic_data_give_the_geodesic(rng, name):
     spline = ManifoldSpline(manifold, times, geodesic[at_knots], velocity[at_knots], project=True)
     np.testing.assert_allclose(spline(t), geodesic, rtol=0, atol=1e-12)
     assert spline.energy() < 1e-20
+
+
+S2_TIMES = np.array([0.0, 1.0, 2.0, 3.0])
+S2_POINTS = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0.6, 0.8], [-0.6, 0, 0.8]])
+
+
+def off_sphere(index, by):
+    points = S2_POINTS.copy()
+    points[index] *= 1 + by
+    return points
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(points=off_sphere(2, 2e-9)), r"`points\[2\]` is not on the manifold"),
+        (dict(points=S2_POINTS[:, :2]), r"`points` must have shape \(4, 3\)"),
+        (dict(points=np.where(np.eye(4, 3) > 0, np.nan, S2_POINTS)), r"`points\[0\]` is not finite"),
+        (dict(velocities=[[0, 1, 0], [0, 0.1, 1], [1, 0, 0], [0, 0, 0]]), r"`velocities\[1\]` is not tangent"),
+        (dict(velocities=np.zeros((4, 2))), r"`velocities` must have shape \(4, 3\)"),
+        (dict(bc="clamped", end_velocities=[[0, 1, 0], [0, 0, 1]]), r"`end_velocities\[1\]` is not tangent"),
+        (dict(bc="clamped"), "needs `end_velocities"),
+        (dict(bc="natural", end_velocities=[[0, 1, 0], [0, 0, 1]]), "apply only to bc='clamped'"),
+        (dict(bc="periodic"), r"periodic ends need points\[0\] == points\[-1\]"),
+        (dict(bc="free"), "`bc` must be one of"),
+        (dict(velocities=np.zeros((4, 3)), bc="clamped"), "do not apply"),
+        (dict(times=[0.0, 1.0, 1.0, 3.0]), r"times\[2\] = 1.0 <= times\[1\]"),
+        (dict(manifold="sphere"), "`manifold` must be riemcubic.Euclidean, Sphere or Hyperbolic"),
+    ],
+)
+def test_bad_input_names_the_argument_and_index(kwargs, message):
+    args = dict(manifold=Sphere(2), times=S2_TIMES, points=S2_POINTS)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=message):
+        ManifoldSpline(**args)
+
+
+def test_small_defects_pass_and_projection_is_asked_for():
+    ManifoldSpline(Sphere(2), S2_TIMES, off_sphere(2, 5e-10))
+    spline = ManifoldSpline(Sphere(2), S2_TIMES, off_sphere(2, 1e-3), project=True)
+    np.testing.assert_allclose(spline(S2_TIMES[2]), S2_POINTS[2], atol=1e-15)
+    velocities = [[0, 1, 0], [0, 0.1, 1], [1, 0, 0], [0, 0, 0]]
+    spline = ManifoldSpline(Sphere(2), S2_TIMES, S2_POINTS, velocities, project=True)
+    np.testing.assert_allclose(spline.velocity(S2_TIMES[1]), [0, 0, 1], atol=1e-12)
+
+
+def test_bad_hyperboloid_points_and_spaces():
+    lower = np.array([[1.0, 0, 0], [-1.0, 0, 0]])
+    with pytest.raises(ValueError, match=r"`points\[1\]` is not on the manifold"):
+        ManifoldSpline(Hyperbolic(2), [0.0, 1.0], lower)
+    with pytest.raises(ValueError, match=r"`points\[1\]` is not on the manifold"):
+        ManifoldSpline(Hyperbolic(2), [0.0, 1.0], lower, project=True)
+    for space, n in [(Sphere, 1), (Hyperbolic, 1), (Euclidean, 0), (Sphere, 2.5), (Euclidean, True)]:
+        with pytest.raises(ValueError, match=r"needs an integer n >="):
+            space(n)
+
+
+def test_bad_query_times():
+    spline = ManifoldSpline(Sphere(2), S2_TIMES, S2_POINTS)
+    with pytest.raises(ValueError, match=r"`t\[1\]` = 3.5 is outside"):
+        spline([1.0, 3.5])
+    with pytest.raises(ValueError, match=r"`t\[0\]` is not finite"):
+        spline.velocity([np.nan])

@@ -110,9 +110,9 @@ class PoseSpline:
             raise ValueError("give both `linear_velocities` and `angular_velocities`, or neither")
         if bc not in BOUNDARY_CONDITIONS:
             raise ValueError(f"`bc` must be one of {BOUNDARY_CONDITIONS}, got {bc!r}")
-        clamped = (end_linear_velocities, end_angular_velocities)
+        given_ends = [v is not None for v in (end_linear_velocities, end_angular_velocities)]
         if linear_velocities is not None:
-            if bc != "natural" or clamped != (None, None):
+            if bc != "natural" or any(given_ends):
                 raise ValueError("`bc` and end velocities do not apply when velocities are given")
             v = check.vectors(linear_velocities, t.size, "linear_velocities")
             w = check.vectors(angular_velocities, t.size, "angular_velocities")
@@ -122,7 +122,7 @@ class PoseSpline:
             self._kind = "hermite"
             return
         if bc == "clamped":
-            if None in clamped:
+            if not all(given_ends):
                 raise ValueError("bc='clamped' needs `end_linear_velocities` and `end_angular_velocities`")
             v = check.vectors(end_linear_velocities, 2, "end_linear_velocities")
             w = check.vectors(end_angular_velocities, 2, "end_angular_velocities")
@@ -131,7 +131,7 @@ class PoseSpline:
             ends = [list(v[0]), list(v[1]), list(w[0]), list(w[1])]
             self._core = PoseSplineCore.interpolate(t, p, quats, bc, scale, ends)
         else:
-            if clamped != (None, None):
+            if any(given_ends):
                 raise ValueError(f"end velocities apply only to bc='clamped', not {bc!r}")
             self._core = PoseSplineCore.interpolate(t, p, quats, bc, scale)
         self._kind = bc

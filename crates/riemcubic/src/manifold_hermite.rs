@@ -21,6 +21,12 @@ const ACCEPT: f64 = 1e-12;
 const MAX_ITERATIONS: usize = 40;
 const MIN_DAMPING: f64 = 1.0 / 1024.0;
 const MIN_CONTINUATION_STEP: f64 = 1e-3;
+/// The residual reads `x(1) - x1` in the tangent basis at `x1`, a chart near `x1` only: a
+/// solution must also have `x(1)` this close to `x1` in ambient coordinates (times the scale).
+/// Loose, since input points may be off the manifold by up to the membership tolerance, which
+/// no `x(1)` on it can match more closely; it rejects the far solutions (such as the antipode
+/// on a sphere), which are off by order one.
+const CHART: f64 = 1e-6;
 
 /// A knot point with its tangent basis `E` (`m x d`) and the dual rows `E^T G`, so that the
 /// coordinates of a tangent vector `v` are `dual * v`.
@@ -167,7 +173,8 @@ fn newton<M: Manifold>(
 ) -> Result<HermiteSolution, f64> {
     let scale = data.scale();
     let d = data.d();
-    let converged = |shot: &Shot| shot.residual.amax().max(shot.miss) <= ACCEPT * scale;
+    let converged =
+        |shot: &Shot| shot.residual.amax() <= ACCEPT * scale && shot.miss <= CHART * scale;
     let mut p = guess;
     let mut shot = data.shoot(&p, with_velocity).ok_or(f64::INFINITY)?;
     let mut norm = shot.residual.amax();
@@ -198,7 +205,7 @@ fn newton<M: Manifold>(
                 return if converged(&shot) {
                     Ok(HermiteSolution { unknowns: p, shot })
                 } else {
-                    Err(norm.max(shot.miss))
+                    Err(norm)
                 };
             }
         }
@@ -206,7 +213,7 @@ fn newton<M: Manifold>(
     if converged(&shot) {
         Ok(HermiteSolution { unknowns: p, shot })
     } else {
-        Err(norm.max(shot.miss))
+        Err(norm)
     }
 }
 
