@@ -20,7 +20,7 @@
 //! same tolerance at every query, with the covariant derivatives `V2`, `V3` available directly.
 //! On `R^n` (`kappa = 0`) the series ends at degree 3 and one step is exact.
 
-use nalgebra::{DMatrix, DVector, RowDVector};
+use nalgebra::{DMatrix, DVector};
 
 use crate::manifold::Manifold;
 
@@ -61,89 +61,85 @@ impl Form {
         }
     }
 
-    /// `<u, v>` for columns of any matrices.
-    fn inner<'a>(&self, u: impl Iterator<Item = &'a f64>, v: impl Iterator<Item = &'a f64>) -> f64 {
-        let mut sum = 0.0;
-        for (i, (a, b)) in u.zip(v).enumerate() {
-            if i == 0 && self.lorentzian {
-                sum -= a * b;
-            } else {
-                sum += a * b;
-            }
-        }
-        sum
-    }
-
-    /// The row of `<u, v_j>` over the columns `v_j` of `v`.
-    fn inner_columns(&self, u: &DVector<f64>, v: &DMatrix<f64>) -> RowDVector<f64> {
-        let mut out = u.transpose() * v;
+    fn inner(&self, u: &[f64], v: &[f64]) -> f64 {
+        let sum: f64 = u.iter().zip(v).map(|(a, b)| a * b).sum();
         if self.lorentzian {
-            for j in 0..v.ncols() {
-                out[j] -= 2.0 * u[0] * v[(0, j)];
-            }
+            sum - 2.0 * u[0] * v[0]
+        } else {
+            sum
         }
-        out
     }
 }
 
 /// The three scalar products the system needs, by index into `V1, V2, V3`.
 const PRODUCTS: [(usize, usize); 3] = [(1, 1), (1, 2), (1, 3)];
 
-/// Taylor coefficients of one step of the base solution, in powers of the elapsed time.
+/// Taylor coefficients of one step of the base solution, in powers of the elapsed time, stored
+/// flat (no allocation inside the recursion): coefficient `k` of component `i` is the slice
+/// `coefficient(i, k)` of length `m`.
 pub(crate) struct Expansion {
-    y: [Vec<DVector<f64>>; 4],
+    m: usize,
+    y: Vec<f64>,
     /// Coefficients of `<V1, V1>`, `<V1, V2>`, `<V1, V3>`.
-    s: [Vec<f64>; 3],
-}
-
-/// Coefficient `k` of the product of the scalar series `s` and the vector series `v`.
-fn cauchy(s: &[f64], v: &[DVector<f64>], k: usize) -> DVector<f64> {
-    let mut out = &v[k] * s[0];
-    for j in 1..=k {
-        out.axpy(s[j], &v[k - j], 1.0);
-    }
-    out
+    s: [[f64; ORDER + 1]; 3],
 }
 
 impl Expansion {
+    fn offset(&self, i: usize, k: usize) -> usize {
+        (i * (ORDER + 1) + k) * self.m
+    }
+
+    fn coefficient(&self, i: usize, k: usize) -> &[f64] {
+        let o = self.offset(i, k);
+        &self.y[o..o + self.m]
+    }
+
     fn new(form: Form, start: &State) -> Self {
-        let mut y: [Vec<DVector<f64>>; 4] =
-            std::array::from_fn(|i| Vec::from([start.y[i].clone()]));
-        let mut s: [Vec<f64>; 3] = std::array::from_fn(|_| Vec::with_capacity(ORDER + 1));
+        let m = start.y[0].len();
+        let mut e = Self {
+            m,
+            y: vec![0.0; 4 * (ORDER + 1) * m],
+            s: [[0.0; ORDER + 1]; 3],
+        };
+        for (i, v) in start.y.iter().enumerate() {
+            let o = e.offset(i, 0);
+            e.y[o..o + m].copy_from_slice(v.as_slice());
+        }
+        let kappa = form.kappa;
         for k in 0..ORDER {
             for (p, &(a, b)) in PRODUCTS.iter().enumerate() {
-                let value = (0..=k)
-                    .map(|j| form.inner(y[a][j].iter(), y[b][k - j].iter()))
+                e.s[p][k] = (0..=k)
+                    .map(|j| form.inner(e.coefficient(a, j), e.coefficient(b, k - j)))
                     .sum();
-                s[p].push(value);
             }
             let scale = 1.0 / (k + 1) as f64;
-            let mut next: [DVector<f64>; 4] = [
-                y[1][k].clone(),
-                y[2][k].clone(),
-                y[3][k].clone(),
-                DVector::zeros(start.y[0].len()),
-            ];
-            if form.kappa != 0.0 {
-                let kappa = form.kappa;
-                next[1] -= cauchy(&s[0], &y[0], k) * kappa;
-                next[2] -= cauchy(&s[1], &y[0], k) * kappa;
-                next[3] -= (cauchy(&s[0], &y[2], k) - cauchy(&s[1], &y[1], k)
-                    + cauchy(&s[2], &y[0], k))
-                    * kappa;
-            }
-            for (series, value) in y.iter_mut().zip(next) {
-                series.push(value * scale);
+            for r in 0..m {
+                let at = |i: usize, j: usize| e.y[(i * (ORDER + 1) + j) * m + r];
+                // Coefficient k of (s_p times component i), at row r.
+                let product =
+                    |p: usize, i: usize| (0..=k).map(|j| e.s[p][j] * at(i, k - j)).sum::<f64>();
+                let mut next = [at(1, k), at(2, k), at(3, k), 0.0];
+                if kappa != 0.0 {
+                    next[1] -= kappa * product(0, 0);
+                    next[2] -= kappa * product(1, 0);
+                    next[3] -= kappa * (product(0, 2) - product(1, 1) + product(2, 0));
+                }
+                for (i, value) in next.into_iter().enumerate() {
+                    e.y[(i * (ORDER + 1) + k + 1) * m + r] = value * scale;
+                }
             }
         }
-        Self { y, s }
+        e
     }
 
     /// The largest step whose truncation error stays below the tolerance.
     fn step_bound(&self, scale: f64) -> f64 {
         let mut bound = f64::INFINITY;
         for k in [ORDER - 1, ORDER] {
-            let size = self.y.iter().map(|c| c[k].amax()).fold(0.0, f64::max) / scale;
+            let size = (0..4)
+                .flat_map(|i| self.coefficient(i, k).iter())
+                .fold(0.0, |a: f64, b| a.max(b.abs()))
+                / scale;
             if size > 0.0 {
                 bound = bound.min((TOLERANCE / size).powf(1.0 / k as f64));
             }
@@ -153,86 +149,96 @@ impl Expansion {
 
     fn state_at(&self, h: f64) -> State {
         State {
-            y: std::array::from_fn(|i| horner(&self.y[i], h)),
+            y: std::array::from_fn(|i| {
+                let mut out = DVector::from_column_slice(self.coefficient(i, ORDER));
+                for k in (0..ORDER).rev() {
+                    out *= h;
+                    out += DVector::from_column_slice(self.coefficient(i, k));
+                }
+                out
+            }),
         }
     }
-}
-
-fn horner<T>(coefficients: &[T], h: f64) -> T
-where
-    T: Clone + std::ops::Mul<f64, Output = T> + for<'a> std::ops::Add<&'a T, Output = T>,
-{
-    let mut out = coefficients[ORDER].clone();
-    for c in coefficients[..ORDER].iter().rev() {
-        out = out * h + c;
-    }
-    out
-}
-
-/// Coefficient `k` of `s * V + sigma * X` for base series `s`, `X` and variation series
-/// `sigma` (scalar rows), `V` (matrices): the variation of the product `s X`.
-fn cauchy_variation(
-    s: &[f64],
-    dv: &[DMatrix<f64>],
-    sigma: &[RowDVector<f64>],
-    x: &[DVector<f64>],
-    k: usize,
-) -> DMatrix<f64> {
-    let mut out = &dv[k] * s[0];
-    for j in 0..=k {
-        if j > 0 {
-            out += &dv[k - j] * s[j];
-        }
-        out += &x[k - j] * &sigma[j];
-    }
-    out
 }
 
 impl Variation {
-    /// Carries the variation across one step of length `h` of the expansion `e`.
+    /// Carries the variation across one step of length `h` of the expansion `e`, by the same
+    /// recursion linearised: `d(s X) = s dX + ds X` with `d<Va, Vb> = <dVa, Vb> + <Va, dVb>`.
+    /// Coefficient `k` of component `i` is the column-major `m x D` block `block(i, k)`.
     fn advance(&self, form: Form, e: &Expansion, h: f64) -> Self {
-        let d = self.y[0].ncols();
-        let m = self.y[0].nrows();
-        let mut dy: [Vec<DMatrix<f64>>; 4] =
-            std::array::from_fn(|i| Vec::from([self.y[i].clone()]));
-        let mut sigma: [Vec<RowDVector<f64>>; 3] = std::array::from_fn(|_| Vec::new());
+        let (m, d) = (self.y[0].nrows(), self.y[0].ncols());
+        let size = m * d;
+        let block = |i: usize, k: usize| (i * (ORDER + 1) + k) * size;
+        let mut dy = vec![0.0; 4 * (ORDER + 1) * size];
+        for (i, v) in self.y.iter().enumerate() {
+            dy[block(i, 0)..block(i, 0) + size].copy_from_slice(v.as_slice());
+        }
+        // sigma[p][k * d + col]: coefficient k of the variation of product p, column col.
+        let mut sigma: [Vec<f64>; 3] = std::array::from_fn(|_| vec![0.0; (ORDER + 1) * d]);
+        let kappa = form.kappa;
         for k in 0..ORDER {
-            if form.kappa != 0.0 {
+            if kappa != 0.0 {
                 for (p, &(a, b)) in PRODUCTS.iter().enumerate() {
-                    // d<Va, Vb> = <dVa, Vb> + <Va, dVb>.
-                    let mut value = RowDVector::zeros(d);
-                    for j in 0..=k {
-                        value += form.inner_columns(&e.y[b][k - j], &dy[a][j]);
-                        value += form.inner_columns(&e.y[a][j], &dy[b][k - j]);
+                    for col in 0..d {
+                        let column = |i: usize, j: usize| {
+                            let o = block(i, j) + col * m;
+                            &dy[o..o + m]
+                        };
+                        sigma[p][k * d + col] = (0..=k)
+                            .map(|j| {
+                                form.inner(e.coefficient(b, k - j), column(a, j))
+                                    + form.inner(e.coefficient(a, j), column(b, k - j))
+                            })
+                            .sum();
                     }
-                    sigma[p].push(value);
                 }
             }
             let scale = 1.0 / (k + 1) as f64;
-            let mut next: [DMatrix<f64>; 4] = [
-                dy[1][k].clone(),
-                dy[2][k].clone(),
-                dy[3][k].clone(),
-                DMatrix::zeros(m, d),
-            ];
-            if form.kappa != 0.0 {
-                let kappa = form.kappa;
-                let (s, y) = (&e.s, &e.y);
-                next[1] -= cauchy_variation(&s[0], &dy[0], &sigma[0], &y[0], k) * kappa;
-                next[2] -= cauchy_variation(&s[1], &dy[0], &sigma[1], &y[0], k) * kappa;
-                next[3] -= (cauchy_variation(&s[0], &dy[2], &sigma[0], &y[2], k)
-                    - cauchy_variation(&s[1], &dy[1], &sigma[1], &y[1], k)
-                    + cauchy_variation(&s[2], &dy[0], &sigma[2], &y[0], k))
-                    * kappa;
-            }
-            for (series, value) in dy.iter_mut().zip(next) {
-                series.push(value * scale);
+            for col in 0..d {
+                for r in 0..m {
+                    let at = |i: usize, j: usize| dy[block(i, j) + col * m + r];
+                    let base = |i: usize, j: usize| e.y[(i * (ORDER + 1) + j) * m + r];
+                    // Coefficient k of the variation of (s_p times component i), at (r, col).
+                    let product = |p: usize, i: usize| {
+                        (0..=k)
+                            .map(|j| {
+                                e.s[p][j] * at(i, k - j) + sigma[p][j * d + col] * base(i, k - j)
+                            })
+                            .sum::<f64>()
+                    };
+                    let mut next = [at(1, k), at(2, k), at(3, k), 0.0];
+                    if kappa != 0.0 {
+                        next[1] -= kappa * product(0, 0);
+                        next[2] -= kappa * product(1, 0);
+                        next[3] -= kappa * (product(0, 2) - product(1, 1) + product(2, 0));
+                    }
+                    for (i, value) in next.into_iter().enumerate() {
+                        dy[block(i, k + 1) + col * m + r] = value * scale;
+                    }
+                }
             }
         }
         Self {
-            y: std::array::from_fn(|i| horner(&dy[i], h)),
+            y: std::array::from_fn(|i| {
+                let mut out = DMatrix::from_column_slice(m, d, &dy[block(i, ORDER)..][..size]);
+                for k in (0..ORDER).rev() {
+                    out *= h;
+                    out += DMatrix::from_column_slice(m, d, &dy[block(i, k)..][..size]);
+                }
+                out
+            }),
         }
     }
+}
+
+/// `sum_k c_k h^k` for the coefficients `c_0..c_ORDER`.
+fn horner(coefficients: &[DVector<f64>], h: f64) -> DVector<f64> {
+    let mut out = coefficients[ORDER].clone();
+    for c in coefficients[..ORDER].iter().rev() {
+        out *= h;
+        out += c;
+    }
+    out
 }
 
 /// One step of the dense output: the Taylor coefficients scaled to `u = (s - start) / length`.
@@ -247,10 +253,9 @@ impl Segment {
     fn new(e: &Expansion, start: f64, length: f64) -> Self {
         let y = std::array::from_fn(|i| {
             let mut scale = 1.0;
-            e.y[i]
-                .iter()
-                .map(|c| {
-                    let scaled = c * scale;
+            (0..=ORDER)
+                .map(|k| {
+                    let scaled = DVector::from_column_slice(e.coefficient(i, k)) * scale;
                     scale *= length;
                     scaled
                 })
