@@ -193,28 +193,47 @@ impl Variation {
                     }
                 }
             }
+            // Coefficient k + 1 of each component, block by block: the linear part, then for
+            // each term s_p X_i of the system, s_p dX_i + sigma_p X_i.
+            let mut next: [Vec<f64>; 4] = std::array::from_fn(|i| {
+                if i < 3 {
+                    dy[block(i + 1, k)..block(i + 1, k) + size].to_vec()
+                } else {
+                    vec![0.0; size]
+                }
+            });
+            if kappa != 0.0 {
+                // (target component, sign, product p, component i)
+                let terms = [
+                    (1, 1.0, 0, 0),
+                    (2, 1.0, 1, 0),
+                    (3, 1.0, 0, 2),
+                    (3, -1.0, 1, 1),
+                    (3, 1.0, 2, 0),
+                ];
+                for (target, sign, p, i) in terms {
+                    let out = &mut next[target];
+                    for j in 0..=k {
+                        let weight = -kappa * sign * e.s[p][j];
+                        let source = &dy[block(i, k - j)..block(i, k - j) + size];
+                        for (o, v) in out.iter_mut().zip(source) {
+                            *o += weight * v;
+                        }
+                        let x = e.coefficient(i, k - j);
+                        for col in 0..d {
+                            let weight = -kappa * sign * sigma[p][j * d + col];
+                            for (o, v) in out[col * m..(col + 1) * m].iter_mut().zip(x) {
+                                *o += weight * v;
+                            }
+                        }
+                    }
+                }
+            }
             let scale = 1.0 / (k + 1) as f64;
-            for col in 0..d {
-                for r in 0..m {
-                    let at = |i: usize, j: usize| dy[block(i, j) + col * m + r];
-                    let base = |i: usize, j: usize| e.y[(i * (ORDER + 1) + j) * m + r];
-                    // Coefficient k of the variation of (s_p times component i), at (r, col).
-                    let product = |p: usize, i: usize| {
-                        (0..=k)
-                            .map(|j| {
-                                e.s[p][j] * at(i, k - j) + sigma[p][j * d + col] * base(i, k - j)
-                            })
-                            .sum::<f64>()
-                    };
-                    let mut next = [at(1, k), at(2, k), at(3, k), 0.0];
-                    if kappa != 0.0 {
-                        next[1] -= kappa * product(0, 0);
-                        next[2] -= kappa * product(1, 0);
-                        next[3] -= kappa * (product(0, 2) - product(1, 1) + product(2, 0));
-                    }
-                    for (i, value) in next.into_iter().enumerate() {
-                        dy[block(i, k + 1) + col * m + r] = value * scale;
-                    }
+            for (i, values) in next.iter().enumerate() {
+                let target = &mut dy[block(i, k + 1)..block(i, k + 1) + size];
+                for (t, v) in target.iter_mut().zip(values) {
+                    *t = v * scale;
                 }
             }
         }
@@ -467,6 +486,50 @@ mod tests {
                 assert!(x.dot(&trajectory.component(c, u)).abs() < 1e-12);
             }
         }
+    }
+
+    /// Checks the constraints and the invariant `<V1, V3> - <V2, V2> / 2` (constant along every
+    /// Riemannian cubic: its derivative is `<D_t V3, V1> = -<R(V2, V1) V1, V1> = 0`) along the
+    /// solution from `start`, to rounding relative to the sizes of the terms.
+    fn check_invariants<M: Manifold>(manifold: &M, start: &State, radius2: f64) {
+        let trajectory = flow(manifold, start, None, true).unwrap().2.unwrap();
+        let dot = |a: &DVector<f64>, b: &DVector<f64>| manifold.inner(a, b);
+        let invariant = |v: &[DVector<f64>]| dot(&v[1], &v[3]) - dot(&v[2], &v[2]) / 2.0;
+        let first = invariant(&start.y);
+        for i in 0..=40 {
+            let v: Vec<DVector<f64>> = (0..4)
+                .map(|c| trajectory.component(c, i as f64 / 40.0))
+                .collect();
+            // Rounding scales: |x|^2 for the constraint, |x| |V| for tangency, the terms'
+            // sizes for the invariant (the hyperboloid's coordinates grow exponentially).
+            let size = v[0].norm_squared();
+            assert!(
+                (dot(&v[0], &v[0]) - radius2).abs() < 1e-13 * size,
+                "step {i}"
+            );
+            for c in &v[1..] {
+                assert!(
+                    dot(&v[0], c).abs() < 1e-13 * size.sqrt() * c.norm(),
+                    "step {i}"
+                );
+            }
+            let scale = v[1].norm() * v[3].norm() + v[2].norm_squared();
+            assert!((invariant(&v) - first).abs() < 1e-13 * scale, "step {i}");
+        }
+    }
+
+    #[test]
+    fn invariant_and_constraints_hold_to_rounding_on_a_fast_interval() {
+        let fast = |mut s: State, factor: f64| {
+            for i in 1..4 {
+                s.y[i] *= factor * i as f64;
+            }
+            s
+        };
+        // |V1| ~ 3, |V2| ~ 9, |V3| ~ 22 on the sphere. On the hyperboloid the coordinates grow
+        // like e^distance and the model's rounding with them, so a milder motion there.
+        check_invariants(&Sphere::new(2), &fast(sphere_start(), 2.0), 1.0);
+        check_invariants(&Hyperbolic::new(2), &fast(hyperbolic_start(), 1.0), -1.0);
     }
 
     #[test]
