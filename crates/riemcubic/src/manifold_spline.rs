@@ -41,6 +41,23 @@ pub enum CurveQuantity {
 /// A Riemannian cubic spline on a manifold `M`: on each knot interval a critical point of
 /// `Phi = integral <D_t x', D_t x'> dt`, solved to solver tolerance in ambient coordinates.
 /// Evaluation is O(1) per query after locating the interval (Taylor coefficients of the steps).
+///
+/// ```
+/// use nalgebra::DVector;
+/// use riemcubic::{CurveQuantity, ManifoldEnds, ManifoldSpline, Sphere};
+///
+/// let points: Vec<DVector<f64>> = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.6, 0.8]]
+///     .iter()
+///     .map(|p| DVector::from_column_slice(p))
+///     .collect();
+/// let times = [0.0, 1.0, 2.5];
+/// let ends = ManifoldEnds::Natural;
+/// let spline = ManifoldSpline::interpolate(Sphere::new(2), &times, &points, ends, false).unwrap();
+/// let x = spline.evaluate(1.7, CurveQuantity::Point).unwrap();
+/// assert!((x.norm() - 1.0).abs() < 1e-12);
+/// let a = spline.evaluate(0.0, CurveQuantity::Acceleration).unwrap();
+/// assert!(a.norm() < 1e-9);
+/// ```
 #[derive(Clone, Debug)]
 pub struct ManifoldSpline<M: Manifold> {
     manifold: M,
