@@ -59,6 +59,24 @@ fn table<const W: usize>(
         .into_pyarray(py)
 }
 
+/// An (M, W) array filled by `fill` with the GIL released.
+fn sampled<'py>(
+    py: Python<'py>,
+    m: usize,
+    width: usize,
+    fill: impl FnOnce(&mut [f64]) -> riemcubic::Result<()> + Send,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let out = PyArray2::<f64>::zeros(py, [m, width], false);
+    {
+        let mut write = out.readwrite();
+        let buffer = write
+            .as_slice_mut()
+            .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+        py.detach(|| fill(buffer)).map_err(to_py_err)?;
+    }
+    Ok(out)
+}
+
 fn parse_frame(frame: &str) -> PyResult<Frame> {
     match frame {
         "body" => Ok(Frame::Body),
@@ -156,16 +174,9 @@ impl RotationSplineCore {
         let quantity = parse_quantity(quantity)?;
         let frame = parse_frame(frame)?;
         let times = times.as_array().to_vec();
-        let out = PyArray2::<f64>::zeros(py, [times.len(), quantity.width()], false);
-        {
-            let mut write = out.readwrite();
-            let buffer = write
-                .as_slice_mut()
-                .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
-            py.detach(|| self.inner.evaluate_into(&times, quantity, frame, buffer))
-                .map_err(to_py_err)?;
-        }
-        Ok(out)
+        sampled(py, times.len(), quantity.width(), |buffer| {
+            self.inner.evaluate_into(&times, quantity, frame, buffer)
+        })
     }
 
     /// Phi over the whole span.
@@ -357,16 +368,12 @@ impl ManifoldSplineCore {
         let quantity = parse_curve_quantity(quantity)?;
         let times = times.as_array().to_vec();
         let width = with_spline!(&self.inner, s => s.knot_velocities()[0].len());
-        let out = PyArray2::<f64>::zeros(py, [times.len(), width], false);
-        {
-            let mut write = out.readwrite();
-            let buffer = write
-                .as_slice_mut()
-                .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
-            py.detach(|| with_spline!(&self.inner, s => s.evaluate_into(&times, quantity, buffer)))
-                .map_err(to_py_err)?;
-        }
-        Ok(out)
+        sampled(
+            py,
+            times.len(),
+            width,
+            |buffer| with_spline!(&self.inner, s => s.evaluate_into(&times, quantity, buffer)),
+        )
     }
 
     /// Phi over the whole span.

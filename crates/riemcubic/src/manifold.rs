@@ -87,7 +87,10 @@ pub struct Euclidean {
 }
 
 impl Euclidean {
-    /// `R^n`, `n >= 1`.
+    /// `R^n`.
+    ///
+    /// # Panics
+    /// If `n == 0`.
     pub fn new(n: usize) -> Self {
         assert!(n >= 1, "Euclidean(n) needs n >= 1");
         Self { n }
@@ -139,7 +142,10 @@ pub struct Sphere {
 }
 
 impl Sphere {
-    /// `S^n`, `n >= 2`.
+    /// `S^n`.
+    ///
+    /// # Panics
+    /// If `n < 2`.
     pub fn new(n: usize) -> Self {
         assert!(n >= 2, "Sphere(n) needs n >= 2");
         Self { n }
@@ -227,7 +233,10 @@ pub struct Hyperbolic {
 }
 
 impl Hyperbolic {
-    /// `H^n`, `n >= 2`.
+    /// `H^n`.
+    ///
+    /// # Panics
+    /// If `n < 2`.
     pub fn new(n: usize) -> Self {
         assert!(n >= 2, "Hyperbolic(n) needs n >= 2");
         Self { n }
