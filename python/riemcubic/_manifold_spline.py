@@ -92,7 +92,9 @@ class Hyperbolic(_ModelSpace):
 
     Points satisfy ``-x_0^2 + x_1^2 + ... + x_n^2 = -1`` with ``x_0 > 0``; a velocity ``v`` at
     ``x`` satisfies ``<x, v> = 0`` for the Minkowski form ``<u, v> = -u_0 v_0 + u_1 v_1 + ...``,
-    which is also the metric on velocities.
+    which is also the metric on velocities. Coordinates grow like ``e^r`` with the distance
+    ``r`` from ``(1, 0, ..., 0)`` and rounding with them: keep data within a few units of
+    distance of that point (move them there by a Lorentz boost first if need be).
 
     Parameters
     ----------

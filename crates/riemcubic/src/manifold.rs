@@ -227,6 +227,11 @@ impl Manifold for Sphere {
 
 /// Hyperbolic space `H^n` (curvature -1) as the hyperboloid `<x, x> = -1`, `x_0 > 0`, in
 /// Minkowski space `R^(1,n)` with `<u, v> = -u_0 v_0 + u_1 v_1 + ... + u_n v_n`.
+///
+/// Coordinates grow like `e^r` with the distance `r` from `(1, 0, ..., 0)`, and the model's
+/// rounding with them (`<x, x>` is accurate to about `1e-16 |x|^2`): keep data within a few
+/// units of distance of that point, moving them there by an isometry (a Lorentz boost) first
+/// if need be.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Hyperbolic {
     n: usize,
