@@ -1,7 +1,8 @@
 //! Riemannian cubic splines on SO(3): Hermite (C1, velocities given) and C2 interpolation.
 
-use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
 
+use crate::assembly::{self, Ends, Intervals, Sensitivity};
 use crate::block_tridiagonal::BlockTridiagonal;
 use crate::error::{Error, Result};
 use crate::hermite::{self, Derivatives, HermiteData, Unknowns};
@@ -181,6 +182,19 @@ impl Interval {
 }
 
 impl Linearisation {
+    /// The same in the shared assembly's dynamic types.
+    fn shared(&self) -> assembly::Linearisation {
+        let matrix = |m: &Matrix3<f64>| DMatrix::from_column_slice(3, 3, m.as_slice());
+        assembly::Linearisation {
+            start: dynamic(&self.start),
+            end: dynamic(&self.end),
+            start_first: matrix(&self.start_first),
+            start_second: matrix(&self.start_second),
+            end_first: matrix(&self.end_first),
+            end_second: matrix(&self.end_second),
+        }
+    }
+
     /// The second-order model of the interval (see [`HermiteData::second_order_accelerations`])
     /// with the derivatives of the Lie-algebra cubic.
     fn model(data: &HermiteData, h: f64) -> Self {
@@ -197,85 +211,67 @@ impl Linearisation {
     }
 }
 
-/// Which knot velocities are unknown, and which C2 conditions hold, for each end condition.
+/// The shared assembly ([`assembly::Layout`]) seen with SO(3)'s fixed-size vectors.
 struct Layout {
     ends: EndConditions,
-    intervals: usize,
+    shared: assembly::Layout,
 }
 
 impl Layout {
+    fn new(ends: EndConditions, intervals: usize) -> Self {
+        let shared_ends = match ends {
+            EndConditions::Natural => Ends::Natural,
+            EndConditions::Clamped { .. } => Ends::Clamped,
+            EndConditions::Periodic => Ends::Periodic,
+        };
+        Self {
+            ends,
+            shared: assembly::Layout {
+                ends: shared_ends,
+                intervals,
+            },
+        }
+    }
+
     /// The knots whose velocities are unknown (one block row each).
     fn unknown_knots(&self) -> std::ops::Range<usize> {
-        match self.ends {
-            EndConditions::Natural => 0..self.intervals + 1,
-            EndConditions::Clamped { .. } => 1..self.intervals,
-            EndConditions::Periodic => 0..self.intervals,
-        }
+        self.shared.unknown_knots()
     }
 
-    /// The C2 residuals at the unknown knots and their block tridiagonal Jacobian.
+    /// The C2 residuals at the unknown knots, their block tridiagonal Jacobian, and the scale
+    /// of each residual.
     fn assemble(&self, lin: &[Linearisation]) -> (Vec<Vector3<f64>>, BlockTridiagonal, Vec<f64>) {
-        let n = self.intervals;
-        let knots = self.unknown_knots();
-        let mut residuals = Vec::with_capacity(knots.len());
-        let mut scales = Vec::with_capacity(knots.len());
-        let mut system = BlockTridiagonal::default();
-        for k in knots {
-            // The interval ending at knot k and the one starting there (cyclically if periodic).
-            let before = match (k, self.ends) {
-                (0, EndConditions::Periodic) => Some(n - 1),
-                (0, _) => None,
-                _ => Some(k - 1),
-            };
-            let after = if k < n { Some(k) } else { None };
-            let (mut lower, mut diag, mut upper) =
-                (Matrix3::zeros(), Matrix3::zeros(), Matrix3::zeros());
-            let mut residual = Vector3::zeros();
-            let mut scale: f64 = 1.0;
-            if let Some(b) = before {
-                residual += lin[b].end;
-                lower += lin[b].end_first;
-                diag += lin[b].end_second;
-                scale = scale.max(lin[b].end.amax());
-            }
-            if let Some(a) = after {
-                residual -= lin[a].start;
-                diag -= lin[a].start_first;
-                upper -= lin[a].start_second;
-                scale = scale.max(lin[a].start.amax());
-            }
-            residuals.push(residual);
-            scales.push(scale);
-            system.lower.push(lower);
-            system.diag.push(diag);
-            system.upper.push(upper);
-        }
-        (residuals, system, scales)
+        let shared: Vec<assembly::Linearisation> = lin.iter().map(Linearisation::shared).collect();
+        let (residuals, system, scales) =
+            self.shared.assemble(&shared.iter().collect::<Vec<_>>(), 3);
+        (residuals.iter().map(fixed).collect(), system, scales)
     }
 
-    fn solve(&self, system: &BlockTridiagonal, rhs: &[Vector3<f64>]) -> Option<Vec<Vector3<f64>>> {
-        match self.ends {
-            EndConditions::Periodic => system.solve_cyclic(rhs),
-            _ => system.solve(rhs),
-        }
-    }
-
-    /// Adds `step` (one entry per unknown knot) to the knot velocities.
-    fn apply(
+    /// The Newton step for every knot (zero at the known ones), `None` if singular.
+    fn step(
         &self,
-        velocities: &[Vector3<f64>],
-        step: &[Vector3<f64>],
-        scale: f64,
-    ) -> Vec<Vector3<f64>> {
-        let mut v = velocities.to_vec();
-        for (k, dv) in self.unknown_knots().zip(step) {
-            v[k] += dv * scale;
-        }
-        if self.ends == EndConditions::Periodic {
-            v[self.intervals] = v[0];
-        }
-        v
+        system: &BlockTridiagonal,
+        residuals: &[Vector3<f64>],
+    ) -> Option<Vec<Vector3<f64>>> {
+        let rhs: Vec<DVector<f64>> = residuals.iter().map(|r| dynamic(&-r)).collect();
+        let step = self.shared.solve(system, &rhs)?;
+        let zeros = vec![DVector::zeros(3); self.shared.intervals + 1];
+        Some(
+            self.shared
+                .apply(&zeros, &step, 1.0)
+                .iter()
+                .map(fixed)
+                .collect(),
+        )
     }
+}
+
+fn dynamic(v: &Vector3<f64>) -> DVector<f64> {
+    DVector::from_column_slice(v.as_slice())
+}
+
+fn fixed(v: &DVector<f64>) -> Vector3<f64> {
+    Vector3::from_column_slice(v.as_slice())
 }
 
 fn interval_data(
@@ -315,9 +311,7 @@ struct Measure {
     /// Scales of the C2 residuals (1 + |w'| at the knot) and the merit they define.
     scales: Vec<f64>,
     merit: f64,
-    /// The row with the largest relative C2 residual, that residual, and the largest
-    /// relative Hermite residual.
-    worst: usize,
+    /// The largest relative C2 residual and the largest relative Hermite residual.
     c2: f64,
     hermite: f64,
 }
@@ -348,14 +342,7 @@ impl C2Problem<'_> {
             .zip(&scales)
             .map(|(r, s)| r.amax() / s)
             .collect();
-        let (worst, c2) = relative
-            .iter()
-            .copied()
-            .enumerate()
-            .fold(
-                (0, 0.0),
-                |best, (i, x)| if x > best.1 { (i, x) } else { best },
-            );
+        let c2 = relative.iter().copied().fold(0.0, f64::max);
         let hermite = intervals
             .iter()
             .map(|i| i.hermite_residual)
@@ -370,27 +357,14 @@ impl C2Problem<'_> {
             system,
             scales,
             merit,
-            worst,
             c2,
             hermite,
         }
     }
 
-    fn failure(&self, m: &Measure) -> Error {
-        Error::SplineFailed {
-            knot: self.layout.unknown_knots().start + m.worst,
-            residual: m.c2 * m.scales[m.worst],
-        }
-    }
-
     /// The Newton step in the knot velocities (zero at the known ones), `None` if singular.
     fn newton_step(&self, m: &Measure) -> Option<Vec<Vector3<f64>>> {
-        let rhs: Vec<Vector3<f64>> = m.residuals.iter().map(|r| -r).collect();
-        let step = self.layout.solve(&m.system, &rhs)?;
-        Some(
-            self.layout
-                .apply(&vec![Vector3::zeros(); self.h.len() + 1], &step, 1.0),
-        )
+        self.layout.step(&m.system, &m.residuals)
     }
 
     /// Every interval shot roughly (with derivatives) from `unknowns`.
@@ -561,67 +535,97 @@ impl C2Problem<'_> {
     }
 
     /// Newton on the knot velocities with every Hermite problem solved to convergence inside
-    /// (with its own damping and continuation): slower, but it holds on harder data.
-    fn nested(&self, mut v: Vec<Vector3<f64>>) -> Result<(Vec<Vector3<f64>>, Vec<Interval>)> {
-        let n = self.h.len();
-        let solve_all =
-            |v: &[Vector3<f64>], guesses: Option<Vec<Unknowns>>| -> Result<Vec<Interval>> {
-                map_intervals(n, |k| {
-                    let data = self.data(v, k);
-                    let guess = guesses.as_ref().map(|g| g[k]);
-                    let solution = hermite::solve::<9>(&data, guess).map_err(hermite_failure(k))?;
-                    // Converged: the correction of the unknowns is nil.
-                    Interval::new(
-                        solution.unknowns,
-                        &SVector::zeros(),
-                        &solution.end_acceleration,
-                        &solution.derivatives,
-                        solution.segments,
-                        &data,
-                        self.h[k],
-                    )
-                    .ok_or(Error::HermiteFailed {
-                        interval: k,
-                        residual: f64::NAN,
-                    })
-                })
-            };
-        let mut intervals = solve_all(&v, None)?;
-        let mut m = self.measure(&intervals, None);
-        for _ in 0..MAX_ITERATIONS {
-            if m.c2 <= C2_TARGET {
-                break;
-            }
-            let step = self.newton_step(&m).ok_or_else(|| self.failure(&m))?;
-            let mut damping = 1.0;
-            loop {
-                let trial: Vec<Vector3<f64>> =
-                    v.iter().zip(&step).map(|(v, s)| v + s * damping).collect();
-                // First-order prediction of each interval's unknowns from its sensitivities.
-                let guesses: Vec<Unknowns> = (0..n)
-                    .map(|k| intervals[k].stepped(&step[k], &step[k + 1], self.h[k], damping))
-                    .collect();
-                if let Ok(next) = solve_all(&trial, Some(guesses)) {
-                    let next_m = self.measure(&next, Some(&m.scales));
-                    if next_m.merit < m.merit {
-                        (v, intervals) = (trial, next);
-                        m = self.measure(&intervals, None);
-                        break;
-                    }
-                }
-                damping *= 0.5;
-                if damping < MIN_DAMPING {
-                    break;
-                }
-            }
-            if damping < MIN_DAMPING {
-                break;
-            }
-        }
-        if m.c2 > C2_ACCEPT {
-            return Err(self.failure(&m));
-        }
-        Ok((v, intervals))
+    /// (with its own damping and continuation), by the assembly shared with every space:
+    /// slower, but it holds on harder data.
+    fn nested(&self, v: &[Vector3<f64>]) -> Result<(Vec<Vector3<f64>>, Vec<Piece>)> {
+        let intervals = So3Intervals {
+            times: self.times,
+            rotations: self.rotations,
+        };
+        let given = v.iter().map(dynamic).collect();
+        let (velocities, solved) =
+            assembly::knot_velocities(&intervals, self.layout.shared.ends, given)?;
+        let velocities: Vec<Vector3<f64>> = velocities.iter().map(fixed).collect();
+        let pieces = map_intervals(solved.len(), |k| {
+            let unknowns = Unknowns::from_column_slice(solved[k].unknowns.as_slice());
+            let (_, _, segments) = hermite::accurate(&self.data(&velocities, k), &unknowns).ok_or(
+                Error::HermiteFailed {
+                    interval: k,
+                    residual: f64::NAN,
+                },
+            )?;
+            Ok(Piece::new(segments))
+        })?;
+        Ok((velocities, pieces))
+    }
+}
+
+/// The intervals of a rotation spline for the shared assembly, solved by the reduced equation:
+/// knot velocities are body angular velocities, covariant accelerations the body `w'`.
+struct So3Intervals<'a> {
+    times: &'a [f64],
+    rotations: &'a [UnitQuaternion<f64>],
+}
+
+impl Intervals for So3Intervals<'_> {
+    fn dimension(&self) -> usize {
+        3
+    }
+
+    fn count(&self) -> usize {
+        self.times.len() - 1
+    }
+
+    fn length(&self, k: usize) -> f64 {
+        self.times[k + 1] - self.times[k]
+    }
+
+    /// The Lie-algebra cubic: the chord `log(x_k^-1 x_(k+1))` has the same body coordinates at
+    /// both knots.
+    fn chord_model(&self, k: usize, v: &[DVector<f64>]) -> assembly::Linearisation {
+        let chord = dynamic(&so3::log(
+            &(self.rotations[k].inverse() * self.rotations[k + 1]),
+        ));
+        let identity = DMatrix::identity(3, 3);
+        assembly::Linearisation::chord_model(
+            &chord,
+            &chord,
+            &identity,
+            &identity,
+            &v[k],
+            &v[k + 1],
+            self.length(k),
+        )
+    }
+
+    fn solve(
+        &self,
+        k: usize,
+        v: &[DVector<f64>],
+        guess: Option<DVector<f64>>,
+    ) -> Result<Sensitivity> {
+        let h = self.length(k);
+        let v: Vec<Vector3<f64>> = v[k..k + 2].iter().map(fixed).collect();
+        let data = HermiteData {
+            x0: self.rotations[k],
+            x1: self.rotations[k + 1],
+            w0: v[0] * h,
+            w1: v[1] * h,
+        };
+        let guess = guess.map(|g| Unknowns::from_column_slice(g.as_slice()));
+        let solution = hermite::solve::<9>(&data, guess).map_err(hermite_failure(k))?;
+        let derivatives = &solution.derivatives;
+        Sensitivity::new(
+            DVector::from_column_slice(solution.unknowns.as_slice()),
+            &DMatrix::from_column_slice(6, 9, derivatives.residual.as_slice()),
+            &dynamic(&solution.end_acceleration),
+            &DMatrix::from_column_slice(3, 9, derivatives.end_acceleration.as_slice()),
+            h,
+        )
+        .ok_or(Error::HermiteFailed {
+            interval: k,
+            residual: f64::NAN,
+        })
     }
 }
 
@@ -668,7 +672,7 @@ impl RotationSpline {
             }
             EndConditions::Natural => {}
         }
-        let layout = Layout { ends, intervals: n };
+        let layout = Layout::new(ends, n);
         let h: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).collect();
         if layout.unknown_knots().is_empty() {
             return Self::hermite(times, rotations, &velocities);
@@ -683,12 +687,13 @@ impl RotationSpline {
                 })
                 .collect();
             let (residuals, system, _) = layout.assemble(&model);
-            let rhs: Vec<Vector3<f64>> = residuals.iter().map(|r| -r).collect();
-            let step = layout.solve(&system, &rhs).ok_or(Error::SplineFailed {
-                knot: 0,
-                residual: f64::NAN,
-            })?;
-            velocities = layout.apply(&velocities, &step, 1.0);
+            let step = layout
+                .step(&system, &residuals)
+                .ok_or(Error::SplineFailed {
+                    knot: 0,
+                    residual: f64::NAN,
+                })?;
+            velocities.iter_mut().zip(&step).for_each(|(v, s)| *v += s);
         }
 
         let problem = C2Problem {
@@ -700,14 +705,16 @@ impl RotationSpline {
         let solved = problem
             .joint(velocities.clone())
             .or_else(|| problem.continued(&velocities));
-        let (velocities, intervals) = match solved {
-            Some(solved) => solved,
-            None => problem.nested(velocities)?,
+        let (velocities, pieces) = match solved {
+            Some((velocities, intervals)) => (
+                velocities,
+                intervals
+                    .into_iter()
+                    .map(|i| Piece::new(i.segments))
+                    .collect(),
+            ),
+            None => problem.nested(&velocities)?,
         };
-        let pieces = intervals
-            .into_iter()
-            .map(|i| Piece::new(i.segments))
-            .collect();
         Ok(Self::assemble(times, velocities, pieces))
     }
 
