@@ -8,6 +8,7 @@
 
 use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
 
+use crate::continuation::continuation;
 use crate::so3;
 use crate::taylor::{self, Accuracy, Segment, State, Variation, ACCURATE, ROUGH};
 
@@ -278,7 +279,7 @@ fn newton<const D: usize>(data: &HermiteData, guess: Unknowns) -> Result<Hermite
 
 /// Continuation in the data: from the trivial problem (`lambda = 0`: rest at `x0`) to the
 /// given one (`lambda = 1`), each solve started from the extrapolated previous solutions.
-fn continuation<const D: usize>(data: &HermiteData) -> Result<HermiteSolution<D>, f64> {
+fn continued<const D: usize>(data: &HermiteData) -> Result<HermiteSolution<D>, f64> {
     let chord = data.chord();
     let scaled = |lambda: f64| HermiteData {
         x0: data.x0,
@@ -286,37 +287,29 @@ fn continuation<const D: usize>(data: &HermiteData) -> Result<HermiteSolution<D>
         w0: data.w0 * lambda,
         w1: data.w1 * lambda,
     };
-    let (mut lambda, mut previous) = (0.0, (0.0, Unknowns::zeros()));
-    let mut current = Unknowns::zeros();
-    let mut step: f64 = 0.125;
+    let mut previous = (0.0, Unknowns::zeros());
     let mut best = f64::INFINITY;
-    loop {
-        let next = (lambda + step).min(1.0);
-        let slope = (current - previous.1) / (lambda - previous.0).max(f64::MIN_POSITIVE);
+    let mut solved: Option<HermiteSolution<D>> = None;
+    let reached = continuation(0.125, 0.5, MIN_CONTINUATION_STEP, |lambda, next| {
+        let current = solved.as_ref().map_or(Unknowns::zeros(), |s| s.unknowns);
         let guess = if lambda > 0.0 {
-            current + slope * (next - lambda)
+            current + (current - previous.1) * ((next - lambda) / (lambda - previous.0))
         } else {
             scaled(next).first_guess()
         };
         match newton::<D>(&scaled(next), guess) {
             Ok(solution) => {
-                if next >= 1.0 {
-                    return Ok(solution);
-                }
                 previous = (lambda, current);
-                lambda = next;
-                current = solution.unknowns;
-                step = (step * 2.0).min(0.5);
+                solved = Some(solution);
+                true
             }
             Err(residual) => {
                 best = best.min(residual);
-                step *= 0.25;
-                if step < MIN_CONTINUATION_STEP {
-                    return Err(best);
-                }
+                false
             }
         }
-    }
+    });
+    solved.filter(|_| reached).ok_or(best)
 }
 
 /// Solves the Hermite problem from `guess` (the Lie-algebra cubic if `None`); `Err` carries
@@ -327,7 +320,7 @@ pub(crate) fn solve<const D: usize>(
 ) -> Result<HermiteSolution<D>, f64> {
     let guess = guess.unwrap_or_else(|| data.first_guess());
     newton::<D>(data, guess)
-        .or_else(|first| continuation::<D>(data).map_err(|second| first.min(second)))
+        .or_else(|first| continued::<D>(data).map_err(|second| first.min(second)))
 }
 
 #[cfg(test)]

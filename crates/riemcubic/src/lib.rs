@@ -42,6 +42,7 @@
 mod ambient;
 mod assembly;
 mod block_tridiagonal;
+mod continuation;
 mod error;
 mod hermite;
 pub mod manifold;

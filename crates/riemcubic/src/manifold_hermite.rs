@@ -12,6 +12,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use crate::ambient::{self, State, Trajectory, Variation};
+use crate::continuation::continuation;
 use crate::manifold::Manifold;
 
 /// Residuals below this (times the data's scale) end the iteration.
@@ -220,7 +221,7 @@ fn newton<M: Manifold>(
 /// Continuation in the data: from rest at `x0` (`lambda = 0`) to the given problem
 /// (`lambda = 1`) along the geodesic from `x0` to `x1`, each solve started from the
 /// extrapolated previous solutions.
-fn continuation<M: Manifold>(
+fn continued<M: Manifold>(
     data: &HermiteData<'_, M>,
     with_velocity: bool,
 ) -> Result<HermiteSolution, f64> {
@@ -235,12 +236,10 @@ fn continuation<M: Manifold>(
         let w1 = m.project_tangent(&x1, &data.w1) * lambda;
         (Knot::new(m, x1), data.w0.clone() * lambda, w1)
     };
-    let (mut lambda, mut previous) = (0.0, (0.0, DVector::zeros(2 * data.d())));
-    let mut current = previous.1.clone();
-    let mut step: f64 = 0.125;
+    let mut previous = (0.0, DVector::zeros(2 * data.d()));
     let mut best = f64::INFINITY;
-    loop {
-        let next = (lambda + step).min(1.0);
+    let mut solved: Option<HermiteSolution> = None;
+    let reached = continuation(0.125, 0.5, MIN_CONTINUATION_STEP, |lambda, next| {
         let (end, w0, w1) = problem(next);
         let scaled = HermiteData {
             manifold: m,
@@ -249,6 +248,9 @@ fn continuation<M: Manifold>(
             w0,
             w1,
         };
+        let current = solved
+            .as_ref()
+            .map_or_else(|| previous.1.clone(), |s| s.unknowns.clone());
         let guess = if lambda > 0.0 {
             let slope = (&current - &previous.1) / (lambda - previous.0);
             &current + slope * (next - lambda)
@@ -257,23 +259,17 @@ fn continuation<M: Manifold>(
         };
         match newton(&scaled, guess, with_velocity) {
             Ok(solution) => {
-                if next >= 1.0 {
-                    return Ok(solution);
-                }
                 previous = (lambda, current);
-                lambda = next;
-                current = solution.unknowns;
-                step = (step * 2.0).min(0.5);
+                solved = Some(solution);
+                true
             }
             Err(residual) => {
                 best = best.min(residual);
-                step *= 0.25;
-                if step < MIN_CONTINUATION_STEP {
-                    return Err(best);
-                }
+                false
             }
         }
-    }
+    });
+    solved.filter(|_| reached).ok_or(best)
 }
 
 /// Solves the Hermite problem from `guess` (the Euclidean cubic in exp/log coordinates if
@@ -285,7 +281,7 @@ pub(crate) fn solve<M: Manifold>(
 ) -> Result<HermiteSolution, f64> {
     let guess = guess.unwrap_or_else(|| data.first_guess());
     newton(data, guess, with_velocity)
-        .or_else(|first| continuation(data, with_velocity).map_err(|second| first.min(second)))
+        .or_else(|first| continued(data, with_velocity).map_err(|second| first.min(second)))
 }
 
 #[cfg(test)]

@@ -4,6 +4,7 @@ use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, SVector, UnitQuaternion, Vect
 
 use crate::assembly::{self, Ends, Intervals, Sensitivity};
 use crate::block_tridiagonal::BlockTridiagonal;
+use crate::continuation::continuation;
 use crate::error::{Error, Result};
 use crate::hermite::{self, Derivatives, HermiteData, Unknowns};
 use crate::piece::Piece;
@@ -495,10 +496,8 @@ impl C2Problem<'_> {
             }
             rotations
         };
-        let (mut lambda, mut step): (f64, f64) = (0.0, 0.25);
-        let mut velocities: Vec<Vector3<f64>> = first_guess.iter().map(|v| v * 0.0).collect();
-        loop {
-            let next = (lambda + step).min(1.0);
+        let mut solved: Option<(Vec<Vector3<f64>>, Vec<Interval>)> = None;
+        let reached = continuation(0.25, 0.5, MIN_CONTINUATION_STEP, |lambda, next| {
             let rotations = if next < 1.0 {
                 scaled(next)
             } else {
@@ -510,28 +509,16 @@ impl C2Problem<'_> {
             };
             // Clamped end velocities scale with the data; the unknown ones start from the
             // previous solution, scaled.
-            let mut guess: Vec<Vector3<f64>> = if lambda > 0.0 {
-                velocities.iter().map(|v| v * (next / lambda)).collect()
-            } else {
-                first_guess.iter().map(|v| v * next).collect()
+            let mut guess: Vec<Vector3<f64>> = match &solved {
+                Some((v, _)) => v.iter().map(|v| v * (next / lambda)).collect(),
+                None => first_guess.iter().map(|v| v * next).collect(),
             };
             if let EndConditions::Clamped { start, end } = self.layout.ends {
                 (guess[0], guess[n]) = (start * next, end * next);
             }
-            match problem.joint(guess) {
-                Some(solved) if next >= 1.0 => return Some(solved),
-                Some((v, _)) => {
-                    (lambda, velocities) = (next, v);
-                    step = (step * 2.0).min(0.5);
-                }
-                None => {
-                    step *= 0.25;
-                    if step < MIN_CONTINUATION_STEP {
-                        return None;
-                    }
-                }
-            }
-        }
+            problem.joint(guess).map(|s| solved = Some(s)).is_some()
+        });
+        solved.filter(|_| reached)
     }
 
     /// Newton on the knot velocities with every Hermite problem solved to convergence inside
