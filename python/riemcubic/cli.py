@@ -70,6 +70,12 @@ def _count(text: str) -> int:
         raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
     if value < 2:
         raise argparse.ArgumentTypeError(f"need at least 2 samples, got {value}")
+    from riemcubic.trajectory import check_sample_count
+
+    try:
+        check_sample_count(value, "--samples")
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
     return value
 
 

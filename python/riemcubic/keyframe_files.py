@@ -13,6 +13,7 @@ import json.decoder
 import json.scanner
 import math
 import os
+import re
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -26,6 +27,7 @@ ANGULAR_VELOCITY = ("wx", "wy", "wz")
 POSITION = ("px", "py", "pz")
 LINEAR_VELOCITY = ("vx", "vy", "vz")
 QUATERNION_NORM_TOLERANCE = 1e-3
+LINE_BREAK = re.compile(r"\r\n|\r|\n")
 
 
 class InputError(ValueError):
@@ -118,7 +120,9 @@ def read_csv_table(path: str, text: str) -> Table:
     header: list[tuple[str, int]] | None = None
     columns: dict[str, list[Cell]] = {}
     row_starts: list[Cell] = []
-    for number, line in enumerate(text.splitlines(), start=1):
+    # Only CR, LF and CRLF end lines, as in editors; str.splitlines would also split at
+    # form feeds and Unicode separators and so misnumber the lines.
+    for number, line in enumerate(LINE_BREAK.split(text), start=1):
         if not line.strip() or line.lstrip().startswith("#"):
             continue
         fields = _csv_fields(line)
@@ -175,12 +179,21 @@ def _position(text: str, offset: int) -> tuple[int, int]:
     return line, offset - (text.rfind("\n", 0, offset) + 1) + 1
 
 
-def read_json_table(path: str, text: str) -> Table:
-    """A JSON table: a list of objects (one per keyframe), or an object of equal-length lists."""
+def _parse_json(path: str, text: str):
+    """The located JSON root, or an ``InputError`` naming the file (and line and column)."""
     try:
-        root = _load_json_located(text)
+        return _load_json_located(text)
     except json.JSONDecodeError as error:
         raise InputError(f"{path}:{error.lineno}:{error.colno}: invalid JSON: {error.msg}") from None
+    except RecursionError:
+        raise InputError(f"{path}: invalid JSON: nested too deeply") from None
+    except ValueError as error:  # an integer literal longer than Python converts
+        raise InputError(f"{path}: invalid JSON: {str(error).partition(';')[0]}") from None
+
+
+def read_json_table(path: str, text: str) -> Table:
+    """A JSON table: a list of objects (one per keyframe), or an object of equal-length lists."""
+    root = _parse_json(path, text)
 
     def cell(item: _Located) -> Cell:
         return Cell(item.value, *_position(text, item.offset))
@@ -241,7 +254,10 @@ def _number(table: Table, cell: Cell, name: str, required: bool) -> float:
         except ValueError:
             raise InputError(f"{where}: column {name!r}: {raw!r} is not a number") from None
     elif isinstance(raw, (int, float)) and not isinstance(raw, bool):
-        value = float(raw)
+        try:
+            value = float(raw)
+        except OverflowError:  # an integer beyond the range of doubles
+            value = math.inf
     else:
         raise InputError(f"{where}: column {name!r}: expected a number, got {json.dumps(raw)[:40]}")
     if not math.isfinite(value):
@@ -296,7 +312,7 @@ def _orientation(table: Table, euler: str | None, degrees: bool) -> Rotation:
 
 def _times(table: Table) -> np.ndarray:
     if "t" not in table.columns:
-        raise InputError(f"{table.path}: no 't' column (columns: {', '.join(table.columns) or 'none'})")
+        raise InputError(f"{table.path}: no 't' column (columns: {', '.join(map(repr, table.columns)) or 'none'})")
     t = _columns(table, ("t",), required=True)[:, 0]
     for row in np.flatnonzero(np.diff(t) <= 0)[:1] + 1:
         raise InputError(
@@ -357,17 +373,14 @@ def read_times(path: str, start: float, end: float) -> np.ndarray:
     if kind == "csv":
         table = read_csv_table(path, text)
     else:
-        try:
-            root = _load_json_located(text)
-        except json.JSONDecodeError as error:
-            raise InputError(f"{path}:{error.lineno}:{error.colno}: invalid JSON: {error.msg}") from None
+        root = _parse_json(path, text)
         if isinstance(root.value, list) and not any(isinstance(item.value, dict) for item in root.value):
             cells = [Cell(item.value, *_position(text, item.offset)) for item in root.value]
             table = Table(path, {"t": cells}, cells, "json")
         else:
             table = read_json_table(path, text)
     if "t" not in table.columns:
-        raise InputError(f"{path}: no 't' column (columns: {', '.join(table.columns) or 'none'})")
+        raise InputError(f"{path}: no 't' column (columns: {', '.join(map(repr, table.columns)) or 'none'})")
     times = _columns(table, ("t",), required=True)[:, 0]
     if times.size == 0:
         raise InputError(f"{path}: no times")

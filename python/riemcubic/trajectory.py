@@ -144,8 +144,19 @@ def trajectory(keyframes: Keyframes, bc: str | None = None, frame: str = "body")
     return Trajectory(rotation_spline(keyframes, bc), None, frame)
 
 
+MAX_SAMPLES = 10**12
+"""More samples than anyone can store: an error, not hours of writing."""
+
+
+def check_sample_count(count: float, option: str) -> None:
+    """A ``ValueError`` naming ``option`` if it asks for more than `MAX_SAMPLES` samples."""
+    if not count <= MAX_SAMPLES:
+        raise ValueError(f"{option} asks for {count:.3g} samples, more than {MAX_SAMPLES:.0e}")
+
+
 def rate_count(start: float, end: float, rate: float) -> int:
     """Number of times ``start + k / rate`` not after ``end``."""
+    check_sample_count((end - start) * rate + 1, f"--rate {rate!r}")
     k = math.floor((end - start) * rate)
     while start + (k + 1) / rate <= end:
         k += 1
