@@ -153,7 +153,8 @@ def test_output_reads_back_as_hermite_keyframes(tmp_path):
     assert np.allclose(vectors(first, "wx wy wz"), vectors(second, "wx wy wz"), rtol=0, atol=1e-10)
 
 
-def test_memory_stays_flat_for_many_samples(tmp_path):
+@pytest.mark.parametrize("ext", [".csv", ".json"])
+def test_memory_stays_flat_for_many_samples(tmp_path, ext):
     keys = write_keyframes(tmp_path / "k.csv")
     script = (
         "import resource, sys; from riemcubic.cli import main; "
@@ -161,13 +162,13 @@ def test_memory_stays_flat_for_many_samples(tmp_path):
     )
 
     def peak_kib(samples):
-        args = ["interpolate", keys, "-o", str(tmp_path / f"{samples}.csv"), "--samples", str(samples)]
+        args = ["interpolate", keys, "-o", str(tmp_path / f"{samples}{ext}"), "--samples", str(samples)]
         return int(subprocess.run([sys.executable, "-c", script, *args], capture_output=True, text=True, check=True).stdout)
 
     few, many = peak_kib(2000), peak_kib(300000)
     # 300000 rows held at once would take more than 25 MB as doubles and several times that as text.
     assert many - few < 20000, (few, many)
-    assert os.path.getsize(tmp_path / "300000.csv") > 300000 * 100
+    assert os.path.getsize(tmp_path / f"300000{ext}") > 300000 * 100
 
 
 def one_error_line(capsys) -> str:

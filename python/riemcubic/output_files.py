@@ -28,7 +28,14 @@ def _umask() -> int:
 
 @contextlib.contextmanager
 def atomic_output(path: str) -> Iterator[str]:
-    """Yield a temporary path to write; it becomes ``path`` only if the block succeeds."""
+    """Yield a temporary path to write; it becomes ``path`` only if the block succeeds.
+
+    A path that exists and is not a regular file (``/dev/null``, a pipe) is written in place:
+    renaming over it would replace the device or pipe by a file.
+    """
+    if os.path.exists(path) and not os.path.isfile(path):
+        yield path
+        return
     folder = os.path.dirname(os.path.abspath(path))
     base, ext = os.path.splitext(os.path.basename(path))
     try:
