@@ -157,9 +157,20 @@ fn combine(s: &State, d: &State, f: f64) -> State {
     (s.0 + d.0 * f, s.1 + d.1 * f, s.2 + d.2 * f, s.3 + d.3 * f)
 }
 
+/// The largest float below the finite `t` (`f64::next_down` needs a newer Rust than our MSRV).
+fn float_below(t: f64) -> f64 {
+    if t == 0.0 {
+        -f64::from_bits(1)
+    } else if t > 0.0 {
+        f64::from_bits(t.to_bits() - 1)
+    } else {
+        f64::from_bits(t.to_bits() + 1)
+    }
+}
+
 /// The state at the knot `t` as the limit from the left.
 fn left_limit(spline: &RotationSpline, t: f64) -> State {
-    let before = t.next_down();
+    let before = float_below(t);
     let w = spline.angular_velocity(before, Frame::Body).unwrap();
     let a = spline.angular_acceleration(before, Frame::Body).unwrap();
     let b = spline.angular_jerk(before, Frame::Body).unwrap() - 0.5 * w.cross(&a);
