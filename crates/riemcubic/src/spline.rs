@@ -725,37 +725,10 @@ impl RotationSpline {
         &self.knot_velocities
     }
 
-    /// `Ok` if `times[index]` lies in the spline's span.
-    fn check_span(&self, t: f64, index: usize) -> Result<()> {
-        let (start, end) = (self.times[0], self.times[self.times.len() - 1]);
-        if t >= start && t <= end {
-            Ok(())
-        } else {
-            Err(Error::OutOfRange {
-                index,
-                time: t,
-                start,
-                end,
-            })
-        }
-    }
-
-    /// The interval holding `t` (at a knot, the one starting there; at the last knot, the last)
-    /// and the scaled time in it; `t` must lie in the span. `hint` is where to look first.
+    /// The interval holding `t` (in the span; see [`validate::interval`]) and the scaled
+    /// time in it.
     fn locate(&self, t: f64, hint: usize) -> (usize, f64) {
-        let last = self.pieces.len() - 1;
-        let holds = |k: usize| self.times[k] <= t && (t < self.times[k + 1] || k == last);
-        // Sorted queries mostly stay in the interval of the previous one or move to the next.
-        let k = if hint <= last && holds(hint) {
-            hint
-        } else if hint < last && holds(hint + 1) {
-            hint + 1
-        } else {
-            self.times
-                .partition_point(|&x| x <= t)
-                .saturating_sub(1)
-                .min(last)
-        };
+        let k = validate::interval(&self.times, t, hint);
         (k, (t - self.times[k]) * self.inverse_lengths[k])
     }
 
@@ -812,7 +785,7 @@ impl RotationSpline {
             });
         }
         for (index, &t) in times.iter().enumerate() {
-            self.check_span(t, index)?;
+            validate::in_span(&self.times, t, index)?;
         }
         let run = |times: &[f64], out: &mut [f64]| {
             let mut hint = 0;
@@ -834,13 +807,13 @@ impl RotationSpline {
 
     /// The rotation at `t`.
     pub fn rotation(&self, t: f64) -> Result<UnitQuaternion<f64>> {
-        self.check_span(t, 0)?;
+        validate::in_span(&self.times, t, 0)?;
         let (k, s) = self.locate(t, 0);
         Ok(self.pieces[k].rotation(s))
     }
 
     fn vector(&self, t: f64, quantity: Quantity, frame: Frame) -> Result<Vector3<f64>> {
-        self.check_span(t, 0)?;
+        validate::in_span(&self.times, t, 0)?;
         let mut out = Vector3::zeros();
         self.sample(t, 0, quantity, frame, out.as_mut_slice());
         Ok(out)

@@ -46,22 +46,42 @@ pub(crate) fn vectors(argument: &'static str, v: &[Vector3<f64>], expected: usiz
     Ok(())
 }
 
-/// The interval of the knot `times` holding the query `t` (number `index` of the query): at a
-/// knot the one starting there, at the last knot the last; and the scaled time in it.
-pub(crate) fn locate(times: &[f64], t: f64, index: usize) -> Result<(usize, f64)> {
+/// `Ok` if the query `t` (number `index` of the queries) lies in the span of the knot `times`.
+pub(crate) fn in_span(times: &[f64], t: f64, index: usize) -> Result<()> {
     let (start, end) = (times[0], times[times.len() - 1]);
-    if !(t >= start && t <= end) {
-        return Err(Error::OutOfRange {
+    if t >= start && t <= end {
+        Ok(())
+    } else {
+        Err(Error::OutOfRange {
             index,
             time: t,
             start,
             end,
-        });
+        })
     }
-    let k = times
-        .partition_point(|&x| x <= t)
-        .saturating_sub(1)
-        .min(times.len() - 2);
-    let h = times[k + 1] - times[k];
-    Ok((k, (t - times[k]) / h))
+}
+
+/// The interval of the knot `times` holding `t`, which lies in their span: at a knot the one
+/// starting there, at the last knot the last. `hint` is where to look first: sorted queries
+/// mostly stay in the interval of the previous one or move to the next.
+pub(crate) fn interval(times: &[f64], t: f64, hint: usize) -> usize {
+    let last = times.len() - 2;
+    let holds = |k: usize| times[k] <= t && (t < times[k + 1] || k == last);
+    if hint <= last && holds(hint) {
+        hint
+    } else if hint < last && holds(hint + 1) {
+        hint + 1
+    } else {
+        times
+            .partition_point(|&x| x <= t)
+            .saturating_sub(1)
+            .min(last)
+    }
+}
+
+/// The interval holding the query `t` (number `index` of the queries) and the scaled time in it.
+pub(crate) fn locate(times: &[f64], t: f64, index: usize) -> Result<(usize, f64)> {
+    in_span(times, t, index)?;
+    let k = interval(times, t, 0);
+    Ok((k, (t - times[k]) / (times[k + 1] - times[k])))
 }
