@@ -16,10 +16,14 @@ use crate::taylor::{self, Accuracy, Segment, State, Variation, ACCURATE, ROUGH};
 pub(crate) const TARGET: f64 = 1e-14;
 /// Residuals below this (times the data's velocity scale) count as converged.
 pub(crate) const ACCEPT: f64 = 1e-12;
-/// Rough iterations stop here and accurate ones take over.
-pub(crate) const ROUGH_TARGET: f64 = 1e-6;
+/// Rough iterations stop here and accurate ones take over, when the derivatives are kept (for
+/// the C2 iteration, `D = 9`).
+const ROUGH_TARGET: f64 = 1e-6;
+/// The same when only the solution is kept (`D = 6`): the accurate iterations converge just as
+/// well with a Jacobian this far from the solution, and it saves a rough shot.
+const LOOSE_ROUGH_TARGET: f64 = 1e-3;
 const MAX_ITERATIONS: usize = 40;
-/// Accurate iterations with the rough Jacobian (each gains about eight digits).
+/// Accurate iterations with the rough Jacobian (each gains four to eight digits).
 const POLISH_ITERATIONS: usize = 3;
 const MIN_DAMPING: f64 = 1.0 / 1024.0;
 const MIN_CONTINUATION_STEP: f64 = 1e-3;
@@ -170,9 +174,9 @@ pub(crate) fn shoot<const D: usize>(
     })
 }
 
-/// A converged interval: the unknowns, `W'(1)` and the dense output;
-/// the derivatives are those of a nearby iterate (within about 1e-7), accurate enough for the
-/// Newton iterations that use them.
+/// A converged interval: the unknowns, `W'(1)` and the dense output; the derivatives are those
+/// of a nearby iterate (within about 1e-6 for `D = 9`), accurate enough for the Newton
+/// iterations that use them.
 pub(crate) struct HermiteSolution<const D: usize> {
     pub unknowns: Unknowns,
     pub end_acceleration: Vector3<f64>,
@@ -230,11 +234,17 @@ fn damped_newton<const D: usize>(
     Ok((p, shot, false))
 }
 
-/// Newton from `guess`: rough iterations to about 1e-7, then accurate residuals with the rough
-/// Jacobian; if that stalls, accurate Newton. `Err` carries the smallest residual reached.
+/// Newton from `guess`: rough iterations to [`ROUGH_TARGET`] (or [`LOOSE_ROUGH_TARGET`]) and one
+/// more step, then accurate residuals with the rough Jacobian; if that stalls, accurate Newton.
+/// `Err` carries the smallest residual reached.
 fn newton<const D: usize>(data: &HermiteData, guess: Unknowns) -> Result<HermiteSolution<D>, f64> {
     let scale = data.velocity_scale();
-    let (mut p, rough, _) = damped_newton::<D>(data, guess, ROUGH, ROUGH_TARGET * scale)?;
+    let rough_target = if D == 9 {
+        ROUGH_TARGET
+    } else {
+        LOOSE_ROUGH_TARGET
+    };
+    let (mut p, rough, reached) = damped_newton::<D>(data, guess, ROUGH, rough_target * scale)?;
     let solution = |p: Unknowns,
                     derivatives: Derivatives<D>,
                     (_, end, segments): (SVector<f64, 6>, State, Vec<Segment>)| {
@@ -245,8 +255,21 @@ fn newton<const D: usize>(data: &HermiteData, guess: Unknowns) -> Result<Hermite
             segments,
         }
     };
+    // The Newton step from the last rough shot comes before any accurate flow: it lands within
+    // the rough flow's truncation error (about 1e-9) of the solution, or with the loose target
+    // within about 1e-9 by Newton's quadratic convergence.
     let lu = rough.derivatives.unknowns().lu();
-    let mut current = accurate(data, &p).ok_or(f64::INFINITY)?;
+    let blind = lu
+        .solve(&-rough.residual)
+        .filter(|_| reached)
+        .and_then(|step| Some((step, accurate(data, &(p + step))?)));
+    let mut current = match blind {
+        Some((step, next)) => {
+            p += step;
+            next
+        }
+        None => accurate(data, &p).ok_or(f64::INFINITY)?,
+    };
     for _ in 0..POLISH_ITERATIONS {
         let norm = current.0.amax();
         if norm <= TARGET * scale {

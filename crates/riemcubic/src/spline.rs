@@ -67,8 +67,9 @@ impl Quantity {
 const C2_TARGET: f64 = 1e-13;
 /// C2 residuals relative to this count as converged.
 const C2_ACCEPT: f64 = 1e-10;
-/// The rough phase of the joint iteration ends at C2 residuals of this relative size.
-const ROUGH_C2_TARGET: f64 = 1e-7;
+/// The rough phase of the joint iteration ends at C2 and Hermite residuals of this relative
+/// size; one more Newton step from there lands within the rough flows' truncation error.
+const ROUGH_C2_TARGET: f64 = 1e-5;
 /// Accurate iterations of the joint iteration with the last rough derivatives.
 const POLISH_ITERATIONS: usize = 4;
 /// Continuation in the data gives up below this step in its parameter.
@@ -418,11 +419,11 @@ impl C2Problem<'_> {
     /// last rough derivatives. `None` if it does not converge; the nested iteration then runs.
     fn joint(&self, mut v: Vec<Vector3<f64>>) -> Option<(Vec<Vector3<f64>>, Vec<Interval>)> {
         let n = self.h.len();
-        let mut unknowns: Vec<Unknowns> = (0..n).map(|k| self.data(&v, k).first_guess()).collect();
-        let mut intervals = self.rough(&v, &unknowns)?;
+        let guesses: Vec<Unknowns> = (0..n).map(|k| self.data(&v, k).first_guess()).collect();
+        let mut intervals = self.rough(&v, &guesses)?;
         let mut m = self.measure(&intervals, None);
         let mut iterations = 0;
-        while m.hermite > hermite::ROUGH_TARGET || m.c2 > ROUGH_C2_TARGET {
+        while m.hermite > ROUGH_C2_TARGET || m.c2 > ROUGH_C2_TARGET {
             iterations += 1;
             if iterations > MAX_ITERATIONS {
                 return None;
@@ -437,7 +438,7 @@ impl C2Problem<'_> {
                     .collect();
                 if let Some(next) = self.rough(&trial_v, &trial_unknowns) {
                     if self.measure(&next, Some(&m.scales)).merit < m.merit {
-                        (v, unknowns, intervals) = (trial_v, trial_unknowns, next);
+                        (v, intervals) = (trial_v, next);
                         m = self.measure(&intervals, None);
                         break;
                     }
@@ -448,6 +449,13 @@ impl C2Problem<'_> {
                 }
             }
         }
+        // The Newton step from the last rough shots, before any accurate flow: it lands within
+        // the rough flows' truncation error (about 1e-9) of the solution.
+        let step = self.newton_step(&m)?;
+        let mut unknowns: Vec<Unknowns> = (0..n)
+            .map(|k| intervals[k].stepped(&step[k], &step[k + 1], self.h[k], 1.0))
+            .collect();
+        v.iter_mut().zip(&step).for_each(|(v, s)| *v += s);
         let derivatives: Vec<Derivatives<9>> = intervals.iter().map(|i| i.derivatives).collect();
         let mut polished = 0;
         loop {
