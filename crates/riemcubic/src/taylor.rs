@@ -72,6 +72,20 @@ pub(crate) struct Expansion {
 /// contiguous columns, so the cross products below vectorise over the parameters.
 type Rows<const D: usize> = SMatrix<f64, D, 3>;
 
+/// The largest absolute entry (NaN entries ignored), as one `maxpd` per pair of entries:
+/// nalgebra's `amax` and `f64::max` cost several times more in [`Variation::advance`]'s loop.
+#[inline(always)]
+fn max_abs<const D: usize>(m: &Rows<D>) -> f64 {
+    let larger = |a: f64, b: f64| if b > a { b } else { a };
+    let mut lanes = [0.0; 2];
+    for pair in m.as_slice().chunks(2) {
+        for (lane, x) in lanes.iter_mut().zip(pair) {
+            *lane = larger(*lane, x.abs());
+        }
+    }
+    larger(lanes[0], lanes[1])
+}
+
 /// The cross product of `v` with each row of `m`.
 #[inline(always)]
 fn cross_rows<const D: usize>(v: &Vector3<f64>, m: &Rows<D>) -> Rows<D> {
@@ -83,6 +97,86 @@ fn cross_rows<const D: usize>(v: &Vector3<f64>, m: &Rows<D>) -> Rows<D> {
         out[(i, 2)] = v.x * y - v.y * x;
     }
     out
+}
+
+/// Lanes of the Cauchy products in [`Expansion::new`]: partial sums per convolution, kept by
+/// the compiler in one vector register each. The summation order is fixed by the code,
+/// not by the instruction set, so results are the same on every machine.
+const LANES: usize = 2;
+/// Length of the coefficient arrays of [`Convolution`]: every order, plus room for the last
+/// chunk of lanes to read zeros past either end.
+const PADDED: usize = ORDER + LANES;
+
+/// The Taylor coefficients of [`Expansion::new`] as structure-of-arrays, zero-padded, with
+/// those of `W` stored in reverse (`reversed[ORDER - m]` is the coefficient `m`) so that the
+/// sums `sum_j f[j] g[k - j]` read both factors forwards.
+struct Convolution {
+    /// Quaternion coefficients `q[m]`: scalar, then the three vector components.
+    q: [[f64; PADDED]; 4],
+    /// Coefficients of `W'`: `a[m] = (m + 1) w[m + 1]`.
+    a: [[f64; PADDED]; 3],
+    /// Coefficients of `W`, reversed.
+    reversed: [[f64; PADDED]; 3],
+}
+
+impl Convolution {
+    fn set_w(&mut self, m: usize, w: &Vector3<f64>) {
+        for i in 0..3 {
+            self.reversed[i][ORDER - m] = w[i];
+            if m > 0 {
+                self.a[i][m - 1] = w[i] * m as f64;
+            }
+        }
+    }
+
+    fn set_q(&mut self, m: usize, q: &Quaternion<f64>) {
+        self.q[0][m] = q.w;
+        for i in 0..3 {
+            self.q[i + 1][m] = q.coords[i];
+        }
+    }
+
+    /// At order `k`: `sum_j q[j] (0, w[k - j])` as a quaternion and `sum_j a[j] x w[k - j]`.
+    #[inline(always)]
+    fn products(&self, k: usize) -> (Quaternion<f64>, Vector3<f64>) {
+        // Each sum in LANES partial sums; the entries past k are zeros on one side or the other.
+        // Two passes, four sums for the quaternion and three for the cross product, so that the
+        // partial sums and the loaded chunks fit in the sixteen vector registers.
+        let chunks = (k + LANES) / LANES;
+        let offset = ORDER - k;
+        // One bounds check per chunk, so the loads are vector loads.
+        let lane = |v: &[f64; PADDED], at: usize| -> [f64; LANES] {
+            v[at..at + LANES].try_into().expect("a chunk of lanes")
+        };
+        let mut q = [[0.0; LANES]; 4];
+        for chunk in 0..chunks {
+            let j = chunk * LANES;
+            let [s, x, y, z] = [0, 1, 2, 3].map(|i| lane(&self.q[i], j));
+            let [wx, wy, wz] = [0, 1, 2].map(|i| lane(&self.reversed[i], offset + j));
+            for l in 0..LANES {
+                // (s, v) (0, w) = (-v.w, s w + v x w).
+                q[0][l] += x[l] * wx[l] + y[l] * wy[l] + z[l] * wz[l];
+                q[1][l] += s[l] * wx[l] + (y[l] * wz[l] - z[l] * wy[l]);
+                q[2][l] += s[l] * wy[l] + (z[l] * wx[l] - x[l] * wz[l]);
+                q[3][l] += s[l] * wz[l] + (x[l] * wy[l] - y[l] * wx[l]);
+            }
+        }
+        let mut a = [[0.0; LANES]; 3];
+        for chunk in 0..chunks {
+            let j = chunk * LANES;
+            let [ax, ay, az] = [0, 1, 2].map(|i| lane(&self.a[i], j));
+            let [wx, wy, wz] = [0, 1, 2].map(|i| lane(&self.reversed[i], offset + j));
+            for l in 0..LANES {
+                a[0][l] += ay[l] * wz[l] - az[l] * wy[l];
+                a[1][l] += az[l] * wx[l] - ax[l] * wz[l];
+                a[2][l] += ax[l] * wy[l] - ay[l] * wx[l];
+            }
+        }
+        let total = |p: [f64; LANES]| p.iter().sum::<f64>();
+        let [s, x, y, z] = q.map(total);
+        let [ax, ay, az] = a.map(total);
+        (Quaternion::new(-s, x, y, z), Vector3::new(ax, ay, az))
+    }
 }
 
 impl Expansion {
@@ -102,34 +196,37 @@ impl Expansion {
         q[0] = start.q;
         w[0] = start.w;
         w[1] = start.a;
-        let size =
-            |q: &Quaternion<f64>, w: &Vector3<f64>| q.coords.amax().max(w.amax() / velocity_scale);
+        let mut series = Convolution {
+            q: [[0.0; PADDED]; 4],
+            a: [[0.0; PADDED]; 3],
+            reversed: [[0.0; PADDED]; 3],
+        };
+        series.set_q(0, &q[0]);
+        series.set_w(0, &w[0]);
+        series.set_w(1, &w[1]);
+        let larger = |a: f64, b: f64| if b > a { b } else { a };
+        let size = |q: &Quaternion<f64>, w: &Vector3<f64>| {
+            let q = q.coords.iter().fold(0.0, |m, x| larger(m, x.abs()));
+            w.iter().fold(q, |m, x| larger(m, x.abs() / velocity_scale))
+        };
+        // target^(order - 1) and target^order.
+        let mut powers = (1.0, 1.0);
         for k in 0..accuracy.max_order {
             // q' = q (0, W) / 2 and W'' = W' x W + C, order by order.
-            // (s, v) (0, w) = (-v.w, s w + v x w), written out: a third fewer products.
-            let (mut scalar, mut vector) = (0.0, Vector3::zeros());
-            for j in 0..=k {
-                let (s, v, w) = (q[j].w, q[j].imag(), &w[k - j]);
-                scalar -= v.dot(w);
-                vector += w * s + v.cross(w);
-            }
-            q[k + 1] = Quaternion::from_parts(scalar, vector) * (0.5 / (k + 1) as f64);
+            let (dq, dda) = series.products(k);
+            q[k + 1] = dq * (0.5 / (k + 1) as f64);
+            series.set_q(k + 1, &q[k + 1]);
             if k + 2 <= ORDER {
-                let mut ddw = if k == 0 { *c } else { Vector3::zeros() };
-                for j in 0..=k {
-                    ddw += ((j + 1) as f64) * w[j + 1].cross(&w[k - j]);
-                }
+                let ddw = if k == 0 { dda + c } else { dda };
                 w[k + 2] = ddw / ((k + 1) * (k + 2)) as f64;
+                series.set_w(k + 2, &w[k + 2]);
             }
             let order = k + 1;
+            powers = (powers.1, powers.1 * target);
             if order >= MIN_ORDER {
                 let last = size(&q[order], &w[order]);
                 let before = size(&q[order - 1], &w[order - 1]);
-                let fits = |h: f64| {
-                    before * h.powi(order as i32 - 1) <= tolerance
-                        && last * h.powi(order as i32) <= tolerance
-                };
-                if fits(target) {
+                if before * powers.0 <= tolerance && last * powers.1 <= tolerance {
                     return (Self { order, q, w }, target);
                 }
                 if order == accuracy.max_order {
@@ -225,7 +322,7 @@ impl<const D: usize> Variation<D> {
             dw[k + 2] = ddw / ((k + 1) * (k + 2)) as f64;
             da[k + 1] = dw[k + 2] * (k + 2) as f64;
             power *= h.abs();
-            let term = xi[k + 1].amax().max(dw[k + 2].amax() * h.abs()) * power;
+            let term = max_abs(&xi[k + 1]).max(max_abs(&dw[k + 2]) * h.abs()) * power;
             small_terms = if term <= tolerance * scale {
                 small_terms + 1
             } else {
