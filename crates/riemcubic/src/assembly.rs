@@ -7,7 +7,8 @@
 //! (equal accelerations on both sides of every interior knot, plus the end conditions) then have
 //! a block tridiagonal Jacobian (block cyclic if periodic), solved in O(N).
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::allocator::Allocator;
+use nalgebra::{DMatrix, DVector, DefaultAllocator, Dim, DimMin, Dyn, OMatrix, OVector};
 
 use crate::block_tridiagonal::BlockTridiagonal;
 use crate::error::{Error, Result};
@@ -31,15 +32,19 @@ pub(crate) enum Ends {
 }
 
 /// One interval's covariant accelerations (unscaled) at its start and end, linearised in the
-/// velocities at its first and second knot.
+/// velocities at its first and second knot; `D` is the tangent dimension (fixed for SO(3),
+/// dynamic for the manifolds).
 #[derive(Clone, Debug)]
-pub(crate) struct Linearisation {
-    pub start: DVector<f64>,
-    pub end: DVector<f64>,
-    pub start_first: DMatrix<f64>,
-    pub start_second: DMatrix<f64>,
-    pub end_first: DMatrix<f64>,
-    pub end_second: DMatrix<f64>,
+pub(crate) struct Linearisation<D: Dim = Dyn>
+where
+    DefaultAllocator: Allocator<D, D> + Allocator<D>,
+{
+    pub start: OVector<f64, D>,
+    pub end: OVector<f64, D>,
+    pub start_first: OMatrix<f64, D, D>,
+    pub start_second: OMatrix<f64, D, D>,
+    pub end_first: OMatrix<f64, D, D>,
+    pub end_second: OMatrix<f64, D, D>,
 }
 
 impl Linearisation {
@@ -163,17 +168,20 @@ impl Layout {
     }
 
     /// The C2 residuals at the unknown knots, their block tridiagonal Jacobian, and the scale of
-    /// each residual.
-    pub fn assemble(
+    /// each residual; `d` is the tangent dimension.
+    pub fn assemble<D: DimMin<D, Output = D>>(
         &self,
-        lin: &[&Linearisation],
-        d: usize,
-    ) -> (Vec<DVector<f64>>, BlockTridiagonal, Vec<f64>) {
+        lin: &[&Linearisation<D>],
+        d: D,
+    ) -> (Vec<OVector<f64, D>>, BlockTridiagonal<D>, Vec<f64>)
+    where
+        DefaultAllocator: Allocator<D, D> + Allocator<D>,
+    {
         let n = self.intervals;
         let knots = self.unknown_knots();
         let mut residuals = Vec::with_capacity(knots.len());
         let mut scales = Vec::with_capacity(knots.len());
-        let mut system = BlockTridiagonal::default();
+        let mut system = BlockTridiagonal::with_capacity(knots.len());
         for k in knots {
             // The interval ending at knot k and the one starting there (cyclically if periodic).
             let before = match (k, self.ends) {
@@ -182,12 +190,9 @@ impl Layout {
                 _ => Some(k - 1),
             };
             let after = (k < n).then_some(k);
-            let (mut lower, mut diag, mut upper) = (
-                DMatrix::zeros(d, d),
-                DMatrix::zeros(d, d),
-                DMatrix::zeros(d, d),
-            );
-            let mut residual = DVector::zeros(d);
+            let zeros = || OMatrix::<f64, D, D>::zeros_generic(d, d);
+            let (mut lower, mut diag, mut upper) = (zeros(), zeros(), zeros());
+            let mut residual = OVector::<f64, D>::zeros_generic(d, nalgebra::U1);
             let mut scale: f64 = 1.0;
             if let Some(b) = before {
                 residual += &lin[b].end;
@@ -210,11 +215,14 @@ impl Layout {
         (residuals, system, scales)
     }
 
-    pub fn solve(
+    pub fn solve<D: DimMin<D, Output = D>>(
         &self,
-        system: &BlockTridiagonal,
-        rhs: &[DVector<f64>],
-    ) -> Option<Vec<DVector<f64>>> {
+        system: &BlockTridiagonal<D>,
+        rhs: &[OVector<f64, D>],
+    ) -> Option<Vec<OVector<f64, D>>>
+    where
+        DefaultAllocator: Allocator<D, D> + Allocator<D>,
+    {
         match self.ends {
             Ends::Periodic => system.solve_cyclic(rhs),
             _ => system.solve(rhs),
@@ -222,12 +230,15 @@ impl Layout {
     }
 
     /// Adds `step` (one entry per unknown knot) times `scale` to the knot velocities.
-    pub fn apply(
+    pub fn apply<D: Dim>(
         &self,
-        velocities: &[DVector<f64>],
-        step: &[DVector<f64>],
+        velocities: &[OVector<f64, D>],
+        step: &[OVector<f64, D>],
         scale: f64,
-    ) -> Vec<DVector<f64>> {
+    ) -> Vec<OVector<f64, D>>
+    where
+        DefaultAllocator: Allocator<D>,
+    {
         let mut v = velocities.to_vec();
         for (k, dv) in self.unknown_knots().zip(step) {
             v[k] += dv * scale;
@@ -242,7 +253,7 @@ impl Layout {
 /// The residuals, Jacobian, squared norm, worst row and its relative size at one iterate.
 struct Measure {
     residuals: Vec<DVector<f64>>,
-    system: BlockTridiagonal,
+    system: BlockTridiagonal<Dyn>,
     norm2: f64,
     worst: usize,
     relative: f64,
@@ -251,7 +262,7 @@ struct Measure {
 impl Layout {
     fn measure(&self, solved: &[Sensitivity], d: usize) -> Measure {
         let lin: Vec<&Linearisation> = solved.iter().map(|s| &s.linearisation).collect();
-        let (residuals, system, scales) = self.assemble(&lin, d);
+        let (residuals, system, scales) = self.assemble(&lin, Dyn(d));
         let norm2 = residuals.iter().map(|r| r.norm_squared()).sum();
         let (worst, relative) = residuals
             .iter()
@@ -301,7 +312,7 @@ pub(crate) fn knot_velocities<I: Intervals>(
     let models: Vec<Linearisation> = (0..n)
         .map(|k| intervals.chord_model(k, &velocities))
         .collect();
-    let (residuals, system, _) = layout.assemble(&models.iter().collect::<Vec<_>>(), d);
+    let (residuals, system, _) = layout.assemble(&models.iter().collect::<Vec<_>>(), Dyn(d));
     let rhs: Vec<DVector<f64>> = residuals.iter().map(|r| -r).collect();
     let step = layout.solve(&system, &rhs).ok_or(Error::SplineFailed {
         knot: 0,

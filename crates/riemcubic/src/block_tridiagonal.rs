@@ -1,27 +1,36 @@
 //! Linear systems with square blocks of any size on three diagonals, plain or cyclic, in O(n).
+//!
+//! The block size is a nalgebra dimension: fixed (`Const<3>` for SO(3)), so that the blocks
+//! live on the stack, or dynamic (`Dyn`) for the manifolds.
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::allocator::Allocator;
+use nalgebra::{DefaultAllocator, Dim, DimMin, OMatrix, OVector};
 
 /// Row `i` reads `lower[i] x[i-1] + diag[i] x[i] + upper[i] x[i+1] = b[i]`. In the cyclic
 /// system `x[-1]` is `x[n-1]` and `x[n]` is `x[0]`; otherwise `lower[0]` and `upper[n-1]` are
 /// ignored. All blocks are `d x d`.
-#[derive(Clone, Debug, Default)]
-pub(crate) struct BlockTridiagonal {
-    pub lower: Vec<DMatrix<f64>>,
-    pub diag: Vec<DMatrix<f64>>,
-    pub upper: Vec<DMatrix<f64>>,
+pub(crate) struct BlockTridiagonal<D: Dim>
+where
+    DefaultAllocator: Allocator<D, D>,
+{
+    pub lower: Vec<OMatrix<f64, D, D>>,
+    pub diag: Vec<OMatrix<f64, D, D>>,
+    pub upper: Vec<OMatrix<f64, D, D>>,
 }
 
 /// Block Thomas elimination on the rows from `offset` on, for right-hand sides with any number
 /// of columns.
-fn thomas(
-    system: &BlockTridiagonal,
+fn thomas<D: DimMin<D, Output = D>, C: Dim>(
+    system: &BlockTridiagonal<D>,
     offset: usize,
-    rhs: &[DMatrix<f64>],
-) -> Option<Vec<DMatrix<f64>>> {
+    rhs: &[OMatrix<f64, D, C>],
+) -> Option<Vec<OMatrix<f64, D, C>>>
+where
+    DefaultAllocator: Allocator<D, D> + Allocator<D, C> + Allocator<D>,
+{
     let n = rhs.len();
-    let mut upper: Vec<DMatrix<f64>> = Vec::with_capacity(n);
-    let mut x: Vec<DMatrix<f64>> = Vec::with_capacity(n);
+    let mut upper: Vec<OMatrix<f64, D, D>> = Vec::with_capacity(n);
+    let mut x: Vec<OMatrix<f64, D, C>> = Vec::with_capacity(n);
     for i in 0..n {
         let row = offset + i;
         let (pivot, right) = if i == 0 {
@@ -44,29 +53,31 @@ fn thomas(
     Some(x)
 }
 
-fn columns(v: &[DVector<f64>]) -> Vec<DMatrix<f64>> {
-    v.iter()
-        .map(|c| DMatrix::from_column_slice(c.len(), 1, c.as_slice()))
-        .collect()
-}
+impl<D: DimMin<D, Output = D>> BlockTridiagonal<D>
+where
+    DefaultAllocator: Allocator<D, D> + Allocator<D>,
+{
+    /// An empty system with room for `n` block rows.
+    pub fn with_capacity(n: usize) -> Self {
+        Self {
+            lower: Vec::with_capacity(n),
+            diag: Vec::with_capacity(n),
+            upper: Vec::with_capacity(n),
+        }
+    }
 
-fn vectors(m: Vec<DMatrix<f64>>) -> Vec<DVector<f64>> {
-    m.into_iter().map(|c| c.column(0).into_owned()).collect()
-}
-
-impl BlockTridiagonal {
     /// The number of block rows.
     pub fn len(&self) -> usize {
         self.diag.len()
     }
 
     /// Solves the plain system; `None` if a pivot block is singular.
-    pub fn solve(&self, rhs: &[DVector<f64>]) -> Option<Vec<DVector<f64>>> {
-        thomas(self, 0, &columns(rhs)).map(vectors)
+    pub fn solve(&self, rhs: &[OVector<f64, D>]) -> Option<Vec<OVector<f64, D>>> {
+        thomas(self, 0, rhs)
     }
 
     /// Solves the cyclic system by bordering: `x[1..] = y - Z x[0]` from two plain solves.
-    pub fn solve_cyclic(&self, rhs: &[DVector<f64>]) -> Option<Vec<DVector<f64>>> {
+    pub fn solve_cyclic(&self, rhs: &[OVector<f64, D>]) -> Option<Vec<OVector<f64, D>>> {
         let n = self.len();
         if n == 1 {
             let x0 = (&self.lower[0] + &self.diag[0] + &self.upper[0])
@@ -74,9 +85,9 @@ impl BlockTridiagonal {
                 .solve(&rhs[0])?;
             return Some(vec![x0]);
         }
-        let d = rhs[0].len();
-        let y = vectors(thomas(self, 1, &columns(&rhs[1..]))?);
-        let mut coupling = vec![DMatrix::zeros(d, d); n - 1];
+        let d = rhs[0].shape_generic().0;
+        let y = thomas(self, 1, &rhs[1..])?;
+        let mut coupling = vec![OMatrix::<f64, D, D>::zeros_generic(d, d); n - 1];
         coupling[0] += &self.lower[1];
         coupling[n - 2] += &self.upper[n - 1];
         let z = thomas(self, 1, &coupling)?;
@@ -84,8 +95,8 @@ impl BlockTridiagonal {
         let right = &rhs[0] - &self.upper[0] * &y[0] - &self.lower[0] * &y[n - 2];
         let x0 = reduced.lu().solve(&right)?;
         let mut x = Vec::with_capacity(n);
+        x.push(x0.clone());
         x.extend(y.iter().zip(&z).map(|(yi, zi)| yi - zi * &x0));
-        x.insert(0, x0);
         Some(x)
     }
 }
@@ -93,6 +104,7 @@ impl BlockTridiagonal {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::{DMatrix, DVector, Dyn, Matrix3, Vector3};
 
     fn pseudo_random(n: usize, seed: u64) -> Vec<f64> {
         let mut s = seed;
@@ -106,7 +118,7 @@ mod tests {
             .collect()
     }
 
-    fn system(n: usize, d: usize) -> BlockTridiagonal {
+    fn system(n: usize, d: usize) -> BlockTridiagonal<Dyn> {
         let r = pseudo_random(3 * d * d * n, 3);
         let b = d * d;
         let block = |i: usize, k: usize| {
@@ -125,7 +137,7 @@ mod tests {
         }
     }
 
-    fn dense(s: &BlockTridiagonal, d: usize, cyclic: bool) -> DMatrix<f64> {
+    fn dense(s: &BlockTridiagonal<Dyn>, d: usize, cyclic: bool) -> DMatrix<f64> {
         let n = s.len();
         let mut m = DMatrix::zeros(d * n, d * n);
         for i in 0..n {
@@ -169,6 +181,32 @@ mod tests {
                     for (i, xi) in x.iter().enumerate() {
                         let err = (xi - reference.rows(d * i, d)).amax();
                         assert!(err < 1e-12, "d = {d}, n = {n}, cyclic = {cyclic}: {err}");
+                    }
+                    if d == 3 {
+                        // The same system in fixed-size blocks.
+                        let fixed = |m: &[DMatrix<f64>]| -> Vec<Matrix3<f64>> {
+                            m.iter()
+                                .map(|b| Matrix3::from_column_slice(b.as_slice()))
+                                .collect()
+                        };
+                        let s3 = BlockTridiagonal {
+                            lower: fixed(&s.lower),
+                            diag: fixed(&s.diag),
+                            upper: fixed(&s.upper),
+                        };
+                        let b3: Vec<Vector3<f64>> = b
+                            .iter()
+                            .map(|v| Vector3::from_column_slice(v.as_slice()))
+                            .collect();
+                        let x3 = if cyclic {
+                            s3.solve_cyclic(&b3)
+                        } else {
+                            s3.solve(&b3)
+                        }
+                        .unwrap();
+                        for (xi, yi) in x.iter().zip(&x3) {
+                            assert!((xi - yi).amax() < 1e-12, "n = {n}, cyclic = {cyclic}");
+                        }
                     }
                 }
             }

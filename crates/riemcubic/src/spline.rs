@@ -1,6 +1,6 @@
 //! Riemannian cubic splines on SO(3): Hermite (C1, velocities given) and C2 interpolation.
 
-use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, SVector, UnitQuaternion, Vector3, U3};
 
 use crate::assembly::{self, Ends, Intervals, Sensitivity};
 use crate::block_tridiagonal::BlockTridiagonal;
@@ -94,18 +94,9 @@ pub struct RotationSpline {
     pieces: Vec<Piece>,
 }
 
-/// One interval's solution linearised in the knot velocities (unscaled units).
-#[derive(Clone, Copy)]
-struct Linearisation {
-    /// `w'` at the start and the end of the interval.
-    start: Vector3<f64>,
-    end: Vector3<f64>,
-    /// Their derivatives with respect to the velocities at the first and second knot.
-    start_first: Matrix3<f64>,
-    start_second: Matrix3<f64>,
-    end_first: Matrix3<f64>,
-    end_second: Matrix3<f64>,
-}
+/// One interval's solution linearised in the knot velocities (unscaled units): `w'` at its
+/// start and end and their derivatives with respect to the velocities at its two knots.
+type Linearisation = assembly::Linearisation<U3>;
 
 /// One interval of the C2 iteration, linearised at its current unknowns and knot velocities.
 struct Interval {
@@ -160,7 +151,7 @@ impl Interval {
         let corrected = Linearisation {
             start: current.start + correction.fixed_rows::<3>(0) / (h * h),
             end: current.end + end_unknowns * correction / (h * h),
-            ..current
+            ..current.clone()
         };
         Some(Self {
             unknowns,
@@ -183,20 +174,8 @@ impl Interval {
     }
 }
 
+/// SO(3)'s own first guess, beside the shared [`assembly::Linearisation::chord_model`].
 impl Linearisation {
-    /// The same in the shared assembly's dynamic types.
-    fn shared(&self) -> assembly::Linearisation {
-        let matrix = |m: &Matrix3<f64>| DMatrix::from_column_slice(3, 3, m.as_slice());
-        assembly::Linearisation {
-            start: dynamic(&self.start),
-            end: dynamic(&self.end),
-            start_first: matrix(&self.start_first),
-            start_second: matrix(&self.start_second),
-            end_first: matrix(&self.end_first),
-            end_second: matrix(&self.end_second),
-        }
-    }
-
     /// The second-order model of the interval (see [`HermiteData::second_order_accelerations`])
     /// with the derivatives of the Lie-algebra cubic.
     fn model(data: &HermiteData, h: f64) -> Self {
@@ -242,29 +221,23 @@ impl Layout {
 
     /// The C2 residuals at the unknown knots, their block tridiagonal Jacobian, and the scale
     /// of each residual.
-    fn assemble(&self, lin: &[Linearisation]) -> (Vec<Vector3<f64>>, BlockTridiagonal, Vec<f64>) {
-        let shared: Vec<assembly::Linearisation> = lin.iter().map(Linearisation::shared).collect();
-        let (residuals, system, scales) =
-            self.shared.assemble(&shared.iter().collect::<Vec<_>>(), 3);
-        (residuals.iter().map(fixed).collect(), system, scales)
+    fn assemble(
+        &self,
+        lin: &[&Linearisation],
+    ) -> (Vec<Vector3<f64>>, BlockTridiagonal<U3>, Vec<f64>) {
+        self.shared.assemble(lin, U3)
     }
 
     /// The Newton step for every knot (zero at the known ones), `None` if singular.
     fn step(
         &self,
-        system: &BlockTridiagonal,
+        system: &BlockTridiagonal<U3>,
         residuals: &[Vector3<f64>],
     ) -> Option<Vec<Vector3<f64>>> {
-        let rhs: Vec<DVector<f64>> = residuals.iter().map(|r| dynamic(&-r)).collect();
+        let rhs: Vec<Vector3<f64>> = residuals.iter().map(|r| -r).collect();
         let step = self.shared.solve(system, &rhs)?;
-        let zeros = vec![DVector::zeros(3); self.shared.intervals + 1];
-        Some(
-            self.shared
-                .apply(&zeros, &step, 1.0)
-                .iter()
-                .map(fixed)
-                .collect(),
-        )
+        let zeros = vec![Vector3::zeros(); self.shared.intervals + 1];
+        Some(self.shared.apply(&zeros, &step, 1.0))
     }
 }
 
@@ -309,7 +282,7 @@ fn hermite_failure(interval: usize) -> impl Fn(f64) -> Error {
 struct Measure {
     /// C2 residuals from the corrected linearisation, and its Jacobian: the Newton system.
     residuals: Vec<Vector3<f64>>,
-    system: BlockTridiagonal,
+    system: BlockTridiagonal<U3>,
     /// Scales of the C2 residuals (1 + |w'| at the knot) and the merit they define.
     scales: Vec<f64>,
     merit: f64,
@@ -334,8 +307,8 @@ impl C2Problem<'_> {
     /// The residuals at `intervals`; `scales` fixes the weights of the merit (by default
     /// those of this iterate).
     fn measure(&self, intervals: &[Interval], scales: Option<&[f64]>) -> Measure {
-        let corrected: Vec<Linearisation> = intervals.iter().map(|i| i.corrected).collect();
-        let current: Vec<Linearisation> = intervals.iter().map(|i| i.current).collect();
+        let corrected: Vec<&Linearisation> = intervals.iter().map(|i| &i.corrected).collect();
+        let current: Vec<&Linearisation> = intervals.iter().map(|i| &i.current).collect();
         let (residuals, system, _) = self.layout.assemble(&corrected);
         let (actual, _, own_scales) = self.layout.assemble(&current);
         let scales = scales.map_or(own_scales, <[f64]>::to_vec);
@@ -681,7 +654,7 @@ impl RotationSpline {
                     Linearisation::model(&interval_data(times, rotations, &velocities, k), h[k])
                 })
                 .collect();
-            let (residuals, system, _) = layout.assemble(&model);
+            let (residuals, system, _) = layout.assemble(&model.iter().collect::<Vec<_>>());
             let step = layout
                 .step(&system, &residuals)
                 .ok_or(Error::SplineFailed {
