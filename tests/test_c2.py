@@ -8,6 +8,7 @@ from conftest import random_keyframes
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
 from scipy.spatial.transform import RotationSpline as ScipyRotationSpline
+from spline_conditions import check_spline
 from stationarity import relative_first_variation
 
 from riemcubic import RotationSpline, SolverError
@@ -131,3 +132,24 @@ def test_hard_data_converges_or_names_the_knot(bc):
         t = np.linspace(times[0], times[-1], 2000)
         assert np.all(np.isfinite(spline(t, 2)))
     print(f"{bc}: {solved} of 8 hard keyframe sets solved")
+
+
+def large_random_steps(rng, n, degrees):
+    """`n` keyframes 0.5 to 1.5 s apart, each a body-frame step of up to `degrees` about a
+    random axis."""
+    times = np.r_[0.0, np.cumsum(rng.uniform(0.5, 1.5, n - 1))]
+    axes = rng.normal(size=(n - 1, 3))
+    axes /= np.linalg.norm(axes, axis=1)[:, None]
+    steps = Rotation.from_rotvec(axes * rng.uniform(0, np.radians(degrees), n - 1)[:, None])
+    quats = [Rotation.identity()]
+    for step in steps:
+        quats.append(quats[-1] * step)
+    return times, Rotation.concatenate(quats)
+
+
+def test_long_hard_spline_converges_where_its_windows_do():
+    """1000 keyframes with steps up to 170 degrees: the joint iteration on the whole stalls on a
+    few hard intervals, yet every window of the spline solves; the whole must then solve too."""
+    times, rotations = large_random_steps(np.random.default_rng(0), 1000, 170)
+    spline = RotationSpline(times, rotations)
+    check_spline(spline, times, rotations)

@@ -77,6 +77,17 @@ const MIN_CONTINUATION_STEP: f64 = 1e-3;
 const MODEL_ITERATIONS: usize = 3;
 const MAX_ITERATIONS: usize = 50;
 const MIN_DAMPING: f64 = 1.0 / 1024.0;
+/// Splines with more intervals than this are solved in windows when the joint iteration on the
+/// whole needs heavy damping: one hard interval then no longer holds back every other.
+const WINDOW_THRESHOLD: usize = 64;
+/// The intervals whose knot velocities a window provides, and the intervals on each side that
+/// only shield them from the window's own (natural) ends. The influence of an end decays like
+/// `0.27^k` over `k` knots of a cubic spline, so 16 leave about 1e-9 of it.
+const WINDOW_CORE: usize = 32;
+const WINDOW_MARGIN: usize = 16;
+/// The joint iteration on a spline longer than [`WINDOW_THRESHOLD`] hands over to the windows
+/// once its damping falls below this.
+const IMPATIENT_DAMPING: f64 = 1.0 / 8.0;
 
 /// A Riemannian cubic spline on SO(3) with the bi-invariant metric `<A, B> = tr(A^T B) / 2`.
 ///
@@ -416,9 +427,14 @@ impl C2Problem<'_> {
     /// (the Schur complement of simultaneous shooting), so the system for the velocities is
     /// the same block tridiagonal one. Rough shots first, then accurate residuals with the
     /// last rough derivatives. `None` if it does not converge; the nested iteration then runs.
-    fn joint(&self, mut v: Vec<Vector3<f64>>) -> Option<(Vec<Vector3<f64>>, Vec<Interval>)> {
+    fn joint(
+        &self,
+        (mut v, unknowns): (Vec<Vector3<f64>>, Option<Vec<Unknowns>>),
+        min_damping: f64,
+    ) -> Option<(Vec<Vector3<f64>>, Vec<Interval>)> {
         let n = self.h.len();
-        let mut unknowns: Vec<Unknowns> = (0..n).map(|k| self.data(&v, k).first_guess()).collect();
+        let mut unknowns =
+            unknowns.unwrap_or_else(|| (0..n).map(|k| self.data(&v, k).first_guess()).collect());
         let mut intervals = self.rough(&v, &unknowns)?;
         let mut m = self.measure(&intervals, None);
         let mut iterations = 0;
@@ -443,7 +459,7 @@ impl C2Problem<'_> {
                     }
                 }
                 damping *= 0.5;
-                if damping < MIN_DAMPING {
+                if damping < min_damping {
                     return None;
                 }
             }
@@ -516,15 +532,83 @@ impl C2Problem<'_> {
             if let EndConditions::Clamped { start, end } = self.layout.ends {
                 (guess[0], guess[n]) = (start * next, end * next);
             }
-            problem.joint(guess).map(|s| solved = Some(s)).is_some()
+            problem
+                .joint((guess, None), MIN_DAMPING)
+                .map(|s| solved = Some(s))
+                .is_some()
         });
         solved.filter(|_| reached)
+    }
+
+    /// Knot velocities and interval unknowns from overlapping windows of the spline, each
+    /// solved on its own as a natural spline (in parallel): a first guess for the joint
+    /// iteration on the whole when that fails from the model's guess. A periodic spline's
+    /// windows wrap around. Where a window does not converge, knots keep their velocities from
+    /// `guess` and intervals the first guess of their data; clamped ends keep theirs.
+    fn windowed(&self, guess: &[Vector3<f64>]) -> (Vec<Vector3<f64>>, Option<Vec<Unknowns>>) {
+        let n = self.h.len();
+        let periodic = self.layout.ends == EndConditions::Periodic;
+        let period = self.times[n] - self.times[0];
+        // Knot `i` of the (cyclically extended, if periodic) knot sequence.
+        let knot = |i: isize| {
+            let j = i.rem_euclid(n as isize) as usize;
+            let laps = i.div_euclid(n as isize) as f64;
+            (self.times[j] + laps * period, self.rotations[j])
+        };
+        type Solved = Option<(Vec<Vector3<f64>>, Vec<Unknowns>)>;
+        let windows: Vec<(std::ops::Range<usize>, Solved)> = (0..n.div_ceil(WINDOW_CORE))
+            .into_par_iter()
+            .map(|w| {
+                let core = w * WINDOW_CORE..((w + 1) * WINDOW_CORE).min(n);
+                let (first, last) = if periodic {
+                    (
+                        core.start as isize - WINDOW_MARGIN as isize,
+                        (core.end + WINDOW_MARGIN) as isize,
+                    )
+                } else {
+                    (
+                        core.start.saturating_sub(WINDOW_MARGIN) as isize,
+                        (core.end + WINDOW_MARGIN).min(n) as isize,
+                    )
+                };
+                let (times, rotations): (Vec<f64>, Vec<UnitQuaternion<f64>>) =
+                    (first..=last).map(knot).unzip();
+                let offset = (core.start as isize - first) as usize;
+                let solved = solve_natural(&times, &rotations).map(|(v, unknowns)| {
+                    (
+                        v[offset..=offset + core.len()].to_vec(),
+                        unknowns[offset..offset + core.len()].to_vec(),
+                    )
+                });
+                (core, solved)
+            })
+            .collect();
+        let mut v = guess.to_vec();
+        let mut unknowns: Vec<Option<Unknowns>> = vec![None; n];
+        for (core, solved) in windows {
+            if let Some((velocities, solved)) = solved {
+                v[core.start..=core.end].copy_from_slice(&velocities);
+                unknowns[core.clone()]
+                    .iter_mut()
+                    .zip(solved)
+                    .for_each(|(u, s)| *u = Some(s));
+            }
+        }
+        match self.layout.ends {
+            EndConditions::Periodic => v[n] = v[0],
+            EndConditions::Clamped { start, end } => (v[0], v[n]) = (start, end),
+            EndConditions::Natural => {}
+        }
+        let unknowns = (0..n)
+            .map(|k| unknowns[k].unwrap_or_else(|| self.data(&v, k).first_guess()))
+            .collect();
+        (v, Some(unknowns))
     }
 
     /// Newton on the knot velocities with every Hermite problem solved to convergence inside
     /// (with its own damping and continuation), by the assembly shared with every space:
     /// slower, but it holds on harder data.
-    fn nested(&self, v: &[Vector3<f64>]) -> Result<(Vec<Vector3<f64>>, Vec<Piece>)> {
+    fn nested(&self, v: &[Vector3<f64>]) -> Result<(Vec<Vector3<f64>>, Vec<Unknowns>)> {
         let intervals = So3Intervals {
             times: self.times,
             rotations: self.rotations,
@@ -532,19 +616,76 @@ impl C2Problem<'_> {
         let given = v.iter().map(dynamic).collect();
         let (velocities, solved) =
             assembly::knot_velocities(&intervals, self.layout.shared.ends, given)?;
-        let velocities: Vec<Vector3<f64>> = velocities.iter().map(fixed).collect();
-        let pieces = map_intervals(solved.len(), |k| {
-            let unknowns = Unknowns::from_column_slice(solved[k].unknowns.as_slice());
-            let (_, _, segments) = hermite::accurate(&self.data(&velocities, k), &unknowns).ok_or(
-                Error::HermiteFailed {
+        Ok((
+            velocities.iter().map(fixed).collect(),
+            solved
+                .iter()
+                .map(|s| Unknowns::from_column_slice(s.unknowns.as_slice()))
+                .collect(),
+        ))
+    }
+
+    /// The dense output of every interval of a solution.
+    fn pieces(&self, v: &[Vector3<f64>], unknowns: &[Unknowns]) -> Result<Vec<Piece>> {
+        map_intervals(unknowns.len(), |k| {
+            let (_, _, segments) =
+                hermite::accurate(&self.data(v, k), &unknowns[k]).ok_or(Error::HermiteFailed {
                     interval: k,
                     residual: f64::NAN,
-                },
-            )?;
+                })?;
             Ok(Piece::new(segments))
-        })?;
-        Ok((velocities, pieces))
+        })
     }
+}
+
+/// The first guess of the knot velocities (the unknown ones of `velocities`, updated in place):
+/// the C2 spline of the second-order model of each interval. Its first iterate from rest is the
+/// Euclidean cubic spline of the chords (as scipy's first guess).
+fn model_guess(
+    times: &[f64],
+    rotations: &[UnitQuaternion<f64>],
+    layout: &Layout,
+    h: &[f64],
+    velocities: &mut [Vector3<f64>],
+) -> Result<()> {
+    for _ in 0..MODEL_ITERATIONS {
+        let model: Vec<Linearisation> = (0..h.len())
+            .map(|k| Linearisation::model(&interval_data(times, rotations, velocities, k), h[k]))
+            .collect();
+        let (residuals, system, _) = layout.assemble(&model);
+        let step = layout
+            .step(&system, &residuals)
+            .ok_or(Error::SplineFailed {
+                knot: 0,
+                residual: f64::NAN,
+            })?;
+        velocities.iter_mut().zip(&step).for_each(|(v, s)| *v += s);
+    }
+    Ok(())
+}
+
+/// The knot velocities and interval unknowns of the natural spline through a window's
+/// keyframes, by the joint iteration, continuation or the nested iteration; `None` if none
+/// converges.
+fn solve_natural(
+    times: &[f64],
+    rotations: &[UnitQuaternion<f64>],
+) -> Option<(Vec<Vector3<f64>>, Vec<Unknowns>)> {
+    let layout = Layout::new(EndConditions::Natural, times.len() - 1);
+    let h: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).collect();
+    let mut velocities = vec![Vector3::zeros(); times.len()];
+    model_guess(times, rotations, &layout, &h, &mut velocities).ok()?;
+    let problem = C2Problem {
+        times,
+        rotations,
+        h: &h,
+        layout: &layout,
+    };
+    problem
+        .joint((velocities.clone(), None), MIN_DAMPING)
+        .or_else(|| problem.continued(&velocities))
+        .map(|(v, intervals)| (v, intervals.iter().map(|i| i.unknowns).collect()))
+        .or_else(|| problem.nested(&velocities).ok())
 }
 
 /// The intervals of a rotation spline for the shared assembly, solved by the reduced equation:
@@ -665,33 +806,21 @@ impl RotationSpline {
             return Self::hermite(times, rotations, &velocities);
         }
 
-        // First guess: the C2 spline of the second-order model of each interval. Its first
-        // iterate from rest is the Euclidean cubic spline of the chords (as scipy's first guess).
-        for _ in 0..MODEL_ITERATIONS {
-            let model: Vec<Linearisation> = (0..n)
-                .map(|k| {
-                    Linearisation::model(&interval_data(times, rotations, &velocities, k), h[k])
-                })
-                .collect();
-            let (residuals, system, _) = layout.assemble(&model);
-            let step = layout
-                .step(&system, &residuals)
-                .ok_or(Error::SplineFailed {
-                    knot: 0,
-                    residual: f64::NAN,
-                })?;
-            velocities.iter_mut().zip(&step).for_each(|(v, s)| *v += s);
-        }
-
+        model_guess(times, rotations, &layout, &h, &mut velocities)?;
         let problem = C2Problem {
             times,
             rotations,
             h: &h,
             layout: &layout,
         };
-        let solved = problem
-            .joint(velocities.clone())
-            .or_else(|| problem.continued(&velocities));
+        let solved = if n > WINDOW_THRESHOLD {
+            problem
+                .joint((velocities.clone(), None), IMPATIENT_DAMPING)
+                .or_else(|| problem.joint(problem.windowed(&velocities), MIN_DAMPING))
+        } else {
+            problem.joint((velocities.clone(), None), MIN_DAMPING)
+        }
+        .or_else(|| problem.continued(&velocities));
         let (velocities, pieces) = match solved {
             Some((velocities, intervals)) => (
                 velocities,
@@ -700,7 +829,11 @@ impl RotationSpline {
                     .map(|i| Piece::new(i.segments))
                     .collect(),
             ),
-            None => problem.nested(&velocities)?,
+            None => {
+                let (velocities, unknowns) = problem.nested(&velocities)?;
+                let pieces = problem.pieces(&velocities, &unknowns)?;
+                (velocities, pieces)
+            }
         };
         Ok(Self::assemble(times, velocities, pieces))
     }
