@@ -72,7 +72,9 @@ def test_rigid_transforms_in_and_out(rng):
     positions = rng.normal(size=(4, 3))
     transforms = RigidTransform.from_components(positions, rotations)
     a = PoseSpline(times, transforms)
-    b = PoseSpline(times, positions, rotations)
+    # The same keyframes as components (a rotation's round trip through RigidTransform moves it
+    # by up to a few 1e-16 rad, which the solve may amplify a few times).
+    b = PoseSpline(times, transforms.translation, transforms.rotation)
     t = np.linspace(times[0], times[-1], 50)
     out = a.transform(t)
     assert isinstance(out, RigidTransform)
