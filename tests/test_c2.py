@@ -153,3 +153,19 @@ def test_long_hard_spline_converges_where_its_windows_do():
     times, rotations = large_random_steps(np.random.default_rng(0), 1000, 170)
     spline = RotationSpline(times, rotations)
     check_spline(spline, times, rotations)
+
+
+@pytest.mark.parametrize("bc", ["natural", "periodic"])
+@pytest.mark.parametrize("c", [1e-6, 1e6])
+def test_time_scaling_gives_the_same_curve(rng, bc, c):
+    """Times scaled by c: the same rotations at the scaled times, knot velocities divided by c,
+    and every condition met to the same relative accuracy (convergence is judged against each
+    interval's own acceleration scale, not a floor of 1 rad/s^2)."""
+    times, rotations = random_keyframes(rng, 8, 1.0)
+    if bc == "periodic":
+        rotations = Rotation.concatenate([rotations[:-1], rotations[:1]])
+    base = RotationSpline(times, rotations, bc=bc)
+    scaled = RotationSpline(times * c, rotations, bc=bc)
+    w = base.knot_angular_velocities()
+    assert np.abs(scaled.knot_angular_velocities() * c - w).max() < 1e-12 * np.abs(w).max()
+    check_spline(scaled, times * c, rotations, bc=bc)

@@ -13,7 +13,8 @@ use nalgebra::{DMatrix, DVector, DefaultAllocator, Dim, DimMin, Dyn, OMatrix, OV
 use crate::block_tridiagonal::BlockTridiagonal;
 use crate::error::{Error, Result};
 
-/// C2 residuals relative to this (with a floor of 1) end the iteration.
+/// C2 residuals relative to this (with the intervals' acceleration scales as floor) end the
+/// iteration.
 const C2_TARGET: f64 = 1e-13;
 /// C2 residuals relative to this count as converged.
 const C2_ACCEPT: f64 = 1e-10;
@@ -45,6 +46,16 @@ where
     pub start_second: OMatrix<f64, D, D>,
     pub end_first: OMatrix<f64, D, D>,
     pub end_second: OMatrix<f64, D, D>,
+    /// The interval's own acceleration scale, `max(1, h |v0|, h |v1|) / h^2`: the floor of the
+    /// scale of the C2 residuals at its knots, so that convergence means the same at every
+    /// time scale (1e-6 s and 1e6 s intervals alike).
+    pub scale: f64,
+}
+
+/// The acceleration scale of an interval of length `h` with scaled velocity scale
+/// `velocity_scale = max(1, h |v0|, h |v1|)`.
+pub(crate) fn acceleration_scale(velocity_scale: f64, h: f64) -> f64 {
+    velocity_scale / (h * h)
 }
 
 impl Linearisation {
@@ -69,6 +80,7 @@ impl Linearisation {
             start_second: to_start * (-2.0 / h),
             end_first: to_end * (2.0 / h),
             end_second: DMatrix::identity(v0.len(), v0.len()) * (4.0 / h),
+            scale: acceleration_scale(1.0_f64.max(v0.amax() * h).max(v1.amax() * h), h),
         }
     }
 }
@@ -96,6 +108,7 @@ impl Sensitivity {
         end: &DVector<f64>,
         end_jacobian: &DMatrix<f64>,
         h: f64,
+        velocity_scale: f64,
     ) -> Option<Self> {
         let d = end.len();
         let lu = jacobian.columns(d, 2 * d).into_owned().lu();
@@ -116,6 +129,7 @@ impl Sensitivity {
             start_second: second.rows(0, d) / h,
             end_first: (end_jacobian.columns(0, d) + end_unknowns * &first) / h,
             end_second: (end_unknowns * &second) / h,
+            scale: acceleration_scale(velocity_scale, h),
         };
         Some(Self {
             unknowns,
@@ -193,18 +207,18 @@ impl Layout {
             let zeros = || OMatrix::<f64, D, D>::zeros_generic(d, d);
             let (mut lower, mut diag, mut upper) = (zeros(), zeros(), zeros());
             let mut residual = OVector::<f64, D>::zeros_generic(d, nalgebra::U1);
-            let mut scale: f64 = 1.0;
+            let mut scale: f64 = 0.0;
             if let Some(b) = before {
                 residual += &lin[b].end;
                 lower += &lin[b].end_first;
                 diag += &lin[b].end_second;
-                scale = scale.max(lin[b].end.amax());
+                scale = scale.max(lin[b].scale).max(lin[b].end.amax());
             }
             if let Some(a) = after {
                 residual -= &lin[a].start;
                 diag -= &lin[a].start_first;
                 upper -= &lin[a].start_second;
-                scale = scale.max(lin[a].start.amax());
+                scale = scale.max(lin[a].scale).max(lin[a].start.amax());
             }
             residuals.push(residual);
             scales.push(scale);

@@ -77,11 +77,13 @@ impl<M: Manifold> HermiteData<'_, M> {
         self.start.basis.ncols()
     }
 
+    /// The largest scaled velocity component, at least 1.
+    pub(crate) fn velocity_scale(&self) -> f64 {
+        1.0_f64.max(self.w0.amax()).max(self.w1.amax())
+    }
+
     fn scale(&self) -> f64 {
-        1.0_f64
-            .max(self.w0.amax())
-            .max(self.w1.amax())
-            .max(self.end.x.amax())
+        self.velocity_scale().max(self.end.x.amax())
     }
 
     fn start_state(&self, p: &DVector<f64>) -> State {

@@ -205,7 +205,8 @@ impl<M: Manifold> Intervals for ManifoldIntervals<'_, M> {
             interval: k,
             residual,
         };
-        let solution = manifold_hermite::solve(&self.data(k, v), guess, true).map_err(failed)?;
+        let data = self.data(k, v);
+        let solution = manifold_hermite::solve(&data, guess, true).map_err(failed)?;
         let shot = &solution.shot;
         Sensitivity::new(
             solution.unknowns.clone(),
@@ -213,6 +214,7 @@ impl<M: Manifold> Intervals for ManifoldIntervals<'_, M> {
             &shot.end_acceleration,
             &shot.end_acceleration_jacobian,
             self.length(k),
+            data.velocity_scale(),
         )
         .ok_or(failed(f64::NAN))
     }

@@ -63,7 +63,8 @@ impl Quantity {
     }
 }
 
-/// C2 residuals relative to this (with a floor of 1 rad/s^2) end the iteration.
+/// C2 residuals relative to this (with the intervals' acceleration scales as floor) end the
+/// iteration.
 const C2_TARGET: f64 = 1e-13;
 /// C2 residuals relative to this count as converged.
 const C2_ACCEPT: f64 = 1e-10;
@@ -158,6 +159,7 @@ impl Interval {
             start_second: unknowns_second.fixed_rows::<3>(0) / h,
             end_first: (end_jac.fixed_columns::<3>(0) + end_unknowns * unknowns_first) / h,
             end_second: (end_unknowns * unknowns_second) / h,
+            scale: assembly::acceleration_scale(data.velocity_scale(), h),
         };
         let corrected = Linearisation {
             start: current.start + correction.fixed_rows::<3>(0) / (h * h),
@@ -199,6 +201,7 @@ impl Linearisation {
             start_second: -2.0 * i / h,
             end_first: 2.0 * i / h,
             end_second: 4.0 * i / h,
+            scale: assembly::acceleration_scale(data.velocity_scale(), h),
         }
     }
 }
@@ -294,7 +297,8 @@ struct Measure {
     /// C2 residuals from the corrected linearisation, and its Jacobian: the Newton system.
     residuals: Vec<Vector3<f64>>,
     system: BlockTridiagonal<U3>,
-    /// Scales of the C2 residuals (1 + |w'| at the knot) and the merit they define.
+    /// Scales of the C2 residuals (the larger of `|w'|` on either side and the intervals'
+    /// acceleration scales) and the merit they define.
     scales: Vec<f64>,
     merit: f64,
     /// The largest relative C2 residual and the largest relative Hermite residual.
@@ -730,6 +734,7 @@ impl Intervals for So3Intervals<'_> {
             &dynamic(&solution.end_acceleration),
             &DMatrix::from_column_slice(3, 9, derivatives.end_acceleration.as_slice()),
             h,
+            data.velocity_scale(),
         )
         .ok_or(Error::HermiteFailed {
             interval: k,
