@@ -8,33 +8,39 @@ use crate::taylor::Segment;
 #[derive(Clone, Debug)]
 pub(crate) struct Piece {
     segments: Vec<Segment>,
+    /// Whether the segments run towards positive `s` (all but backward integrations do).
+    forward: bool,
 }
 
 impl Piece {
     pub fn new(segments: Vec<Segment>) -> Self {
         debug_assert!(!segments.is_empty());
-        Self { segments }
+        let forward = segments[0].length > 0.0;
+        Self { segments, forward }
     }
 
-    fn locate(&self, s: f64) -> (&Segment, f64) {
+    /// The segment holding `s` and the local variable in it.
+    #[inline]
+    pub fn segment_at(&self, s: f64) -> (&Segment, f64) {
         // Segments run from s = 0 in the direction of their (signed) lengths.
-        let i = self
-            .segments
-            .partition_point(|seg| (s - seg.start) * seg.length.signum() >= 0.0)
-            .saturating_sub(1);
-        let seg = &self.segments[i];
+        let i = if self.forward {
+            self.segments.partition_point(|seg| seg.start <= s)
+        } else {
+            self.segments.partition_point(|seg| seg.start >= s)
+        };
+        let seg = &self.segments[i.saturating_sub(1)];
         (seg, (s - seg.start) * seg.inverse_length)
     }
 
     /// The rotation at `s`.
     pub fn rotation(&self, s: f64) -> UnitQuaternion<f64> {
-        let (seg, u) = self.locate(s);
+        let (seg, u) = self.segment_at(s);
         UnitQuaternion::new_normalize(seg.quaternion(u))
     }
 
     /// The `n`-th scaled-time derivative of the body velocity `W` at `s` (n = 0, 1, 2).
     pub fn velocity_derivative(&self, s: f64, n: usize) -> Vector3<f64> {
-        let (seg, u) = self.locate(s);
+        let (seg, u) = self.segment_at(s);
         seg.velocity_derivative(u, n)
     }
 

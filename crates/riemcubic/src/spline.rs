@@ -1,6 +1,6 @@
 //! Riemannian cubic splines on SO(3): Hermite (C1, velocities given) and C2 interpolation.
 
-use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Quaternion, SMatrix, SVector, UnitQuaternion, Vector3};
 
 use crate::assembly::{self, Ends, Intervals, Sensitivity};
 use crate::block_tridiagonal::BlockTridiagonal;
@@ -727,42 +727,56 @@ impl RotationSpline {
 
     /// The interval holding `t` (in the span; see [`validate::interval`]) and the scaled
     /// time in it.
+    #[inline]
     fn locate(&self, t: f64, hint: usize) -> (usize, f64) {
         let k = validate::interval(&self.times, t, hint);
         (k, (t - self.times[k]) * self.inverse_lengths[k])
     }
 
-    /// Writes one sample at `t` (in the span) into `out`; returns its interval (the next hint).
-    fn sample(
+    /// Writes `value(segment, u, r)` for every time in `times` (in the span) into `W` values
+    /// of `out` each: `segment` is the Taylor segment holding the time, `u` the local variable
+    /// in it and `r` the inverse length of the knot interval. Sorted times reuse the interval
+    /// of the time before. Long inputs are split across the current rayon thread pool.
+    fn fill<const W: usize>(
         &self,
-        t: f64,
-        hint: usize,
-        quantity: Quantity,
-        frame: Frame,
+        times: &[f64],
         out: &mut [f64],
-    ) -> usize {
-        let (k, s) = self.locate(t, hint);
-        let piece = &self.pieces[k];
-        let r = self.inverse_lengths[k];
-        if quantity == Quantity::Rotation {
-            out.copy_from_slice(piece.rotation(s).coords.as_slice());
-            return k;
-        }
-        let body = match quantity {
-            Quantity::AngularVelocity => piece.velocity_derivative(s, 0) * r,
-            Quantity::AngularAcceleration => piece.velocity_derivative(s, 1) * (r * r),
-            _ => {
-                let w = piece.velocity_derivative(s, 0) * r;
-                let dw = piece.velocity_derivative(s, 1) * (r * r);
-                piece.velocity_derivative(s, 2) * (r * r * r) + 0.5 * w.cross(&dw)
+        value: impl Fn(&Segment, f64, f64) -> [f64; W] + Sync,
+    ) {
+        let run = |times: &[f64], out: &mut [f64]| {
+            let mut hint = 0;
+            for (&t, chunk) in times.iter().zip(out.chunks_exact_mut(W)) {
+                let (k, s) = self.locate(t, hint);
+                hint = k;
+                let (segment, u) = self.pieces[k].segment_at(s);
+                chunk.copy_from_slice(&value(segment, u, self.inverse_lengths[k]));
             }
         };
-        let value = match frame {
-            Frame::Body => body,
-            Frame::Spatial => piece.rotation(s) * body,
-        };
-        out.copy_from_slice(value.as_slice());
-        k
+        const CHUNK: usize = 4096;
+        if times.len() <= CHUNK {
+            run(times, out);
+        } else {
+            times
+                .par_chunks(CHUNK)
+                .zip(out.par_chunks_mut(CHUNK * W))
+                .for_each(|(t, o)| run(t, o));
+        }
+    }
+
+    /// [`Self::fill`] with a body-frame vector `body(segment, u, r)`, in `frame`.
+    fn fill_vector(
+        &self,
+        times: &[f64],
+        frame: Frame,
+        out: &mut [f64],
+        body: impl Fn(&Segment, f64, f64) -> Vector3<f64> + Sync,
+    ) {
+        match frame {
+            Frame::Body => self.fill(times, out, |seg, u, r| body(seg, u, r).into()),
+            Frame::Spatial => self.fill(times, out, |seg, u, r| {
+                (UnitQuaternion::new_normalize(seg.quaternion(u)) * body(seg, u, r)).into()
+            }),
+        }
     }
 
     /// Evaluates `quantity` at every time in `times`, writing `quantity.width()` values per
@@ -784,38 +798,38 @@ impl RotationSpline {
                 got: out.len(),
             });
         }
-        for (index, &t) in times.iter().enumerate() {
-            validate::in_span(&self.times, t, index)?;
-        }
-        let run = |times: &[f64], out: &mut [f64]| {
-            let mut hint = 0;
-            for (&t, chunk) in times.iter().zip(out.chunks_exact_mut(width)) {
-                hint = self.sample(t, hint, quantity, frame, chunk);
-            }
-        };
-        const CHUNK: usize = 4096;
-        if times.len() <= CHUNK {
-            run(times, out);
-        } else {
-            times
-                .par_chunks(CHUNK)
-                .zip(out.par_chunks_mut(CHUNK * width))
-                .for_each(|(t, o)| run(t, o));
+        validate::all_in_span(&self.times, times)?;
+        match quantity {
+            Quantity::Rotation => self.fill(times, out, |seg, u, _| {
+                UnitQuaternion::new_normalize(seg.quaternion(u))
+                    .coords
+                    .into()
+            }),
+            Quantity::AngularVelocity => self.fill_vector(times, frame, out, |seg, u, r| {
+                seg.velocity_derivative_of::<0>(u) * r
+            }),
+            Quantity::AngularAcceleration => self.fill_vector(times, frame, out, |seg, u, r| {
+                seg.velocity_derivative_of::<1>(u) * (r * r)
+            }),
+            Quantity::AngularJerk => self.fill_vector(times, frame, out, |seg, u, r| {
+                let w = seg.velocity_derivative_of::<0>(u) * r;
+                let dw = seg.velocity_derivative_of::<1>(u) * (r * r);
+                seg.velocity_derivative_of::<2>(u) * (r * r * r) + 0.5 * w.cross(&dw)
+            }),
         }
         Ok(())
     }
 
     /// The rotation at `t`.
     pub fn rotation(&self, t: f64) -> Result<UnitQuaternion<f64>> {
-        validate::in_span(&self.times, t, 0)?;
-        let (k, s) = self.locate(t, 0);
-        Ok(self.pieces[k].rotation(s))
+        let mut out = [0.0; 4];
+        self.evaluate_into(&[t], Quantity::Rotation, Frame::Body, &mut out)?;
+        Ok(UnitQuaternion::new_unchecked(Quaternion::from(out)))
     }
 
     fn vector(&self, t: f64, quantity: Quantity, frame: Frame) -> Result<Vector3<f64>> {
-        validate::in_span(&self.times, t, 0)?;
         let mut out = Vector3::zeros();
-        self.sample(t, 0, quantity, frame, out.as_mut_slice());
+        self.evaluate_into(&[t], quantity, frame, out.as_mut_slice())?;
         Ok(out)
     }
 

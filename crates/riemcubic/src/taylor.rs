@@ -6,7 +6,7 @@
 //! chosen from the decay of the last two coefficients (Jorba and Zou, 2005). The truncated
 //! series of each step is kept as the dense output, so evaluation never re-integrates.
 
-use nalgebra::{Quaternion, SMatrix, Vector3};
+use nalgebra::{Quaternion, SMatrix, SVector, Vector3, Vector4};
 
 /// Highest order of the Taylor series of a step.
 pub(crate) const ORDER: usize = 20;
@@ -273,6 +273,62 @@ impl<const D: usize> VariationWork<D> {
     }
 }
 
+/// `k (k - 1) ... (k - n + 1)` for `n` = 0, 1, 2 and `k` up to [`ORDER`]: the factors by which
+/// differentiating `n` times multiplies the coefficient of `u^k`.
+const DERIVATIVE_WEIGHTS: [[f64; ORDER + 1]; 3] = {
+    let mut weights = [[1.0; ORDER + 1]; 3];
+    let mut k = 0;
+    while k <= ORDER {
+        weights[1][k] = k as f64;
+        weights[2][k] = (k * k.saturating_sub(1)) as f64;
+        k += 1;
+    }
+    weights
+};
+
+/// `sum_j c_j u^j` from the highest coefficient `top` if their number is odd and the pairs
+/// `(c_2i, c_2i+1)` below it, by Horner's rule on the even and the odd powers separately (in
+/// `u^2`): two independent chains of half the length, so that a high-order evaluation is not
+/// bound by the latency of one chain of dependent multiply-adds.
+#[inline(always)]
+fn polynomial<const D: usize>(
+    top: Option<SVector<f64, D>>,
+    pairs: impl DoubleEndedIterator<Item = (SVector<f64, D>, SVector<f64, D>)>,
+    u: f64,
+) -> SVector<f64, D> {
+    let u2 = u * u;
+    let mut even = top.unwrap_or_else(SVector::zeros);
+    let mut odd = SVector::zeros();
+    for (c_even, c_odd) in pairs.rev() {
+        even = even * u2 + c_even;
+        odd = odd * u2 + c_odd;
+    }
+    even + odd * u
+}
+
+/// [`polynomial`] of the coefficients `c`.
+#[inline(always)]
+fn sum<const D: usize>(c: &[SVector<f64, D>], u: f64) -> SVector<f64, D> {
+    let pairs = c.chunks_exact(2);
+    let top = pairs.remainder().first().copied();
+    polynomial(top, pairs.map(|p| (p[0], p[1])), u)
+}
+
+/// [`polynomial`] of the coefficients `c_j weights_j`.
+#[inline(always)]
+fn weighted_sum<const D: usize>(c: &[SVector<f64, D>], weights: &[f64], u: f64) -> SVector<f64, D> {
+    let (pairs, weight_pairs) = (c.chunks_exact(2), weights.chunks_exact(2));
+    let top = pairs
+        .remainder()
+        .first()
+        .zip(weight_pairs.remainder().first())
+        .map(|(c, w)| c * *w);
+    let terms = pairs
+        .zip(weight_pairs)
+        .map(|(c, w)| (c[0] * w[0], c[1] * w[1]));
+    polynomial(top, terms, u)
+}
+
 /// One step of the dense output: the Taylor coefficients scaled to the local variable
 /// `u = (s - start) / length` in `[0, 1]`.
 #[derive(Clone, Debug)]
@@ -282,14 +338,15 @@ pub(crate) struct Segment {
     /// `1 / length`: evaluation multiplies rather than divides.
     pub inverse_length: f64,
     order: usize,
-    q: [Quaternion<f64>; ORDER + 1],
+    /// The rotation quaternion's coefficients, as `(x, y, z, w)`.
+    q: [Vector4<f64>; ORDER + 1],
     w: [Vector3<f64>; ORDER + 1],
 }
 
 impl Segment {
     fn new(e: &Expansion, start: f64, length: f64) -> Self {
         let mut scale = 1.0;
-        let mut q = e.q;
+        let mut q = e.q.map(|q| q.coords);
         let mut w = e.w;
         for k in 0..=e.order {
             q[k] *= scale;
@@ -307,27 +364,35 @@ impl Segment {
     }
 
     /// The (unnormalised) rotation quaternion at `u`.
+    #[inline]
     pub fn quaternion(&self, u: f64) -> Quaternion<f64> {
-        let mut q = self.q[self.order];
-        for k in (0..self.order).rev() {
-            q = q * u + self.q[k];
-        }
-        q
+        Quaternion::from(sum(&self.q[..=self.order], u))
+    }
+
+    /// The `N`-th derivative (0, 1 or 2) of `W` with respect to the scaled time `s`, at `u`.
+    #[inline]
+    pub fn velocity_derivative_of<const N: usize>(&self, u: f64) -> Vector3<f64> {
+        let (Some(w), Some(weights)) = (
+            self.w.get(N..=self.order),
+            DERIVATIVE_WEIGHTS[N].get(N..=self.order),
+        ) else {
+            return Vector3::zeros();
+        };
+        let v = if N == 0 {
+            sum(w, u)
+        } else {
+            weighted_sum(w, weights, u)
+        };
+        v * self.inverse_length.powi(N as i32)
     }
 
     /// The `n`-th derivative (0, 1 or 2) of `W` with respect to the scaled time `s`, at `u`.
     pub fn velocity_derivative(&self, u: f64, n: usize) -> Vector3<f64> {
-        let mut v = Vector3::zeros();
         match n {
-            0 => (0..=self.order).rev().for_each(|k| v = v * u + self.w[k]),
-            1 => (1..=self.order)
-                .rev()
-                .for_each(|k| v = v * u + self.w[k] * k as f64),
-            _ => (2..=self.order)
-                .rev()
-                .for_each(|k| v = v * u + self.w[k] * (k * (k - 1)) as f64),
+            0 => self.velocity_derivative_of::<0>(u),
+            1 => self.velocity_derivative_of::<1>(u),
+            _ => self.velocity_derivative_of::<2>(u),
         }
-        v * self.inverse_length.powi(n as i32)
     }
 
     /// `integral |W'(s)|^2 ds` over the segment.

@@ -61,9 +61,26 @@ pub(crate) fn in_span(times: &[f64], t: f64, index: usize) -> Result<()> {
     }
 }
 
+/// `Ok` if every query lies in the span of the knot `times`; else the error of the first that
+/// does not. One branch-free pass in the common case.
+pub(crate) fn all_in_span(times: &[f64], queries: &[f64]) -> Result<()> {
+    let (start, end) = (times[0], times[times.len() - 1]);
+    let inside = queries
+        .iter()
+        .fold(true, |inside, &t| inside & (t >= start) & (t <= end));
+    if inside {
+        return Ok(());
+    }
+    for (index, &t) in queries.iter().enumerate() {
+        in_span(times, t, index)?;
+    }
+    Ok(())
+}
+
 /// The interval of the knot `times` holding `t`, which lies in their span: at a knot the one
 /// starting there, at the last knot the last. `hint` is where to look first: sorted queries
 /// mostly stay in the interval of the previous one or move to the next.
+#[inline]
 pub(crate) fn interval(times: &[f64], t: f64, hint: usize) -> usize {
     let last = times.len() - 2;
     let holds = |k: usize| times[k] <= t && (t < times[k + 1] || k == last);
