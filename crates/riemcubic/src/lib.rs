@@ -43,6 +43,7 @@ mod ambient;
 mod assembly;
 mod block_tridiagonal;
 mod continuation;
+mod dense;
 mod error;
 mod hermite;
 pub mod manifold;

@@ -20,8 +20,7 @@ impl Piece {
     }
 
     /// The segment holding `s` and the local variable in it.
-    #[inline]
-    pub fn segment_at(&self, s: f64) -> (&Segment, f64) {
+    fn segment_at(&self, s: f64) -> (&Segment, f64) {
         // Segments run from s = 0 in the direction of their (signed) lengths.
         let i = if self.forward {
             self.segments.partition_point(|seg| seg.start <= s)
@@ -42,6 +41,11 @@ impl Piece {
     pub fn velocity_derivative(&self, s: f64, n: usize) -> Vector3<f64> {
         let (seg, u) = self.segment_at(s);
         seg.velocity_derivative(u, n)
+    }
+
+    /// The Taylor segments, in the order of `s`.
+    pub fn segments(&self) -> &[Segment] {
+        &self.segments
     }
 
     /// `integral_0^1 |W'(s)|^2 ds`.

@@ -5,6 +5,7 @@ use nalgebra::{DMatrix, DVector, Matrix3, Quaternion, SMatrix, SVector, UnitQuat
 use crate::assembly::{self, Ends, Intervals, Sensitivity};
 use crate::block_tridiagonal::BlockTridiagonal;
 use crate::continuation::continuation;
+use crate::dense::{PackedSegments, Polynomials};
 use crate::error::{Error, Result};
 use crate::hermite::{self, Derivatives, HermiteData, Unknowns};
 use crate::piece::Piece;
@@ -90,7 +91,10 @@ pub struct RotationSpline {
     /// `1 / (t_{k+1} - t_k)`: evaluation multiplies rather than divides.
     inverse_lengths: Vec<f64>,
     knot_velocities: Vec<Vector3<f64>>,
-    pieces: Vec<Piece>,
+    /// The dense output of every interval, in the interval's scaled time.
+    dense: PackedSegments,
+    /// `Phi` on each interval.
+    energies: Vec<f64>,
 }
 
 /// One interval's solution linearised in the knot velocities (unscaled units).
@@ -707,11 +711,17 @@ impl RotationSpline {
 
     fn assemble(times: &[f64], knot_velocities: Vec<Vector3<f64>>, pieces: Vec<Piece>) -> Self {
         let inverse_lengths = times.windows(2).map(|w| 1.0 / (w[1] - w[0])).collect();
+        let energies = pieces
+            .iter()
+            .zip(times.windows(2))
+            .map(|(p, w)| p.acceleration_energy() / (w[1] - w[0]).powi(3))
+            .collect();
         Self {
             times: times.to_vec(),
             inverse_lengths,
             knot_velocities,
-            pieces,
+            dense: PackedSegments::new(&pieces),
+            energies,
         }
     }
 
@@ -733,23 +743,23 @@ impl RotationSpline {
         (k, (t - self.times[k]) * self.inverse_lengths[k])
     }
 
-    /// Writes `value(segment, u, r)` for every time in `times` (in the span) into `W` values
-    /// of `out` each: `segment` is the Taylor segment holding the time, `u` the local variable
-    /// in it and `r` the inverse length of the knot interval. Sorted times reuse the interval
+    /// Writes `value(polynomials, u, r)` for every time in `times` (in the span) into `W`
+    /// values of `out` each: `polynomials` are those of the Taylor segment holding the time,
+    /// `u` the local variable in it and `r` the inverse length of the knot interval. Sorted times reuse the interval
     /// of the time before. Long inputs are split across the current rayon thread pool.
     fn fill<const W: usize>(
         &self,
         times: &[f64],
         out: &mut [f64],
-        value: impl Fn(&Segment, f64, f64) -> [f64; W] + Sync,
+        value: impl Fn(&Polynomials, f64, f64) -> [f64; W] + Sync,
     ) {
         let run = |times: &[f64], out: &mut [f64]| {
             let mut hint = 0;
             for (&t, chunk) in times.iter().zip(out.chunks_exact_mut(W)) {
                 let (k, s) = self.locate(t, hint);
                 hint = k;
-                let (segment, u) = self.pieces[k].segment_at(s);
-                chunk.copy_from_slice(&value(segment, u, self.inverse_lengths[k]));
+                let (polynomials, u) = self.dense.at(k, s);
+                chunk.copy_from_slice(&value(&polynomials, u, self.inverse_lengths[k]));
             }
         };
         const CHUNK: usize = 4096;
@@ -763,18 +773,18 @@ impl RotationSpline {
         }
     }
 
-    /// [`Self::fill`] with a body-frame vector `body(segment, u, r)`, in `frame`.
+    /// [`Self::fill`] with a body-frame vector `body(polynomials, u, r)`, in `frame`.
     fn fill_vector(
         &self,
         times: &[f64],
         frame: Frame,
         out: &mut [f64],
-        body: impl Fn(&Segment, f64, f64) -> Vector3<f64> + Sync,
+        body: impl Fn(&Polynomials, f64, f64) -> Vector3<f64> + Sync,
     ) {
         match frame {
-            Frame::Body => self.fill(times, out, |seg, u, r| body(seg, u, r).into()),
-            Frame::Spatial => self.fill(times, out, |seg, u, r| {
-                (UnitQuaternion::new_normalize(seg.quaternion(u)) * body(seg, u, r)).into()
+            Frame::Body => self.fill(times, out, |p, u, r| body(p, u, r).into()),
+            Frame::Spatial => self.fill(times, out, |p, u, r| {
+                (UnitQuaternion::new_normalize(p.quaternion(u)) * body(p, u, r)).into()
             }),
         }
     }
@@ -800,21 +810,19 @@ impl RotationSpline {
         }
         validate::all_in_span(&self.times, times)?;
         match quantity {
-            Quantity::Rotation => self.fill(times, out, |seg, u, _| {
-                UnitQuaternion::new_normalize(seg.quaternion(u))
-                    .coords
-                    .into()
+            Quantity::Rotation => self.fill(times, out, |p, u, _| {
+                UnitQuaternion::new_normalize(p.quaternion(u)).coords.into()
             }),
-            Quantity::AngularVelocity => self.fill_vector(times, frame, out, |seg, u, r| {
-                seg.velocity_derivative_of::<0>(u) * r
+            Quantity::AngularVelocity => self.fill_vector(times, frame, out, |p, u, r| {
+                p.velocity_derivative::<0>(u) * r
             }),
-            Quantity::AngularAcceleration => self.fill_vector(times, frame, out, |seg, u, r| {
-                seg.velocity_derivative_of::<1>(u) * (r * r)
+            Quantity::AngularAcceleration => self.fill_vector(times, frame, out, |p, u, r| {
+                p.velocity_derivative::<1>(u) * (r * r)
             }),
-            Quantity::AngularJerk => self.fill_vector(times, frame, out, |seg, u, r| {
-                let w = seg.velocity_derivative_of::<0>(u) * r;
-                let dw = seg.velocity_derivative_of::<1>(u) * (r * r);
-                seg.velocity_derivative_of::<2>(u) * (r * r * r) + 0.5 * w.cross(&dw)
+            Quantity::AngularJerk => self.fill_vector(times, frame, out, |p, u, r| {
+                let w = p.velocity_derivative::<0>(u) * r;
+                let dw = p.velocity_derivative::<1>(u) * (r * r);
+                p.velocity_derivative::<2>(u) * (r * r * r) + 0.5 * w.cross(&dw)
             }),
         }
         Ok(())
@@ -850,11 +858,7 @@ impl RotationSpline {
 
     /// `Phi` on each interval: `integral |w'|^2 dt` (rad^2/s^3).
     pub fn interval_energies(&self) -> Vec<f64> {
-        self.pieces
-            .iter()
-            .zip(self.times.windows(2))
-            .map(|(p, w)| p.acceleration_energy() / (w[1] - w[0]).powi(3))
-            .collect()
+        self.energies.clone()
     }
 
     /// `Phi = integral |w'|^2 dt` over `[t_0, t_N]` (rad^2/s^3).

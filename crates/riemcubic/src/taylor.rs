@@ -6,7 +6,9 @@
 //! chosen from the decay of the last two coefficients (Jorba and Zou, 2005). The truncated
 //! series of each step is kept as the dense output, so evaluation never re-integrates.
 
-use nalgebra::{Quaternion, SMatrix, SVector, Vector3, Vector4};
+use nalgebra::{Quaternion, SMatrix, Vector3, Vector4};
+
+use crate::dense::Polynomials;
 
 /// Highest order of the Taylor series of a step.
 pub(crate) const ORDER: usize = 20;
@@ -273,64 +275,8 @@ impl<const D: usize> VariationWork<D> {
     }
 }
 
-/// `k (k - 1) ... (k - n + 1)` for `n` = 0, 1, 2 and `k` up to [`ORDER`]: the factors by which
-/// differentiating `n` times multiplies the coefficient of `u^k`.
-const DERIVATIVE_WEIGHTS: [[f64; ORDER + 1]; 3] = {
-    let mut weights = [[1.0; ORDER + 1]; 3];
-    let mut k = 0;
-    while k <= ORDER {
-        weights[1][k] = k as f64;
-        weights[2][k] = (k * k.saturating_sub(1)) as f64;
-        k += 1;
-    }
-    weights
-};
-
-/// `sum_j c_j u^j` from the highest coefficient `top` if their number is odd and the pairs
-/// `(c_2i, c_2i+1)` below it, by Horner's rule on the even and the odd powers separately (in
-/// `u^2`): two independent chains of half the length, so that a high-order evaluation is not
-/// bound by the latency of one chain of dependent multiply-adds.
-#[inline(always)]
-fn polynomial<const D: usize>(
-    top: Option<SVector<f64, D>>,
-    pairs: impl DoubleEndedIterator<Item = (SVector<f64, D>, SVector<f64, D>)>,
-    u: f64,
-) -> SVector<f64, D> {
-    let u2 = u * u;
-    let mut even = top.unwrap_or_else(SVector::zeros);
-    let mut odd = SVector::zeros();
-    for (c_even, c_odd) in pairs.rev() {
-        even = even * u2 + c_even;
-        odd = odd * u2 + c_odd;
-    }
-    even + odd * u
-}
-
-/// [`polynomial`] of the coefficients `c`.
-#[inline(always)]
-fn sum<const D: usize>(c: &[SVector<f64, D>], u: f64) -> SVector<f64, D> {
-    let pairs = c.chunks_exact(2);
-    let top = pairs.remainder().first().copied();
-    polynomial(top, pairs.map(|p| (p[0], p[1])), u)
-}
-
-/// [`polynomial`] of the coefficients `c_j weights_j`.
-#[inline(always)]
-fn weighted_sum<const D: usize>(c: &[SVector<f64, D>], weights: &[f64], u: f64) -> SVector<f64, D> {
-    let (pairs, weight_pairs) = (c.chunks_exact(2), weights.chunks_exact(2));
-    let top = pairs
-        .remainder()
-        .first()
-        .zip(weight_pairs.remainder().first())
-        .map(|(c, w)| c * *w);
-    let terms = pairs
-        .zip(weight_pairs)
-        .map(|(c, w)| (c[0] * w[0], c[1] * w[1]));
-    polynomial(top, terms, u)
-}
-
 /// One step of the dense output: the Taylor coefficients scaled to the local variable
-/// `u = (s - start) / length` in `[0, 1]`.
+/// `u = (s - start) / length` in `[0, 1]`, highest power first.
 #[derive(Clone, Debug)]
 pub(crate) struct Segment {
     pub start: f64,
@@ -338,70 +284,64 @@ pub(crate) struct Segment {
     /// `1 / length`: evaluation multiplies rather than divides.
     pub inverse_length: f64,
     order: usize,
-    /// The rotation quaternion's coefficients, as `(x, y, z, w)`.
+    /// The rotation quaternion's coefficients, as `(x, y, z, w)` (the first `order + 1`).
     q: [Vector4<f64>; ORDER + 1],
     w: [Vector3<f64>; ORDER + 1],
 }
 
 impl Segment {
     fn new(e: &Expansion, start: f64, length: f64) -> Self {
+        let n = e.order;
+        let mut q = [Vector4::zeros(); ORDER + 1];
+        let mut w = [Vector3::zeros(); ORDER + 1];
         let mut scale = 1.0;
-        let mut q = e.q.map(|q| q.coords);
-        let mut w = e.w;
-        for k in 0..=e.order {
-            q[k] *= scale;
-            w[k] *= scale;
+        for k in 0..=n {
+            q[n - k] = e.q[k].coords * scale;
+            w[n - k] = e.w[k] * scale;
             scale *= length;
         }
         Self {
             start,
             length,
             inverse_length: 1.0 / length,
-            order: e.order,
+            order: n,
             q,
             w,
         }
     }
 
-    /// The (unnormalised) rotation quaternion at `u`.
-    #[inline]
-    pub fn quaternion(&self, u: f64) -> Quaternion<f64> {
-        Quaternion::from(sum(&self.q[..=self.order], u))
+    /// The segment's polynomials.
+    pub fn polynomials(&self) -> Polynomials<'_> {
+        Polynomials {
+            q: &self.q[..=self.order],
+            w: &self.w[..=self.order],
+            inverse_length: self.inverse_length,
+        }
     }
 
-    /// The `N`-th derivative (0, 1 or 2) of `W` with respect to the scaled time `s`, at `u`.
-    #[inline]
-    pub fn velocity_derivative_of<const N: usize>(&self, u: f64) -> Vector3<f64> {
-        let (Some(w), Some(weights)) = (
-            self.w.get(N..=self.order),
-            DERIVATIVE_WEIGHTS[N].get(N..=self.order),
-        ) else {
-            return Vector3::zeros();
-        };
-        let v = if N == 0 {
-            sum(w, u)
-        } else {
-            weighted_sum(w, weights, u)
-        };
-        v * self.inverse_length.powi(N as i32)
+    /// The (unnormalised) rotation quaternion at `u`.
+    pub fn quaternion(&self, u: f64) -> Quaternion<f64> {
+        self.polynomials().quaternion(u)
     }
 
     /// The `n`-th derivative (0, 1 or 2) of `W` with respect to the scaled time `s`, at `u`.
     pub fn velocity_derivative(&self, u: f64, n: usize) -> Vector3<f64> {
+        let p = self.polynomials();
         match n {
-            0 => self.velocity_derivative_of::<0>(u),
-            1 => self.velocity_derivative_of::<1>(u),
-            _ => self.velocity_derivative_of::<2>(u),
+            0 => p.velocity_derivative::<0>(u),
+            1 => p.velocity_derivative::<1>(u),
+            _ => p.velocity_derivative::<2>(u),
         }
     }
 
     /// `integral |W'(s)|^2 ds` over the segment.
     pub fn acceleration_energy(&self) -> f64 {
         // W'(s) = sum_k k w_k u^(k-1) / length, ds = length du.
+        let w = |k: usize| &self.w[self.order - k];
         let mut total = 0.0;
         for k in 1..=self.order {
             for l in 1..=self.order {
-                total += (k * l) as f64 * self.w[k].dot(&self.w[l]) / (k + l - 1) as f64;
+                total += (k * l) as f64 * w(k).dot(w(l)) / (k + l - 1) as f64;
             }
         }
         total / self.length.abs()

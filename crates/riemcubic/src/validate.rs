@@ -80,7 +80,7 @@ pub(crate) fn all_in_span(times: &[f64], queries: &[f64]) -> Result<()> {
 /// The interval of the knot `times` holding `t`, which lies in their span: at a knot the one
 /// starting there, at the last knot the last. `hint` is where to look first: sorted queries
 /// mostly stay in the interval of the previous one or move to the next.
-#[inline]
+#[inline(always)]
 pub(crate) fn interval(times: &[f64], t: f64, hint: usize) -> usize {
     let last = times.len() - 2;
     let holds = |k: usize| times[k] <= t && (t < times[k + 1] || k == last);

@@ -1,0 +1,173 @@
+//! Evaluation of the dense output: the Taylor polynomials of the integration steps, and all
+//! those of a rotation spline packed in time order into contiguous arrays, so that evaluating
+//! sorted times streams through memory and touches only the coefficients it needs.
+
+use nalgebra::{Quaternion, SVector, Vector3, Vector4};
+
+use crate::piece::Piece;
+use crate::taylor::ORDER;
+
+/// `k (k - 1) ... (k - n + 1)` for `n` = 0, 1, 2, at `ORDER - m` for `m` in `0..=ORDER`
+/// (highest power first, as the coefficients): the factors by which differentiating `n`
+/// times multiplies the coefficient of `u^k`.
+const DERIVATIVE_WEIGHTS: [[f64; ORDER + 1]; 3] = {
+    let mut weights = [[1.0; ORDER + 1]; 3];
+    let mut m = 0;
+    while m <= ORDER {
+        let k = ORDER - m;
+        weights[1][m] = k as f64;
+        weights[2][m] = (k * k.saturating_sub(1)) as f64;
+        m += 1;
+    }
+    weights
+};
+
+/// `sum_k c_k u^k` from the highest coefficient `top` if their number is odd and the pairs
+/// `(c_2i+1, c_2i)` below it, highest first, by Horner's rule on the odd and the even powers
+/// separately (in `u^2`): two independent chains of half the length, so that a high-order
+/// evaluation is not bound by the latency of one chain of dependent multiply-adds.
+#[inline(always)]
+fn horner<const D: usize>(
+    top: Option<SVector<f64, D>>,
+    pairs: impl Iterator<Item = (SVector<f64, D>, SVector<f64, D>)>,
+    u: f64,
+) -> SVector<f64, D> {
+    let u2 = u * u;
+    let mut even = top.unwrap_or_else(SVector::zeros);
+    let mut odd = SVector::zeros();
+    for (c_odd, c_even) in pairs {
+        odd = odd * u2 + c_odd;
+        even = even * u2 + c_even;
+    }
+    even + odd * u
+}
+
+/// [`horner`] of the coefficients `c`, highest power first.
+#[inline(always)]
+fn sum<const D: usize>(c: &[SVector<f64, D>], u: f64) -> SVector<f64, D> {
+    let pairs = c.rchunks_exact(2);
+    let top = pairs.remainder().first().copied();
+    horner(top, pairs.rev().map(|p| (p[0], p[1])), u)
+}
+
+/// [`horner`] of the coefficients `c_k weights_k`, highest power first.
+#[inline(always)]
+fn weighted_sum<const D: usize>(c: &[SVector<f64, D>], weights: &[f64], u: f64) -> SVector<f64, D> {
+    let (pairs, weight_pairs) = (c.rchunks_exact(2), weights.rchunks_exact(2));
+    let top = pairs
+        .remainder()
+        .first()
+        .zip(weight_pairs.remainder().first())
+        .map(|(c, w)| c * *w);
+    let terms = pairs
+        .rev()
+        .zip(weight_pairs.rev())
+        .map(|(c, w)| (c[0] * w[0], c[1] * w[1]));
+    horner(top, terms, u)
+}
+
+/// The polynomials of one Taylor segment in its local variable `u` in `[0, 1]`: coefficients
+/// highest power first, of the same degree for the quaternion and the velocity.
+#[derive(Clone, Copy)]
+pub(crate) struct Polynomials<'a> {
+    /// The rotation quaternion's coefficients, as `(x, y, z, w)`.
+    pub q: &'a [Vector4<f64>],
+    /// The body angular velocity's (in the interval's scaled time).
+    pub w: &'a [Vector3<f64>],
+    /// `du/ds`.
+    pub inverse_length: f64,
+}
+
+impl Polynomials<'_> {
+    /// The (unnormalised) rotation quaternion at `u`.
+    #[inline]
+    pub fn quaternion(&self, u: f64) -> Quaternion<f64> {
+        Quaternion::from(sum(self.q, u))
+    }
+
+    /// The `N`-th derivative (0, 1 or 2) of `W` with respect to the scaled time `s`, at `u`.
+    #[inline]
+    pub fn velocity_derivative<const N: usize>(&self, u: f64) -> Vector3<f64> {
+        let degree = self.w.len() - 1;
+        let (Some(w), Some(weights)) = (
+            self.w.get(..self.w.len().saturating_sub(N)),
+            DERIVATIVE_WEIGHTS[N].get(ORDER - degree..=ORDER - N),
+        ) else {
+            return Vector3::zeros();
+        };
+        let v = if N == 0 {
+            sum(w, u)
+        } else {
+            weighted_sum(w, weights, u)
+        };
+        v * self.inverse_length.powi(N as i32)
+    }
+}
+
+/// Where one segment's coefficients lie in [`PackedSegments`].
+#[derive(Clone, Copy, Debug)]
+struct Header {
+    /// Start in the interval's scaled time `s`.
+    start: f64,
+    inverse_length: f64,
+    /// Index of the segment's highest coefficient, and their number.
+    offset: usize,
+    len: usize,
+}
+
+/// The dense output of every knot interval of a spline, packed in time order.
+#[derive(Clone, Debug)]
+pub(crate) struct PackedSegments {
+    /// The segments of interval `k` are `first[k]..first[k + 1]`.
+    first: Vec<usize>,
+    headers: Vec<Header>,
+    q: Vec<Vector4<f64>>,
+    w: Vec<Vector3<f64>>,
+}
+
+impl PackedSegments {
+    /// Packs the pieces (forward in `s`, as every knot interval's).
+    pub fn new(pieces: &[Piece]) -> Self {
+        let mut packed = Self {
+            first: Vec::with_capacity(pieces.len() + 1),
+            headers: Vec::new(),
+            q: Vec::new(),
+            w: Vec::new(),
+        };
+        packed.first.push(0);
+        for piece in pieces {
+            for segment in piece.segments() {
+                debug_assert!(segment.length > 0.0);
+                let p = segment.polynomials();
+                packed.headers.push(Header {
+                    start: segment.start,
+                    inverse_length: p.inverse_length,
+                    offset: packed.w.len(),
+                    len: p.w.len(),
+                });
+                packed.q.extend_from_slice(p.q);
+                packed.w.extend_from_slice(p.w);
+            }
+            packed.first.push(packed.headers.len());
+        }
+        packed
+    }
+
+    /// The polynomials of the segment of interval `k` that holds the scaled time `s`, and
+    /// the local variable there.
+    #[inline(always)]
+    pub fn at(&self, k: usize, s: f64) -> (Polynomials<'_>, f64) {
+        let (mut j, end) = (self.first[k], self.first[k + 1]);
+        while j + 1 < end && self.headers[j + 1].start <= s {
+            j += 1;
+        }
+        let h = self.headers[j];
+        let range = h.offset..h.offset + h.len;
+        let polynomials = Polynomials {
+            q: &self.q[range.clone()],
+            w: &self.w[range],
+            inverse_length: h.inverse_length,
+        };
+        (polynomials, (s - h.start) * h.inverse_length)
+    }
+}
