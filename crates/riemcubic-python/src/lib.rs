@@ -215,8 +215,14 @@ impl RotationSplineCore {
         let frame = parse_frame(frame)?;
         let times = times.as_array().to_vec();
         sampled(py, times.len(), quantity.width(), |buffer| {
-            self.pool
-                .install(|| self.inner.evaluate_into(&times, quantity, frame, buffer))
+            // One worker: evaluate here rather than wake the pool's thread (microseconds a call).
+            if self.pool.current_num_threads() == 1 {
+                self.inner
+                    .evaluate_into_on_this_thread(&times, quantity, frame, buffer)
+            } else {
+                self.pool
+                    .install(|| self.inner.evaluate_into(&times, quantity, frame, buffer))
+            }
         })
     }
 

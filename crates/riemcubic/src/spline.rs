@@ -745,11 +745,13 @@ impl RotationSpline {
 
     /// Writes `value(polynomials, u, r)` for every time in `times` (in the span) into `W`
     /// values of `out` each: `polynomials` are those of the Taylor segment holding the time,
-    /// `u` the local variable in it and `r` the inverse length of the knot interval. Sorted times reuse the interval
-    /// of the time before. Long inputs are split across the current rayon thread pool.
+    /// `u` the local variable in it and `r` the inverse length of the knot interval. Sorted
+    /// times reuse the interval of the time before. If `parallel`, long inputs are split across
+    /// the current rayon thread pool.
     fn fill<const W: usize>(
         &self,
         times: &[f64],
+        parallel: bool,
         out: &mut [f64],
         value: impl Fn(&Polynomials, f64, f64) -> [f64; W] + Sync,
     ) {
@@ -763,7 +765,7 @@ impl RotationSpline {
             }
         };
         const CHUNK: usize = 4096;
-        if times.len() <= CHUNK {
+        if !parallel || times.len() <= CHUNK {
             run(times, out);
         } else {
             times
@@ -777,13 +779,14 @@ impl RotationSpline {
     fn fill_vector(
         &self,
         times: &[f64],
+        parallel: bool,
         frame: Frame,
         out: &mut [f64],
         body: impl Fn(&Polynomials, f64, f64) -> Vector3<f64> + Sync,
     ) {
         match frame {
-            Frame::Body => self.fill(times, out, |p, u, r| body(p, u, r).into()),
-            Frame::Spatial => self.fill(times, out, |p, u, r| {
+            Frame::Body => self.fill(times, parallel, out, |p, u, r| body(p, u, r).into()),
+            Frame::Spatial => self.fill(times, parallel, out, |p, u, r| {
                 (UnitQuaternion::new_normalize(p.quaternion(u)) * body(p, u, r)).into()
             }),
         }
@@ -800,6 +803,29 @@ impl RotationSpline {
         frame: Frame,
         out: &mut [f64],
     ) -> Result<()> {
+        self.evaluate(times, quantity, frame, true, out)
+    }
+
+    /// [`Self::evaluate_into`] on the calling thread alone, with the same result: for callers
+    /// that would run one thread anyway, without handing the work to a thread pool.
+    pub fn evaluate_into_on_this_thread(
+        &self,
+        times: &[f64],
+        quantity: Quantity,
+        frame: Frame,
+        out: &mut [f64],
+    ) -> Result<()> {
+        self.evaluate(times, quantity, frame, false, out)
+    }
+
+    fn evaluate(
+        &self,
+        times: &[f64],
+        quantity: Quantity,
+        frame: Frame,
+        parallel: bool,
+        out: &mut [f64],
+    ) -> Result<()> {
         let width = quantity.width();
         if out.len() != width * times.len() {
             return Err(Error::LengthMismatch {
@@ -810,16 +836,20 @@ impl RotationSpline {
         }
         validate::all_in_span(&self.times, times)?;
         match quantity {
-            Quantity::Rotation => self.fill(times, out, |p, u, _| {
+            Quantity::Rotation => self.fill(times, parallel, out, |p, u, _| {
                 UnitQuaternion::new_normalize(p.quaternion(u)).coords.into()
             }),
-            Quantity::AngularVelocity => self.fill_vector(times, frame, out, |p, u, r| {
-                p.velocity_derivative::<0>(u) * r
-            }),
-            Quantity::AngularAcceleration => self.fill_vector(times, frame, out, |p, u, r| {
-                p.velocity_derivative::<1>(u) * (r * r)
-            }),
-            Quantity::AngularJerk => self.fill_vector(times, frame, out, |p, u, r| {
+            Quantity::AngularVelocity => {
+                self.fill_vector(times, parallel, frame, out, |p, u, r| {
+                    p.velocity_derivative::<0>(u) * r
+                })
+            }
+            Quantity::AngularAcceleration => {
+                self.fill_vector(times, parallel, frame, out, |p, u, r| {
+                    p.velocity_derivative::<1>(u) * (r * r)
+                })
+            }
+            Quantity::AngularJerk => self.fill_vector(times, parallel, frame, out, |p, u, r| {
                 let w = p.velocity_derivative::<0>(u) * r;
                 let dw = p.velocity_derivative::<1>(u) * (r * r);
                 p.velocity_derivative::<2>(u) * (r * r * r) + 0.5 * w.cross(&dw)
@@ -831,13 +861,13 @@ impl RotationSpline {
     /// The rotation at `t`.
     pub fn rotation(&self, t: f64) -> Result<UnitQuaternion<f64>> {
         let mut out = [0.0; 4];
-        self.evaluate_into(&[t], Quantity::Rotation, Frame::Body, &mut out)?;
+        self.evaluate_into_on_this_thread(&[t], Quantity::Rotation, Frame::Body, &mut out)?;
         Ok(UnitQuaternion::new_unchecked(Quaternion::from(out)))
     }
 
     fn vector(&self, t: f64, quantity: Quantity, frame: Frame) -> Result<Vector3<f64>> {
         let mut out = Vector3::zeros();
-        self.evaluate_into(&[t], quantity, frame, out.as_mut_slice())?;
+        self.evaluate_into_on_this_thread(&[t], quantity, frame, out.as_mut_slice())?;
         Ok(out)
     }
 
