@@ -126,13 +126,19 @@ pub(crate) struct PackedSegments {
 }
 
 impl PackedSegments {
-    /// Packs the pieces (forward in `s`, as every knot interval's).
-    pub fn new(pieces: &[Piece]) -> Self {
+    /// Packs the pieces (forward in `s`, as every knot interval's), freeing each once packed.
+    pub fn new(pieces: Vec<Piece>) -> Self {
+        let segments = pieces.iter().map(|p| p.segments().len()).sum();
+        let coefficients = pieces
+            .iter()
+            .flat_map(Piece::segments)
+            .map(|s| s.polynomials().w.len())
+            .sum();
         let mut packed = Self {
             first: Vec::with_capacity(pieces.len() + 1),
-            headers: Vec::new(),
-            q: Vec::new(),
-            w: Vec::new(),
+            headers: Vec::with_capacity(segments),
+            q: Vec::with_capacity(coefficients),
+            w: Vec::with_capacity(coefficients),
         };
         packed.first.push(0);
         for piece in pieces {

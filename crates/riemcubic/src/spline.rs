@@ -720,7 +720,7 @@ impl RotationSpline {
             times: times.to_vec(),
             inverse_lengths,
             knot_velocities,
-            dense: PackedSegments::new(&pieces),
+            dense: PackedSegments::new(pieces),
             energies,
         }
     }
