@@ -177,3 +177,56 @@ impl PackedSegments {
         (polynomials, (s - h.start) * h.inverse_length)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Coefficients of every degree up to `ORDER` from a fixed sequence of well-spread values.
+    fn coefficients(len: usize) -> Vec<Vector3<f64>> {
+        (0..len)
+            .map(|j| {
+                let x = (j as f64 + 1.0) * 0.618_033_988_749_895;
+                Vector3::new(x.sin(), (2.0 * x).cos() - 0.3, 1.0 / (1.0 + x))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn two_chains_agree_with_the_power_sum_and_its_derivatives() {
+        // Against sum_k c_k u^k written out term by term (highest power first), for odd and
+        // even numbers of coefficients, and the first two derivatives likewise.
+        for len in 1..=ORDER + 1 {
+            let c = coefficients(len);
+            let degree = len - 1;
+            let p = Polynomials {
+                q: &[],
+                w: &c,
+                inverse_length: 1.0,
+            };
+            for u in [0.0_f64, 0.3, 0.77, 1.0] {
+                let falling = |k: usize, n: usize| (0..n).map(|i| (k - i) as f64).product::<f64>();
+                // The sum and the sum of the terms' sizes, which bounds its rounding error.
+                let direct = |n: usize| {
+                    (n..=degree).fold((Vector3::zeros(), 0.0), |(sum, size), k| {
+                        let term = c[degree - k] * (falling(k, n) * u.powi((k - n) as i32));
+                        (sum + term, size + term.amax())
+                    })
+                };
+                let evaluated = [
+                    p.velocity_derivative::<0>(u),
+                    p.velocity_derivative::<1>(u),
+                    p.velocity_derivative::<2>(u),
+                ];
+                for (n, value) in evaluated.iter().enumerate() {
+                    let (expected, size) = direct(n);
+                    let tolerance = 4.0 * f64::EPSILON * (len + 2) as f64 * size;
+                    assert!(
+                        (value - expected).amax() <= tolerance,
+                        "degree {degree}, derivative {n}, u = {u}: {value:?} against {expected:?}"
+                    );
+                }
+            }
+        }
+    }
+}
