@@ -1,10 +1,13 @@
 //! Riemannian cubic splines on SO(3): Hermite (C1, velocities given) and C2 interpolation.
 
-use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, SVector, UnitQuaternion, Vector3, U3};
+use nalgebra::{
+    DMatrix, DVector, Matrix3, Quaternion, SMatrix, SVector, UnitQuaternion, Vector3, U3,
+};
 
 use crate::assembly::{self, Ends, Intervals, Sensitivity};
 use crate::block_tridiagonal::BlockTridiagonal;
 use crate::continuation::continuation;
+use crate::dense::{PackedSegments, Polynomials};
 use crate::error::{Error, Result};
 use crate::hermite::{self, Derivatives, HermiteData, Unknowns};
 use crate::piece::Piece;
@@ -103,7 +106,10 @@ pub struct RotationSpline {
     /// `1 / (t_{k+1} - t_k)`: evaluation multiplies rather than divides.
     inverse_lengths: Vec<f64>,
     knot_velocities: Vec<Vector3<f64>>,
-    pieces: Vec<Piece>,
+    /// The dense output of every interval, in the interval's scaled time.
+    dense: PackedSegments,
+    /// `Phi` on each interval.
+    energies: Vec<f64>,
 }
 
 /// One interval's solution linearised in the knot velocities (unscaled units): `w'` at its
@@ -826,11 +832,17 @@ impl RotationSpline {
 
     fn assemble(times: &[f64], knot_velocities: Vec<Vector3<f64>>, pieces: Vec<Piece>) -> Self {
         let inverse_lengths = times.windows(2).map(|w| 1.0 / (w[1] - w[0])).collect();
+        let energies = pieces
+            .iter()
+            .zip(times.windows(2))
+            .map(|(p, w)| p.acceleration_energy() / (w[1] - w[0]).powi(3))
+            .collect();
         Self {
             times: times.to_vec(),
             inverse_lengths,
             knot_velocities,
-            pieces,
+            dense: PackedSegments::new(pieces),
+            energies,
         }
     }
 
@@ -846,42 +858,59 @@ impl RotationSpline {
 
     /// The interval holding `t` (in the span; see [`validate::interval`]) and the scaled
     /// time in it.
+    #[inline]
     fn locate(&self, t: f64, hint: usize) -> (usize, f64) {
         let k = validate::interval(&self.times, t, hint);
         (k, (t - self.times[k]) * self.inverse_lengths[k])
     }
 
-    /// Writes one sample at `t` (in the span) into `out`; returns its interval (the next hint).
-    fn sample(
+    /// Writes `value(polynomials, u, r)` for every time in `times` (in the span) into `W`
+    /// values of `out` each: `polynomials` are those of the Taylor segment holding the time,
+    /// `u` the local variable in it and `r` the inverse length of the knot interval. Sorted
+    /// times reuse the interval of the time before. If `parallel`, long inputs are split across
+    /// the current rayon thread pool.
+    fn fill<const W: usize>(
         &self,
-        t: f64,
-        hint: usize,
-        quantity: Quantity,
-        frame: Frame,
+        times: &[f64],
+        parallel: bool,
         out: &mut [f64],
-    ) -> usize {
-        let (k, s) = self.locate(t, hint);
-        let piece = &self.pieces[k];
-        let r = self.inverse_lengths[k];
-        if quantity == Quantity::Rotation {
-            out.copy_from_slice(piece.rotation(s).coords.as_slice());
-            return k;
-        }
-        let body = match quantity {
-            Quantity::AngularVelocity => piece.velocity_derivative(s, 0) * r,
-            Quantity::AngularAcceleration => piece.velocity_derivative(s, 1) * (r * r),
-            _ => {
-                let w = piece.velocity_derivative(s, 0) * r;
-                let dw = piece.velocity_derivative(s, 1) * (r * r);
-                piece.velocity_derivative(s, 2) * (r * r * r) + 0.5 * w.cross(&dw)
+        value: impl Fn(&Polynomials, f64, f64) -> [f64; W] + Sync,
+    ) {
+        let run = |times: &[f64], out: &mut [f64]| {
+            let mut hint = 0;
+            for (&t, chunk) in times.iter().zip(out.chunks_exact_mut(W)) {
+                let (k, s) = self.locate(t, hint);
+                hint = k;
+                let (polynomials, u) = self.dense.at(k, s);
+                chunk.copy_from_slice(&value(&polynomials, u, self.inverse_lengths[k]));
             }
         };
-        let value = match frame {
-            Frame::Body => body,
-            Frame::Spatial => piece.rotation(s) * body,
-        };
-        out.copy_from_slice(value.as_slice());
-        k
+        const CHUNK: usize = 4096;
+        if !parallel || times.len() <= CHUNK {
+            run(times, out);
+        } else {
+            times
+                .par_chunks(CHUNK)
+                .zip(out.par_chunks_mut(CHUNK * W))
+                .for_each(|(t, o)| run(t, o));
+        }
+    }
+
+    /// [`Self::fill`] with a body-frame vector `body(polynomials, u, r)`, in `frame`.
+    fn fill_vector(
+        &self,
+        times: &[f64],
+        parallel: bool,
+        frame: Frame,
+        out: &mut [f64],
+        body: impl Fn(&Polynomials, f64, f64) -> Vector3<f64> + Sync,
+    ) {
+        match frame {
+            Frame::Body => self.fill(times, parallel, out, |p, u, r| body(p, u, r).into()),
+            Frame::Spatial => self.fill(times, parallel, out, |p, u, r| {
+                (UnitQuaternion::new_normalize(p.quaternion(u)) * body(p, u, r)).into()
+            }),
+        }
     }
 
     /// Evaluates `quantity` at every time in `times`, writing `quantity.width()` values per
@@ -895,6 +924,29 @@ impl RotationSpline {
         frame: Frame,
         out: &mut [f64],
     ) -> Result<()> {
+        self.evaluate(times, quantity, frame, true, out)
+    }
+
+    /// [`Self::evaluate_into`] on the calling thread alone, with the same result: for callers
+    /// that would run one thread anyway, without handing the work to a thread pool.
+    pub fn evaluate_into_on_this_thread(
+        &self,
+        times: &[f64],
+        quantity: Quantity,
+        frame: Frame,
+        out: &mut [f64],
+    ) -> Result<()> {
+        self.evaluate(times, quantity, frame, false, out)
+    }
+
+    fn evaluate(
+        &self,
+        times: &[f64],
+        quantity: Quantity,
+        frame: Frame,
+        parallel: bool,
+        out: &mut [f64],
+    ) -> Result<()> {
         let width = quantity.width();
         if out.len() != width * times.len() {
             return Err(Error::LengthMismatch {
@@ -903,38 +955,40 @@ impl RotationSpline {
                 got: out.len(),
             });
         }
-        for (index, &t) in times.iter().enumerate() {
-            validate::in_span(&self.times, t, index)?;
-        }
-        let run = |times: &[f64], out: &mut [f64]| {
-            let mut hint = 0;
-            for (&t, chunk) in times.iter().zip(out.chunks_exact_mut(width)) {
-                hint = self.sample(t, hint, quantity, frame, chunk);
+        validate::all_in_span(&self.times, times)?;
+        match quantity {
+            Quantity::Rotation => self.fill(times, parallel, out, |p, u, _| {
+                UnitQuaternion::new_normalize(p.quaternion(u)).coords.into()
+            }),
+            Quantity::AngularVelocity => {
+                self.fill_vector(times, parallel, frame, out, |p, u, r| {
+                    p.velocity_derivative::<0>(u) * r
+                })
             }
-        };
-        const CHUNK: usize = 4096;
-        if times.len() <= CHUNK {
-            run(times, out);
-        } else {
-            times
-                .par_chunks(CHUNK)
-                .zip(out.par_chunks_mut(CHUNK * width))
-                .for_each(|(t, o)| run(t, o));
+            Quantity::AngularAcceleration => {
+                self.fill_vector(times, parallel, frame, out, |p, u, r| {
+                    p.velocity_derivative::<1>(u) * (r * r)
+                })
+            }
+            Quantity::AngularJerk => self.fill_vector(times, parallel, frame, out, |p, u, r| {
+                let w = p.velocity_derivative::<0>(u) * r;
+                let dw = p.velocity_derivative::<1>(u) * (r * r);
+                p.velocity_derivative::<2>(u) * (r * r * r) + 0.5 * w.cross(&dw)
+            }),
         }
         Ok(())
     }
 
     /// The rotation at `t`.
     pub fn rotation(&self, t: f64) -> Result<UnitQuaternion<f64>> {
-        validate::in_span(&self.times, t, 0)?;
-        let (k, s) = self.locate(t, 0);
-        Ok(self.pieces[k].rotation(s))
+        let mut out = [0.0; 4];
+        self.evaluate_into_on_this_thread(&[t], Quantity::Rotation, Frame::Body, &mut out)?;
+        Ok(UnitQuaternion::new_unchecked(Quaternion::from(out)))
     }
 
     fn vector(&self, t: f64, quantity: Quantity, frame: Frame) -> Result<Vector3<f64>> {
-        validate::in_span(&self.times, t, 0)?;
         let mut out = Vector3::zeros();
-        self.sample(t, 0, quantity, frame, out.as_mut_slice());
+        self.evaluate_into_on_this_thread(&[t], quantity, frame, out.as_mut_slice())?;
         Ok(out)
     }
 
@@ -955,11 +1009,7 @@ impl RotationSpline {
 
     /// `Phi` on each interval: `integral |w'|^2 dt` (rad^2/s^3).
     pub fn interval_energies(&self) -> Vec<f64> {
-        self.pieces
-            .iter()
-            .zip(self.times.windows(2))
-            .map(|(p, w)| p.acceleration_energy() / (w[1] - w[0]).powi(3))
-            .collect()
+        self.energies.clone()
     }
 
     /// `Phi = integral |w'|^2 dt` over `[t_0, t_N]` (rad^2/s^3).

@@ -6,7 +6,9 @@
 //! chosen from the decay of the last two coefficients (Jorba and Zou, 2005). The truncated
 //! series of each step is kept as the dense output, so evaluation never re-integrates.
 
-use nalgebra::{Quaternion, SMatrix, Vector3};
+use nalgebra::{Quaternion, SMatrix, Vector3, Vector4};
+
+use crate::dense::Polynomials;
 
 /// Highest order of the Taylor series of a step.
 pub(crate) const ORDER: usize = 20;
@@ -371,7 +373,7 @@ impl<const D: usize> VariationWork<D> {
 }
 
 /// One step of the dense output: the Taylor coefficients scaled to the local variable
-/// `u = (s - start) / length` in `[0, 1]`.
+/// `u = (s - start) / length` in `[0, 1]`, highest power first.
 #[derive(Clone, Debug)]
 pub(crate) struct Segment {
     pub start: f64,
@@ -379,61 +381,64 @@ pub(crate) struct Segment {
     /// `1 / length`: evaluation multiplies rather than divides.
     pub inverse_length: f64,
     order: usize,
-    q: [Quaternion<f64>; ORDER + 1],
+    /// The rotation quaternion's coefficients, as `(x, y, z, w)` (the first `order + 1`).
+    q: [Vector4<f64>; ORDER + 1],
     w: [Vector3<f64>; ORDER + 1],
 }
 
 impl Segment {
     fn new(e: &Expansion, start: f64, length: f64) -> Self {
+        let n = e.order;
+        let mut q = [Vector4::zeros(); ORDER + 1];
+        let mut w = [Vector3::zeros(); ORDER + 1];
         let mut scale = 1.0;
-        let mut q = e.q;
-        let mut w = e.w;
-        for k in 0..=e.order {
-            q[k] *= scale;
-            w[k] *= scale;
+        for k in 0..=n {
+            q[n - k] = e.q[k].coords * scale;
+            w[n - k] = e.w[k] * scale;
             scale *= length;
         }
         Self {
             start,
             length,
             inverse_length: 1.0 / length,
-            order: e.order,
+            order: n,
             q,
             w,
         }
     }
 
+    /// The segment's polynomials.
+    pub fn polynomials(&self) -> Polynomials<'_> {
+        Polynomials {
+            q: &self.q[..=self.order],
+            w: &self.w[..=self.order],
+            inverse_length: self.inverse_length,
+        }
+    }
+
     /// The (unnormalised) rotation quaternion at `u`.
     pub fn quaternion(&self, u: f64) -> Quaternion<f64> {
-        let mut q = self.q[self.order];
-        for k in (0..self.order).rev() {
-            q = q * u + self.q[k];
-        }
-        q
+        self.polynomials().quaternion(u)
     }
 
     /// The `n`-th derivative (0, 1 or 2) of `W` with respect to the scaled time `s`, at `u`.
     pub fn velocity_derivative(&self, u: f64, n: usize) -> Vector3<f64> {
-        let mut v = Vector3::zeros();
+        let p = self.polynomials();
         match n {
-            0 => (0..=self.order).rev().for_each(|k| v = v * u + self.w[k]),
-            1 => (1..=self.order)
-                .rev()
-                .for_each(|k| v = v * u + self.w[k] * k as f64),
-            _ => (2..=self.order)
-                .rev()
-                .for_each(|k| v = v * u + self.w[k] * (k * (k - 1)) as f64),
+            0 => p.velocity_derivative::<0>(u),
+            1 => p.velocity_derivative::<1>(u),
+            _ => p.velocity_derivative::<2>(u),
         }
-        v * self.inverse_length.powi(n as i32)
     }
 
     /// `integral |W'(s)|^2 ds` over the segment.
     pub fn acceleration_energy(&self) -> f64 {
         // W'(s) = sum_k k w_k u^(k-1) / length, ds = length du.
+        let w = |k: usize| &self.w[self.order - k];
         let mut total = 0.0;
         for k in 1..=self.order {
             for l in 1..=self.order {
-                total += (k * l) as f64 * self.w[k].dot(&self.w[l]) / (k + l - 1) as f64;
+                total += (k * l) as f64 * w(k).dot(w(l)) / (k + l - 1) as f64;
             }
         }
         total / self.length.abs()
