@@ -36,6 +36,14 @@ pub enum Error {
         /// The index of the first time that does not exceed its predecessor.
         index: usize,
     },
+    /// A knot interval too short or too long for its accelerations (`1 / h^2`) and energy
+    /// (`1 / h^3`) to stay within floating-point range: see [`crate::INTERVAL_LENGTHS`].
+    IntervalLength {
+        /// The interval index `k` (between knots `k` and `k + 1`).
+        index: usize,
+        /// Its length `times[k + 1] - times[k]` (s).
+        length: f64,
+    },
     /// A quaternion of zero (or subnormal) norm.
     ZeroQuaternion {
         /// The index of the offending keyframe.
@@ -135,6 +143,13 @@ impl fmt::Display for Error {
                 f,
                 "`times` must be strictly increasing: times[{index}] <= times[{}]",
                 index - 1
+            ),
+            Error::IntervalLength { index, length } => write!(
+                f,
+                "`times[{}] - times[{index}]` = {length:e} s: interval lengths must lie in [{:e}, {:e}] s",
+                index + 1,
+                crate::INTERVAL_LENGTHS.start(),
+                crate::INTERVAL_LENGTHS.end()
             ),
             Error::ZeroQuaternion { index } => {
                 write!(f, "`rotations[{index}]` is a zero quaternion")

@@ -63,3 +63,4 @@ pub use manifold_spline::{CurveQuantity, ManifoldEnds, ManifoldSpline};
 pub use pose::{PoseEnds, PoseSpline};
 pub use reduced::{integrate_reduced, ReducedSample};
 pub use spline::{EndConditions, Frame, Quantity, RotationSpline};
+pub use validate::INTERVAL_LENGTHS;

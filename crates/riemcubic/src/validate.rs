@@ -4,7 +4,12 @@ use nalgebra::Vector3;
 
 use crate::error::{Error, Result};
 
-/// At least two keyframes, as many rotations as times, times finite and strictly increasing.
+/// The knot interval lengths (s) every spline accepts: within them the accelerations (`~1/h^2`)
+/// and the energy (`~1/h^3`) of any sensible motion are normal floating-point numbers.
+pub const INTERVAL_LENGTHS: std::ops::RangeInclusive<f64> = 1e-100..=1e100;
+
+/// At least two keyframes, as many rotations as times, times finite and strictly increasing,
+/// interval lengths within [`INTERVAL_LENGTHS`].
 pub(crate) fn keyframes(times: &[f64], rotations: usize) -> Result<()> {
     if times.len() < 2 {
         return Err(Error::TooFewKeyframes {
@@ -27,6 +32,14 @@ pub(crate) fn keyframes(times: &[f64], rotations: usize) -> Result<()> {
     }
     if let Some(i) = times.windows(2).position(|w| w[1] <= w[0]) {
         return Err(Error::TimesNotIncreasing { index: i + 1 });
+    }
+    if let Some((index, length)) = times
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .enumerate()
+        .find(|(_, h)| !INTERVAL_LENGTHS.contains(h))
+    {
+        return Err(Error::IntervalLength { index, length });
     }
     Ok(())
 }
