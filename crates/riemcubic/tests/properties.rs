@@ -17,11 +17,52 @@ use std::f64::consts::PI;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use proptest::prelude::*;
 use riemcubic::{EndConditions, Error, Frame, RotationSpline};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 const TOLERANCE: f64 = 1e-9;
 const NEAR_PI: f64 = PI - 1e-6;
 const FAST_SPIN: f64 = 4.0 * PI;
 const FLOW_STEPS: usize = 16;
+/// The Hermite solver's documented guarantee (docs/reliability.md): it converges on every
+/// interval whose relative rotation is at most this (rad) ...
+const GUARANTEED_ANGLE: f64 = 3.1;
+/// ... and whose scaled knot velocities `|w| h` are at most this.
+const GUARANTEED_SPIN: f64 = 0.999 * 2.0 * PI;
+
+/// Cases of one property that solved and that raised, tallied for `--nocapture`.
+struct Tally {
+    name: &'static str,
+    solved: AtomicUsize,
+    raised: AtomicUsize,
+}
+
+static HERMITE: Tally = Tally::new("hermite");
+static NATURAL: Tally = Tally::new("natural");
+
+impl Tally {
+    const fn new(name: &'static str) -> Self {
+        Self {
+            name,
+            solved: AtomicUsize::new(0),
+            raised: AtomicUsize::new(0),
+        }
+    }
+
+    /// Counts one case; every 10 000 cases prints the tally so far.
+    fn count(&self, solved: bool) {
+        let counter = if solved { &self.solved } else { &self.raised };
+        counter.fetch_add(1, Ordering::Relaxed);
+        let s = self.solved.load(Ordering::Relaxed);
+        let r = self.raised.load(Ordering::Relaxed);
+        if (s + r) % 10_000 == 0 {
+            eprintln!(
+                "{}: {} cases, {s} solved, {r} raised SolverError",
+                self.name,
+                s + r
+            );
+        }
+    }
+}
 
 fn slow() -> bool {
     std::env::var("RIEMCUBIC_PROPERTIES").as_deref() == Ok("slow")
@@ -142,6 +183,20 @@ fn check_error(error: &Error, n: usize) {
             )));
         }
         other => panic!("not a solver error: {other}"),
+    }
+}
+
+/// A Hermite failure must lie outside the documented guarantee.
+fn check_hermite_error(error: &Error, d: &Data) {
+    check_error(error, d.times.len());
+    if let Error::HermiteFailed { interval: k, .. } = *error {
+        let angle = d.rotations[k].angle_to(&d.rotations[k + 1]);
+        let h = d.times[k + 1] - d.times[k];
+        let spin = d.velocities[k].norm().max(d.velocities[k + 1].norm()) * h;
+        assert!(
+            angle > GUARANTEED_ANGLE || spin > GUARANTEED_SPIN,
+            "{error}, yet the interval is within the guarantee: angle {angle}, |w| h {spin}"
+        );
     }
 }
 
@@ -283,9 +338,11 @@ proptest! {
         start in starts(),
     ) {
         let d = data(&knots, start);
-        match RotationSpline::hermite(&d.times, &d.rotations, &d.velocities) {
+        let result = RotationSpline::hermite(&d.times, &d.rotations, &d.velocities);
+        HERMITE.count(result.is_ok());
+        match result {
             Ok(spline) => check_spline(&spline, &d, true, false),
-            Err(error) => check_error(&error, d.times.len()),
+            Err(error) => check_hermite_error(&error, &d),
         }
     }
 }
@@ -301,7 +358,9 @@ proptest! {
         start in starts(),
     ) {
         let d = data(&knots, start);
-        match RotationSpline::interpolate(&d.times, &d.rotations, EndConditions::Natural) {
+        let result = RotationSpline::interpolate(&d.times, &d.rotations, EndConditions::Natural);
+        NATURAL.count(result.is_ok());
+        match result {
             Ok(spline) => check_spline(&spline, &d, false, true),
             Err(error) => check_error(&error, d.times.len()),
         }
