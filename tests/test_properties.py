@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from riemcubic import RotationSpline, SolverError
-from spline_conditions import check_solver_error, check_spline
+from spline_conditions import SOLVER_ERROR, check_solver_error, check_spline
 
 SLOW = os.environ.get("RIEMCUBIC_PROPERTIES", "fast") == "slow"
 SLOW_EXAMPLES = int(os.environ.get("RIEMCUBIC_SLOW_EXAMPLES", "12000"))
@@ -112,13 +112,28 @@ def solve_or_named_error(make, n_knots: int, record=event):
     return spline
 
 
+# The Hermite solver's documented guarantee (docs/reliability.md): it converges on every interval
+# whose relative rotation is at most GUARANTEED_ANGLE and whose |w| h is at most GUARANTEED_SPIN.
+GUARANTEED_ANGLE = 3.1
+GUARANTEED_SPIN = 0.999 * 2 * np.pi
+
+
 @profile
 @given(hermite_data())
 def test_hermite_meets_its_data_or_names_the_interval(data):
     times, rotations, w = data
-    spline = solve_or_named_error(lambda: RotationSpline(times, rotations, w), times.size)
-    if spline is not None:
-        check_spline(spline, times, rotations, w, bc="hermite")
+    try:
+        spline = RotationSpline(times, rotations, w)
+    except SolverError as error:
+        check_solver_error(error, times.size)
+        k = int(SOLVER_ERROR.match(str(error))["interval"])
+        angle = (rotations[k].inv() * rotations[k + 1]).magnitude()
+        spin = max(np.linalg.norm(w[k]), np.linalg.norm(w[k + 1])) * (times[k + 1] - times[k])
+        assert angle > GUARANTEED_ANGLE or spin > GUARANTEED_SPIN, f"{error} within the guarantee"
+        event("SolverError outside the guarantee")
+        return
+    event("solved")
+    check_spline(spline, times, rotations, w, bc="hermite")
 
 
 c2_keyframes = keyframes(max_angle=C2_MAX_ANGLE, log_spacing=C2_LOG_SPACING)
@@ -156,8 +171,9 @@ def test_periodic_spline_is_c2_across_the_wrap_or_names_the_knot(data):
 
 
 @pytest.mark.skipif(not SLOW, reason="large N runs in the slow profile (RIEMCUBIC_PROPERTIES=slow)")
-@pytest.mark.parametrize("n", [10_000, 100_000])
-@pytest.mark.parametrize("bc", ["hermite", "natural"])
+@pytest.mark.parametrize(
+    "n, bc", [(10_000, "hermite"), (100_000, "hermite"), (1_000_000, "hermite"), (10_000, "natural"), (100_000, "natural")]
+)
 def test_large_splines_meet_their_conditions(n, bc):
     rng = np.random.default_rng(n)
     h = 10.0 ** rng.uniform(-3, 3, n - 1)

@@ -100,6 +100,15 @@ pub enum Error {
         /// The largest coordinate difference between the first and last points.
         distance: f64,
     },
+    /// A space of too small a dimension (`Sphere(1)`, say).
+    DimensionTooSmall {
+        /// The space's name.
+        space: &'static str,
+        /// The dimension asked for.
+        got: usize,
+        /// The smallest dimension it supports.
+        needed: usize,
+    },
     /// A parameter that must be positive and finite is not.
     NotPositive {
         /// The argument's name.
@@ -196,6 +205,9 @@ impl fmt::Display for Error {
                 f,
                 "periodic ends need points[0] == points[-1]; they differ by {distance:e}"
             ),
+            Error::DimensionTooSmall { space, got, needed } => {
+                write!(f, "{space}(n) needs n >= {needed}, got {got}")
+            }
             Error::NotPositive { argument, value } => {
                 write!(f, "`{argument}` must be positive and finite, got {value}")
             }

@@ -3,6 +3,21 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use crate::error::{Error, Result};
+
+/// `n` if it is at least `needed`, else the error naming the space.
+fn at_least(space: &'static str, n: usize, needed: usize) -> Result<usize> {
+    if n >= needed {
+        Ok(n)
+    } else {
+        Err(Error::DimensionTooSmall {
+            space,
+            got: n,
+            needed,
+        })
+    }
+}
+
 /// Points and tangent vectors off the manifold by more than this are rejected as input.
 pub const MEMBERSHIP_TOLERANCE: f64 = 1e-9;
 
@@ -87,13 +102,19 @@ pub struct Euclidean {
 }
 
 impl Euclidean {
+    /// `R^n`; [`Error::DimensionTooSmall`] unless `n >= 1`.
+    pub fn try_new(n: usize) -> Result<Self> {
+        Ok(Self {
+            n: at_least("Euclidean", n, 1)?,
+        })
+    }
+
     /// `R^n`.
     ///
     /// # Panics
-    /// If `n == 0`.
+    /// If `n < 1` (see [`Euclidean::try_new`]).
     pub fn new(n: usize) -> Self {
-        assert!(n >= 1, "Euclidean(n) needs n >= 1");
-        Self { n }
+        Self::try_new(n).unwrap_or_else(|error| panic!("{error}"))
     }
 }
 
@@ -142,13 +163,19 @@ pub struct Sphere {
 }
 
 impl Sphere {
+    /// `S^n`; [`Error::DimensionTooSmall`] unless `n >= 2`.
+    pub fn try_new(n: usize) -> Result<Self> {
+        Ok(Self {
+            n: at_least("Sphere", n, 2)?,
+        })
+    }
+
     /// `S^n`.
     ///
     /// # Panics
-    /// If `n < 2`.
+    /// If `n < 2` (see [`Sphere::try_new`]).
     pub fn new(n: usize) -> Self {
-        assert!(n >= 2, "Sphere(n) needs n >= 2");
-        Self { n }
+        Self::try_new(n).unwrap_or_else(|error| panic!("{error}"))
     }
 }
 
@@ -238,13 +265,19 @@ pub struct Hyperbolic {
 }
 
 impl Hyperbolic {
+    /// `H^n`; [`Error::DimensionTooSmall`] unless `n >= 2`.
+    pub fn try_new(n: usize) -> Result<Self> {
+        Ok(Self {
+            n: at_least("Hyperbolic", n, 2)?,
+        })
+    }
+
     /// `H^n`.
     ///
     /// # Panics
-    /// If `n < 2`.
+    /// If `n < 2` (see [`Hyperbolic::try_new`]).
     pub fn new(n: usize) -> Self {
-        assert!(n >= 2, "Hyperbolic(n) needs n >= 2");
-        Self { n }
+        Self::try_new(n).unwrap_or_else(|error| panic!("{error}"))
     }
 }
 
@@ -377,5 +410,16 @@ mod tests {
         let h = Hyperbolic::new(2);
         let lower = DVector::from_vec(vec![-1.0, 0.0, 0.0]);
         assert!(h.point_defect(&lower) > MEMBERSHIP_TOLERANCE);
+    }
+
+    #[test]
+    fn too_small_dimensions_are_errors_naming_the_space() {
+        assert_eq!(
+            Sphere::try_new(1).unwrap_err().to_string(),
+            "Sphere(n) needs n >= 2, got 1"
+        );
+        assert!(Hyperbolic::try_new(1).is_err());
+        assert!(Euclidean::try_new(0).is_err());
+        assert_eq!(Sphere::try_new(3).unwrap().dimension(), 3);
     }
 }
