@@ -25,7 +25,7 @@ from riemcubic.keyframe_files import read_keyframes, read_times
 
 SLOW = os.environ.get("RIEMCUBIC_PROPERTIES", "fast") == "slow"
 profile = settings(
-    max_examples=5000 if SLOW else 150,
+    max_examples=int(os.environ.get("RIEMCUBIC_SLOW_FUZZ_EXAMPLES", "5000")) if SLOW else 150,
     deadline=None,
     derandomize=not SLOW,
     database=None,

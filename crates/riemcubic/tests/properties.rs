@@ -48,13 +48,13 @@ impl Tally {
         }
     }
 
-    /// Counts one case; every 10 000 cases prints the tally so far.
+    /// Counts one case; every 5 000 cases prints the tally so far.
     fn count(&self, solved: bool) {
         let counter = if solved { &self.solved } else { &self.raised };
         counter.fetch_add(1, Ordering::Relaxed);
         let s = self.solved.load(Ordering::Relaxed);
         let r = self.raised.load(Ordering::Relaxed);
-        if (s + r) % 10_000 == 0 {
+        if (s + r) % 5_000 == 0 {
             eprintln!(
                 "{}: {} cases, {s} solved, {r} raised SolverError",
                 self.name,
