@@ -6,6 +6,8 @@
 //! chosen from the decay of the last two coefficients (Jorba and Zou, 2005). The truncated
 //! series of each step is kept as the dense output, so evaluation never re-integrates.
 
+use std::cell::RefCell;
+
 use nalgebra::{Quaternion, SMatrix, Vector3};
 
 /// Highest order of the Taylor series of a step.
@@ -68,35 +70,62 @@ pub(crate) struct Expansion {
     pub w: [Vector3<f64>; ORDER + 1],
 }
 
-/// Derivatives with respect to `D` parameters, one row per parameter: the components lie in
-/// contiguous columns, so the cross products below vectorise over the parameters.
-type Rows<const D: usize> = SMatrix<f64, D, 3>;
+/// Lanes of the loops over parameters in [`Variation::advance`]: each loop body handles this
+/// many parameters at once, and the compiler keeps them in one vector register. Parameters
+/// never mix, so the results do not depend on the lanes or the instruction set.
+const PARAMETER_LANES: usize = 2;
+/// Room for the parameters of a variation, in chunks of lanes (`D` up to 12).
+const PARAMETER_CHUNKS: usize = 6;
 
-/// The largest absolute entry (NaN entries ignored), as one `maxpd` per pair of entries:
-/// nalgebra's `amax` and `f64::max` cost several times more in [`Variation::advance`]'s loop.
+/// One chunk of parameters of one component.
+type Lanes = [f64; PARAMETER_LANES];
+/// One Taylor coefficient of a variation, parameter-major: `[component][chunk][lane]`, so that
+/// a chunk of parameters of one component is contiguous. Parameters past `D` hold zeros.
+type Columns = [[Lanes; PARAMETER_CHUNKS]; 3];
+/// A chunk of lanes of each component: the partial results of one loop body.
+type Chunk = [Lanes; 3];
+
+/// The largest absolute entry of the first `chunks` chunks (NaN entries ignored), as one
+/// `maxpd` per chunk: nalgebra's `amax` and `f64::max` cost several times more here.
 #[inline(always)]
-fn max_abs<const D: usize>(m: &Rows<D>) -> f64 {
+fn max_abs(m: &Columns, chunks: usize) -> f64 {
     let larger = |a: f64, b: f64| if b > a { b } else { a };
-    let mut lanes = [0.0; 2];
-    for pair in m.as_slice().chunks(2) {
-        for (lane, x) in lanes.iter_mut().zip(pair) {
-            *lane = larger(*lane, x.abs());
+    let mut lanes = [0.0; PARAMETER_LANES];
+    for column in m {
+        for chunk in &column[..chunks] {
+            for (lane, x) in lanes.iter_mut().zip(chunk) {
+                *lane = larger(*lane, x.abs());
+            }
         }
     }
-    larger(lanes[0], lanes[1])
+    lanes.into_iter().fold(0.0, larger)
 }
 
-/// The cross product of `v` with each row of `m`.
-#[inline(always)]
-fn cross_rows<const D: usize>(v: &Vector3<f64>, m: &Rows<D>) -> Rows<D> {
-    let mut out = Rows::<D>::zeros();
-    for i in 0..D {
-        let (x, y, z) = (m[(i, 0)], m[(i, 1)], m[(i, 2)]);
-        out[(i, 0)] = v.y * z - v.z * y;
-        out[(i, 1)] = v.z * x - v.x * z;
-        out[(i, 2)] = v.x * y - v.y * x;
+/// The entries of `m` (column `r` the parameter `r`) as [`Columns`], zeros past `D`.
+fn to_columns<const D: usize>(m: &SMatrix<f64, 3, D>, out: &mut Columns) {
+    for (i, column) in out.iter_mut().enumerate() {
+        for (c, chunk) in column.iter_mut().enumerate() {
+            for (l, x) in chunk.iter_mut().enumerate() {
+                let r = c * PARAMETER_LANES + l;
+                *x = if r < D { m[(i, r)] } else { 0.0 };
+            }
+        }
     }
-    out
+}
+
+fn from_columns<const D: usize>(m: &Columns) -> SMatrix<f64, 3, D> {
+    SMatrix::from_fn(|i, r| m[i][r / PARAMETER_LANES][r % PARAMETER_LANES])
+}
+
+/// Chunk `c` of the parameters of `m`.
+#[inline(always)]
+fn chunk(m: &Columns, c: usize) -> Chunk {
+    [m[0][c], m[1][c], m[2][c]]
+}
+
+/// The three components of `v`, each repeated across the lanes.
+fn splat(v: &Vector3<f64>) -> Chunk {
+    [0, 1, 2].map(|i| [v[i]; PARAMETER_LANES])
 }
 
 /// Lanes of the Cauchy products in [`Expansion::new`]: partial sums per convolution, kept by
@@ -285,18 +314,23 @@ impl<const D: usize> Variation<D> {
         h: f64,
         dc: &SMatrix<f64, 3, D>,
         tolerance: f64,
-        work: &mut VariationWork<D>,
+        work: &mut VariationWork,
     ) -> Self {
+        // Chunks of parameters handled (the parameters past D stay zero).
+        let chunks = D.div_ceil(PARAMETER_LANES);
+        assert!(chunks <= PARAMETER_CHUNKS, "room for the parameters");
+        // Coefficients of W and of W' (a[m] = (m + 1) w[m + 1]), repeated across the lanes.
+        let w: [Chunk; ORDER + 1] = std::array::from_fn(|m| splat(&e.w[m]));
+        let a: [Chunk; ORDER] =
+            std::array::from_fn(|m| splat(&(e.w[(m + 1).min(ORDER)] * (m + 1) as f64)));
         // Every coefficient is written before it is read, so the workspace needs no clearing.
         let VariationWork { dw, da, xi } = work;
-        // Coefficients of W' (a[m] = (m + 1) w[m + 1]) and of dW' (da likewise).
-        let a: [Vector3<f64>; ORDER] =
-            std::array::from_fn(|m| e.w[(m + 1).min(ORDER)] * (m + 1) as f64);
-        let dc = dc.transpose();
-        dw[0] = self.dw.transpose();
-        dw[1] = self.da.transpose();
+        let mut dc_columns = [[[0.0; PARAMETER_LANES]; PARAMETER_CHUNKS]; 3];
+        to_columns(dc, &mut dc_columns);
+        to_columns(&self.dw, &mut dw[0]);
+        to_columns(&self.da, &mut dw[1]);
         da[0] = dw[1];
-        xi[0] = self.xi.transpose();
+        to_columns(&self.xi, &mut xi[0]);
         let scale = 1.0_f64
             .max(self.dw.amax())
             .max(self.da.amax())
@@ -307,22 +341,56 @@ impl<const D: usize> Variation<D> {
         let mut small_terms = 0;
         let mut power = 1.0;
         for k in 0..e.order {
-            let mut dxi = dw[k];
-            for (j, xi_j) in xi[..=k].iter().enumerate() {
-                dxi -= cross_rows(&e.w[k - j], xi_j);
+            // xi' = dW - W x xi.
+            let (known, next) = xi.split_at_mut(k + 1);
+            for at in 0..chunks {
+                let mut sum = chunk(&dw[k], at);
+                for (v, xi_j) in w[..=k].iter().rev().zip(known.iter()) {
+                    let m = chunk(xi_j, at);
+                    for l in 0..PARAMETER_LANES {
+                        sum[0][l] -= v[1][l] * m[2][l] - v[2][l] * m[1][l];
+                        sum[1][l] -= v[2][l] * m[0][l] - v[0][l] * m[2][l];
+                        sum[2][l] -= v[0][l] * m[1][l] - v[1][l] * m[0][l];
+                    }
+                }
+                store(&mut next[0], at, &sum, |x| x / (k + 1) as f64);
             }
-            xi[k + 1] = dxi / (k + 1) as f64;
             if k + 2 > e.order {
                 continue;
             }
-            let mut ddw = if k == 0 { dc } else { Rows::zeros() };
-            for j in 0..=k {
-                ddw += cross_rows(&a[j], &dw[k - j]) - cross_rows(&e.w[k - j], &da[j]);
+            // dW'' = dW' x W + W' x dW + dC = W' x dW - W x dW' + dC.
+            let divisor = ((k + 1) * (k + 2)) as f64;
+            let (known_w, next_w) = dw.split_at_mut(k + 2);
+            let (known_a, next_a) = da.split_at_mut(k + 1);
+            for at in 0..chunks {
+                let mut sum = if k == 0 {
+                    chunk(&dc_columns, at)
+                } else {
+                    [[0.0; PARAMETER_LANES]; 3]
+                };
+                // Terms j = 0..=k: a[j] x dW[k - j] - W[k - j] x dW'[j].
+                let terms = a[..=k]
+                    .iter()
+                    .zip(known_a.iter())
+                    .zip(w[..=k].iter().rev().zip(known_w[..=k].iter().rev()));
+                for ((u, d), (v, x)) in terms {
+                    let (x, d) = (chunk(x, at), chunk(d, at));
+                    for l in 0..PARAMETER_LANES {
+                        sum[0][l] += (u[1][l] * x[2][l] - u[2][l] * x[1][l])
+                            - (v[1][l] * d[2][l] - v[2][l] * d[1][l]);
+                        sum[1][l] += (u[2][l] * x[0][l] - u[0][l] * x[2][l])
+                            - (v[2][l] * d[0][l] - v[0][l] * d[2][l]);
+                        sum[2][l] += (u[0][l] * x[1][l] - u[1][l] * x[0][l])
+                            - (v[0][l] * d[1][l] - v[1][l] * d[0][l]);
+                    }
+                }
+                store(&mut next_w[0], at, &sum, |x| x / divisor);
+                let ddw = chunk(&next_w[0], at);
+                store(&mut next_a[0], at, &ddw, |x| x * (k + 2) as f64);
             }
-            dw[k + 2] = ddw / ((k + 1) * (k + 2)) as f64;
-            da[k + 1] = dw[k + 2] * (k + 2) as f64;
             power *= h.abs();
-            let term = max_abs(&xi[k + 1]).max(max_abs(&dw[k + 2]) * h.abs()) * power;
+            let term =
+                max_abs(&xi[k + 1], chunks).max(max_abs(&dw[k + 2], chunks) * h.abs()) * power;
             small_terms = if term <= tolerance * scale {
                 small_terms + 1
             } else {
@@ -333,41 +401,64 @@ impl<const D: usize> Variation<D> {
                 break;
             }
         }
+        // Horner's rule for dW, dW' and xi at h.
         let mut out_w = dw[order_w];
-        let mut out_a = dw[order_w] * order_w as f64;
+        let mut out_a = dw[order_w];
+        combine(&mut out_a, &dw[order_w], chunks, |_, y| y * order_w as f64);
         for k in (0..order_w).rev() {
-            out_w = out_w * h + dw[k];
+            combine(&mut out_w, &dw[k], chunks, |x, y| x * h + y);
             if k > 0 {
-                out_a = out_a * h + dw[k] * k as f64;
+                combine(&mut out_a, &dw[k], chunks, |x, y| x * h + y * k as f64);
             }
         }
         let mut out_xi = xi[order_xi];
         for k in (0..order_xi).rev() {
-            out_xi = out_xi * h + xi[k];
+            combine(&mut out_xi, &xi[k], chunks, |x, y| x * h + y);
         }
         Self {
-            dw: out_w.transpose(),
-            da: out_a.transpose(),
-            xi: out_xi.transpose(),
+            dw: from_columns(&out_w),
+            da: from_columns(&out_a),
+            xi: from_columns(&out_xi),
         }
     }
 }
 
-/// Scratch space for the Taylor coefficients of a variation, reused across steps.
-pub(crate) struct VariationWork<const D: usize> {
-    dw: [Rows<D>; ORDER + 1],
-    da: [Rows<D>; ORDER],
-    xi: [Rows<D>; ORDER + 1],
+/// Writes `f` of each entry of `chunk` into chunk `c` of `m`.
+#[inline(always)]
+fn store(m: &mut Columns, c: usize, chunk: &Chunk, f: impl Fn(f64) -> f64) {
+    for (column, values) in m.iter_mut().zip(chunk) {
+        column[c] = values.map(&f);
+    }
 }
 
-impl<const D: usize> VariationWork<D> {
-    fn new() -> Self {
-        Self {
-            dw: [SMatrix::zeros(); ORDER + 1],
-            da: [SMatrix::zeros(); ORDER],
-            xi: [SMatrix::zeros(); ORDER + 1],
+/// Replaces each entry `x` of the first `chunks` chunks of `m` by `f(x, y)`, `y` the entry of
+/// `other` at the same place.
+#[inline(always)]
+fn combine(m: &mut Columns, other: &Columns, chunks: usize, f: impl Fn(f64, f64) -> f64) {
+    for (column, others) in m.iter_mut().zip(other) {
+        for (chunk, other) in column[..chunks].iter_mut().zip(others) {
+            for (x, y) in chunk.iter_mut().zip(other) {
+                *x = f(*x, *y);
+            }
         }
     }
+}
+
+/// Scratch space for the Taylor coefficients of a variation, reused across steps and flows.
+struct VariationWork {
+    dw: [Columns; ORDER + 1],
+    da: [Columns; ORDER],
+    xi: [Columns; ORDER + 1],
+}
+
+thread_local! {
+    /// One workspace per thread: every coefficient is written before it is read, so it is
+    /// never cleared, and a flow does not zero 18 kB before it starts.
+    static VARIATION_WORK: RefCell<Box<VariationWork>> = RefCell::new(Box::new(VariationWork {
+        dw: [[[[0.0; PARAMETER_LANES]; PARAMETER_CHUNKS]; 3]; ORDER + 1],
+        da: [[[[0.0; PARAMETER_LANES]; PARAMETER_CHUNKS]; 3]; ORDER],
+        xi: [[[[0.0; PARAMETER_LANES]; PARAMETER_CHUNKS]; 3]; ORDER + 1],
+    }));
 }
 
 /// One step of the dense output: the Taylor coefficients scaled to the local variable
@@ -485,9 +576,10 @@ pub(crate) fn flow_with_variation<const D: usize>(
     dc: &SMatrix<f64, 3, D>,
 ) -> Option<(State, Variation<D>)> {
     let mut variation = variation;
-    let mut work = VariationWork::new();
-    let end = flow(start, c, span, accuracy, |e, _, h| {
-        variation = variation.advance(e, h, dc, accuracy.variation_tolerance, &mut work);
+    let end = VARIATION_WORK.with_borrow_mut(|work| {
+        flow(start, c, span, accuracy, |e, _, h| {
+            variation = variation.advance(e, h, dc, accuracy.variation_tolerance, work);
+        })
     })?;
     Some((end, variation))
 }
