@@ -45,6 +45,7 @@ mod block_tridiagonal;
 mod continuation;
 mod error;
 mod hermite;
+mod lanes;
 pub mod manifold;
 mod manifold_hermite;
 mod manifold_spline;

@@ -10,6 +10,8 @@ use std::cell::RefCell;
 
 use nalgebra::{Quaternion, SMatrix, Vector3};
 
+use crate::lanes::F64x2;
+
 /// Highest order of the Taylor series of a step.
 pub(crate) const ORDER: usize = 20;
 /// Lowest order used: below it the coefficient-decay estimate of the error is not trusted.
@@ -71,8 +73,8 @@ pub(crate) struct Expansion {
 }
 
 /// Lanes of the loops over parameters in [`Variation::advance`]: each loop body handles this
-/// many parameters at once, and the compiler keeps them in one vector register. Parameters
-/// never mix, so the results do not depend on the lanes or the instruction set.
+/// many parameters at once, in one [`F64x2`]. Parameters never mix, so the results do not
+/// depend on the lanes or the instruction set.
 const PARAMETER_LANES: usize = 2;
 /// Room for the parameters of a variation, in chunks of lanes (`D` up to 12).
 const PARAMETER_CHUNKS: usize = 6;
@@ -83,22 +85,25 @@ type Lanes = [f64; PARAMETER_LANES];
 /// a chunk of parameters of one component is contiguous. Parameters past `D` hold zeros.
 type Columns = [[Lanes; PARAMETER_CHUNKS]; 3];
 /// A chunk of lanes of each component: the partial results of one loop body.
-type Chunk = [Lanes; 3];
+type Chunk = [F64x2; 3];
 
 /// The largest absolute entry of the first `chunks` chunks (NaN entries ignored), as one
 /// `maxpd` per chunk: nalgebra's `amax` and `f64::max` cost several times more here.
 #[inline(always)]
 fn max_abs(m: &Columns, chunks: usize) -> f64 {
-    let larger = |a: f64, b: f64| if b > a { b } else { a };
-    let mut lanes = [0.0; PARAMETER_LANES];
+    let mut lanes = F64x2::zero();
     for column in m {
         for chunk in &column[..chunks] {
-            for (lane, x) in lanes.iter_mut().zip(chunk) {
-                *lane = larger(*lane, x.abs());
-            }
+            lanes = lanes.larger(F64x2::load(chunk).abs());
         }
     }
-    lanes.into_iter().fold(0.0, larger)
+    let mut both = [0.0; PARAMETER_LANES];
+    lanes.store(&mut both);
+    if both[1] > both[0] {
+        both[1]
+    } else {
+        both[0]
+    }
 }
 
 /// The entries of `m` (column `r` the parameter `r`) as [`Columns`], zeros past `D`.
@@ -120,17 +125,17 @@ fn from_columns<const D: usize>(m: &Columns) -> SMatrix<f64, 3, D> {
 /// Chunk `c` of the parameters of `m`.
 #[inline(always)]
 fn chunk(m: &Columns, c: usize) -> Chunk {
-    [m[0][c], m[1][c], m[2][c]]
+    [0, 1, 2].map(|i| F64x2::load(&m[i][c]))
 }
 
 /// The three components of `v`, each repeated across the lanes.
 fn splat(v: &Vector3<f64>) -> Chunk {
-    [0, 1, 2].map(|i| [v[i]; PARAMETER_LANES])
+    [0, 1, 2].map(|i| F64x2::splat(v[i]))
 }
 
-/// Lanes of the Cauchy products in [`Expansion::new`]: partial sums per convolution, kept by
-/// the compiler in one vector register each. The summation order is fixed by the code,
-/// not by the instruction set, so results are the same on every machine.
+/// Lanes of the Cauchy products in [`Expansion::new`]: partial sums per convolution, in one
+/// [`F64x2`] each. The summation order is fixed by the code, not by the instruction set, so
+/// results are the same on every machine.
 const LANES: usize = 2;
 /// Length of the coefficient arrays of [`Convolution`]: every order, plus room for the last
 /// chunk of lanes to read zeros past either end.
@@ -174,36 +179,31 @@ impl Convolution {
         let chunks = (k + LANES) / LANES;
         let offset = ORDER - k;
         // One bounds check per chunk, so the loads are vector loads.
-        let lane = |v: &[f64; PADDED], at: usize| -> [f64; LANES] {
-            v[at..at + LANES].try_into().expect("a chunk of lanes")
+        let lane = |v: &[f64; PADDED], at: usize| {
+            F64x2::load(v[at..at + LANES].try_into().expect("a chunk of lanes"))
         };
-        let mut q = [[0.0; LANES]; 4];
+        let mut q = [F64x2::zero(); 4];
         for chunk in 0..chunks {
             let j = chunk * LANES;
             let [s, x, y, z] = [0, 1, 2, 3].map(|i| lane(&self.q[i], j));
             let [wx, wy, wz] = [0, 1, 2].map(|i| lane(&self.reversed[i], offset + j));
-            for l in 0..LANES {
-                // (s, v) (0, w) = (-v.w, s w + v x w).
-                q[0][l] += x[l] * wx[l] + y[l] * wy[l] + z[l] * wz[l];
-                q[1][l] += s[l] * wx[l] + (y[l] * wz[l] - z[l] * wy[l]);
-                q[2][l] += s[l] * wy[l] + (z[l] * wx[l] - x[l] * wz[l]);
-                q[3][l] += s[l] * wz[l] + (x[l] * wy[l] - y[l] * wx[l]);
-            }
+            // (s, v) (0, w) = (-v.w, s w + v x w).
+            q[0] += x * wx + y * wy + z * wz;
+            q[1] += s * wx + (y * wz - z * wy);
+            q[2] += s * wy + (z * wx - x * wz);
+            q[3] += s * wz + (x * wy - y * wx);
         }
-        let mut a = [[0.0; LANES]; 3];
+        let mut a = [F64x2::zero(); 3];
         for chunk in 0..chunks {
             let j = chunk * LANES;
             let [ax, ay, az] = [0, 1, 2].map(|i| lane(&self.a[i], j));
             let [wx, wy, wz] = [0, 1, 2].map(|i| lane(&self.reversed[i], offset + j));
-            for l in 0..LANES {
-                a[0][l] += ay[l] * wz[l] - az[l] * wy[l];
-                a[1][l] += az[l] * wx[l] - ax[l] * wz[l];
-                a[2][l] += ax[l] * wy[l] - ay[l] * wx[l];
-            }
+            a[0] += ay * wz - az * wy;
+            a[1] += az * wx - ax * wz;
+            a[2] += ax * wy - ay * wx;
         }
-        let total = |p: [f64; LANES]| p.iter().sum::<f64>();
-        let [s, x, y, z] = q.map(total);
-        let [ax, ay, az] = a.map(total);
+        let [s, x, y, z] = q.map(F64x2::sum);
+        let [ax, ay, az] = a.map(F64x2::sum);
         (Quaternion::new(-s, x, y, z), Vector3::new(ax, ay, az))
     }
 }
@@ -347,26 +347,26 @@ impl<const D: usize> Variation<D> {
                 let mut sum = chunk(&dw[k], at);
                 for (v, xi_j) in w[..=k].iter().rev().zip(known.iter()) {
                     let m = chunk(xi_j, at);
-                    for l in 0..PARAMETER_LANES {
-                        sum[0][l] -= v[1][l] * m[2][l] - v[2][l] * m[1][l];
-                        sum[1][l] -= v[2][l] * m[0][l] - v[0][l] * m[2][l];
-                        sum[2][l] -= v[0][l] * m[1][l] - v[1][l] * m[0][l];
-                    }
+                    sum[0] -= v[1] * m[2] - v[2] * m[1];
+                    sum[1] -= v[2] * m[0] - v[0] * m[2];
+                    sum[2] -= v[0] * m[1] - v[1] * m[0];
                 }
-                store(&mut next[0], at, &sum, |x| x / (k + 1) as f64);
+                let divisor = F64x2::splat((k + 1) as f64);
+                store(&mut next[0], at, sum.map(|x| x / divisor));
             }
             if k + 2 > e.order {
                 continue;
             }
             // dW'' = dW' x W + W' x dW + dC = W' x dW - W x dW' + dC.
-            let divisor = ((k + 1) * (k + 2)) as f64;
+            let divisor = F64x2::splat(((k + 1) * (k + 2)) as f64);
+            let order = F64x2::splat((k + 2) as f64);
             let (known_w, next_w) = dw.split_at_mut(k + 2);
             let (known_a, next_a) = da.split_at_mut(k + 1);
             for at in 0..chunks {
                 let mut sum = if k == 0 {
                     chunk(&dc_columns, at)
                 } else {
-                    [[0.0; PARAMETER_LANES]; 3]
+                    [F64x2::zero(); 3]
                 };
                 // Terms j = 0..=k: a[j] x dW[k - j] - W[k - j] x dW'[j].
                 let terms = a[..=k]
@@ -375,18 +375,13 @@ impl<const D: usize> Variation<D> {
                     .zip(w[..=k].iter().rev().zip(known_w[..=k].iter().rev()));
                 for ((u, d), (v, x)) in terms {
                     let (x, d) = (chunk(x, at), chunk(d, at));
-                    for l in 0..PARAMETER_LANES {
-                        sum[0][l] += (u[1][l] * x[2][l] - u[2][l] * x[1][l])
-                            - (v[1][l] * d[2][l] - v[2][l] * d[1][l]);
-                        sum[1][l] += (u[2][l] * x[0][l] - u[0][l] * x[2][l])
-                            - (v[2][l] * d[0][l] - v[0][l] * d[2][l]);
-                        sum[2][l] += (u[0][l] * x[1][l] - u[1][l] * x[0][l])
-                            - (v[0][l] * d[1][l] - v[1][l] * d[0][l]);
-                    }
+                    sum[0] += (u[1] * x[2] - u[2] * x[1]) - (v[1] * d[2] - v[2] * d[1]);
+                    sum[1] += (u[2] * x[0] - u[0] * x[2]) - (v[2] * d[0] - v[0] * d[2]);
+                    sum[2] += (u[0] * x[1] - u[1] * x[0]) - (v[0] * d[1] - v[1] * d[0]);
                 }
-                store(&mut next_w[0], at, &sum, |x| x / divisor);
-                let ddw = chunk(&next_w[0], at);
-                store(&mut next_a[0], at, &ddw, |x| x * (k + 2) as f64);
+                let next = sum.map(|x| x / divisor);
+                store(&mut next_w[0], at, next);
+                store(&mut next_a[0], at, next.map(|x| x * order));
             }
             power *= h.abs();
             let term =
@@ -404,16 +399,19 @@ impl<const D: usize> Variation<D> {
         // Horner's rule for dW, dW' and xi at h.
         let mut out_w = dw[order_w];
         let mut out_a = dw[order_w];
-        combine(&mut out_a, &dw[order_w], chunks, |_, y| y * order_w as f64);
+        let step = F64x2::splat(h);
+        let highest = F64x2::splat(order_w as f64);
+        combine(&mut out_a, &dw[order_w], chunks, |_, y| y * highest);
         for k in (0..order_w).rev() {
-            combine(&mut out_w, &dw[k], chunks, |x, y| x * h + y);
+            combine(&mut out_w, &dw[k], chunks, |x, y| x * step + y);
             if k > 0 {
-                combine(&mut out_a, &dw[k], chunks, |x, y| x * h + y * k as f64);
+                let order = F64x2::splat(k as f64);
+                combine(&mut out_a, &dw[k], chunks, |x, y| x * step + y * order);
             }
         }
         let mut out_xi = xi[order_xi];
         for k in (0..order_xi).rev() {
-            combine(&mut out_xi, &xi[k], chunks, |x, y| x * h + y);
+            combine(&mut out_xi, &xi[k], chunks, |x, y| x * step + y);
         }
         Self {
             dw: from_columns(&out_w),
@@ -423,23 +421,21 @@ impl<const D: usize> Variation<D> {
     }
 }
 
-/// Writes `f` of each entry of `chunk` into chunk `c` of `m`.
+/// Writes `chunk` into chunk `c` of `m`.
 #[inline(always)]
-fn store(m: &mut Columns, c: usize, chunk: &Chunk, f: impl Fn(f64) -> f64) {
+fn store(m: &mut Columns, c: usize, chunk: Chunk) {
     for (column, values) in m.iter_mut().zip(chunk) {
-        column[c] = values.map(&f);
+        values.store(&mut column[c]);
     }
 }
 
-/// Replaces each entry `x` of the first `chunks` chunks of `m` by `f(x, y)`, `y` the entry of
+/// Replaces each chunk `x` of the first `chunks` chunks of `m` by `f(x, y)`, `y` the chunk of
 /// `other` at the same place.
 #[inline(always)]
-fn combine(m: &mut Columns, other: &Columns, chunks: usize, f: impl Fn(f64, f64) -> f64) {
+fn combine(m: &mut Columns, other: &Columns, chunks: usize, f: impl Fn(F64x2, F64x2) -> F64x2) {
     for (column, others) in m.iter_mut().zip(other) {
-        for (chunk, other) in column[..chunks].iter_mut().zip(others) {
-            for (x, y) in chunk.iter_mut().zip(other) {
-                *x = f(*x, *y);
-            }
+        for (x, y) in column[..chunks].iter_mut().zip(others) {
+            f(F64x2::load(x), F64x2::load(y)).store(x);
         }
     }
 }

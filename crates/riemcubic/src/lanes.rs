@@ -1,0 +1,256 @@
+//! Two `f64` lanes of lane-wise arithmetic for the Taylor code's hot loops: SSE2 registers on
+//! x86-64 (part of its baseline, so no run-time dispatch), a plain pair elsewhere.
+//!
+//! Every operation is one IEEE operation per lane, in the order written, with no fused
+//! multiply-add and no mixing of lanes except in [`F64x2::sum`], whose order is fixed: the
+//! results are the same on every machine and with either implementation (tested below; build
+//! with `RUSTFLAGS="--cfg riemcubic_portable"` to run everything on the portable one).
+
+#[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+pub(crate) use sse2::F64x2;
+
+#[cfg(any(not(target_arch = "x86_64"), riemcubic_portable))]
+pub(crate) use portable::F64x2;
+
+#[cfg(target_arch = "x86_64")]
+#[cfg_attr(riemcubic_portable, allow(dead_code))]
+mod sse2 {
+    use core::arch::x86_64::{
+        __m128d, _mm_add_pd, _mm_andnot_pd, _mm_cvtsd_f64, _mm_div_pd, _mm_loadu_pd, _mm_max_pd,
+        _mm_mul_pd, _mm_set1_pd, _mm_setzero_pd, _mm_storeu_pd, _mm_sub_pd, _mm_unpackhi_pd,
+    };
+    use core::ops::{Add, AddAssign, Div, Mul, Sub, SubAssign};
+
+    /// Two lanes in one SSE2 register.
+    #[derive(Clone, Copy, Debug)]
+    pub(crate) struct F64x2(__m128d);
+
+    // SSE2 is enabled on every x86-64 target, so these intrinsics are always available; the
+    // `unsafe` blocks are needed by compilers before 1.87 and, for the loads and stores, for
+    // the raw pointers (into arrays of two, so always in bounds).
+    #[allow(unused_unsafe)]
+    impl F64x2 {
+        #[inline(always)]
+        pub fn zero() -> Self {
+            Self(unsafe { _mm_setzero_pd() })
+        }
+
+        #[inline(always)]
+        pub fn splat(x: f64) -> Self {
+            Self(unsafe { _mm_set1_pd(x) })
+        }
+
+        #[inline(always)]
+        pub fn load(lanes: &[f64; 2]) -> Self {
+            Self(unsafe { _mm_loadu_pd(lanes.as_ptr()) })
+        }
+
+        #[inline(always)]
+        pub fn store(self, lanes: &mut [f64; 2]) {
+            unsafe { _mm_storeu_pd(lanes.as_mut_ptr(), self.0) }
+        }
+
+        /// The lane-wise larger of `self` and `other`, keeping `self` where `other` is NaN.
+        #[inline(always)]
+        pub fn larger(self, other: Self) -> Self {
+            // maxpd returns its first operand where it is the greater, else its second (also
+            // where either is NaN).
+            Self(unsafe { _mm_max_pd(other.0, self.0) })
+        }
+
+        /// Lane-wise absolute values.
+        #[inline(always)]
+        pub fn abs(self) -> Self {
+            unsafe { Self(_mm_andnot_pd(_mm_set1_pd(-0.0), self.0)) }
+        }
+
+        /// The first lane plus the second.
+        #[inline(always)]
+        pub fn sum(self) -> f64 {
+            unsafe { _mm_cvtsd_f64(self.0) + _mm_cvtsd_f64(_mm_unpackhi_pd(self.0, self.0)) }
+        }
+    }
+
+    macro_rules! lane_wise {
+        ($trait:ident, $method:ident, $assign:ident, $assign_method:ident, $intrinsic:ident) => {
+            impl $trait for F64x2 {
+                type Output = Self;
+                #[inline(always)]
+                #[allow(unused_unsafe)]
+                fn $method(self, other: Self) -> Self {
+                    Self(unsafe { $intrinsic(self.0, other.0) })
+                }
+            }
+            impl $assign for F64x2 {
+                #[inline(always)]
+                fn $assign_method(&mut self, other: Self) {
+                    *self = $trait::$method(*self, other);
+                }
+            }
+        };
+    }
+    lane_wise!(Add, add, AddAssign, add_assign, _mm_add_pd);
+    lane_wise!(Sub, sub, SubAssign, sub_assign, _mm_sub_pd);
+    lane_wise!(Mul, mul, MulAssign, mul_assign, _mm_mul_pd);
+    lane_wise!(Div, div, DivAssign, div_assign, _mm_div_pd);
+    use core::ops::{DivAssign, MulAssign};
+}
+
+#[cfg(any(test, not(target_arch = "x86_64"), riemcubic_portable))]
+mod portable {
+    use core::ops::{Add, AddAssign, Div, DivAssign, Mul, MulAssign, Sub, SubAssign};
+
+    /// Two lanes as a plain pair.
+    #[derive(Clone, Copy, Debug)]
+    pub(crate) struct F64x2([f64; 2]);
+
+    #[cfg_attr(all(test, not(riemcubic_portable)), allow(dead_code))]
+    impl F64x2 {
+        #[inline(always)]
+        pub fn zero() -> Self {
+            Self([0.0; 2])
+        }
+
+        #[inline(always)]
+        pub fn splat(x: f64) -> Self {
+            Self([x; 2])
+        }
+
+        #[inline(always)]
+        pub fn load(lanes: &[f64; 2]) -> Self {
+            Self(*lanes)
+        }
+
+        #[inline(always)]
+        pub fn store(self, lanes: &mut [f64; 2]) {
+            *lanes = self.0;
+        }
+
+        /// The lane-wise larger of `self` and `other`, keeping `self` where `other` is NaN.
+        #[inline(always)]
+        pub fn larger(self, other: Self) -> Self {
+            Self([0, 1].map(|l| {
+                if other.0[l] > self.0[l] {
+                    other.0[l]
+                } else {
+                    self.0[l]
+                }
+            }))
+        }
+
+        /// Lane-wise absolute values.
+        #[inline(always)]
+        pub fn abs(self) -> Self {
+            Self(self.0.map(f64::abs))
+        }
+
+        /// The first lane plus the second.
+        #[inline(always)]
+        pub fn sum(self) -> f64 {
+            self.0[0] + self.0[1]
+        }
+    }
+
+    macro_rules! lane_wise {
+        ($trait:ident, $method:ident, $assign:ident, $assign_method:ident, $op:tt) => {
+            impl $trait for F64x2 {
+                type Output = Self;
+                #[inline(always)]
+                fn $method(self, other: Self) -> Self {
+                    Self([self.0[0] $op other.0[0], self.0[1] $op other.0[1]])
+                }
+            }
+            impl $assign for F64x2 {
+                #[inline(always)]
+                fn $assign_method(&mut self, other: Self) {
+                    *self = $trait::$method(*self, other);
+                }
+            }
+        };
+    }
+    lane_wise!(Add, add, AddAssign, add_assign, +);
+    lane_wise!(Sub, sub, SubAssign, sub_assign, -);
+    lane_wise!(Mul, mul, MulAssign, mul_assign, *);
+    lane_wise!(Div, div, DivAssign, div_assign, /);
+}
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod tests {
+    use super::{portable, sse2};
+
+    fn bits(x: f64) -> u64 {
+        x.to_bits()
+    }
+
+    #[test]
+    fn sse2_and_portable_lanes_agree_bit_for_bit() {
+        // Values of every kind, including signed zeros, subnormals, infinities and NaN.
+        let values = [
+            0.0,
+            -0.0,
+            1.0,
+            -3.5,
+            1e-310,
+            -2.2e-308,
+            1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            std::f64::consts::PI,
+            -1.0 / 3.0,
+        ];
+        let unpack = |store: &dyn Fn(&mut [f64; 2])| {
+            let mut out = [0.0; 2];
+            store(&mut out);
+            out.map(bits)
+        };
+        for &a0 in &values {
+            for &b0 in &values {
+                let (a, b) = ([a0, b0], [b0, -a0]);
+                let (s, p) = (
+                    (sse2::F64x2::load(&a), sse2::F64x2::load(&b)),
+                    (portable::F64x2::load(&a), portable::F64x2::load(&b)),
+                );
+                let pairs = [
+                    (
+                        unpack(&|o| (s.0 + s.1).store(o)),
+                        unpack(&|o| (p.0 + p.1).store(o)),
+                    ),
+                    (
+                        unpack(&|o| (s.0 - s.1).store(o)),
+                        unpack(&|o| (p.0 - p.1).store(o)),
+                    ),
+                    (
+                        unpack(&|o| (s.0 * s.1).store(o)),
+                        unpack(&|o| (p.0 * p.1).store(o)),
+                    ),
+                    (
+                        unpack(&|o| (s.0 / s.1).store(o)),
+                        unpack(&|o| (p.0 / p.1).store(o)),
+                    ),
+                    (
+                        unpack(&|o| s.0.larger(s.1).store(o)),
+                        unpack(&|o| p.0.larger(p.1).store(o)),
+                    ),
+                    (
+                        unpack(&|o| s.0.abs().store(o)),
+                        unpack(&|o| p.0.abs().store(o)),
+                    ),
+                    (
+                        unpack(&|o| sse2::F64x2::splat(a0).store(o)),
+                        unpack(&|o| portable::F64x2::splat(a0).store(o)),
+                    ),
+                ];
+                for (x, y) in pairs {
+                    // NaN payloads may differ; NaN-ness may not.
+                    for l in 0..2 {
+                        let (x, y) = (f64::from_bits(x[l]), f64::from_bits(y[l]));
+                        assert!(x.is_nan() && y.is_nan() || x.to_bits() == y.to_bits());
+                    }
+                }
+                let (x, y) = (s.0.sum(), p.0.sum());
+                assert!(x.is_nan() && y.is_nan() || bits(x) == bits(y));
+            }
+        }
+    }
+}
