@@ -70,6 +70,8 @@ pub(crate) struct Expansion {
     pub order: usize,
     pub q: [Quaternion<f64>; ORDER + 1],
     pub w: [Vector3<f64>; ORDER + 1],
+    /// The same coefficients laid out for the Cauchy products.
+    series: Convolution,
 }
 
 /// Lanes of the loops over parameters in [`Variation::advance`]: each loop body handles this
@@ -133,7 +135,7 @@ fn splat(v: &Vector3<f64>) -> Chunk {
     [0, 1, 2].map(|i| F64x2::splat(v[i]))
 }
 
-/// Lanes of the Cauchy products in [`Expansion::new`]: partial sums per convolution, in one
+/// Lanes of the Cauchy products in [`Expansion::expand`]: partial sums per convolution, in one
 /// [`F64x2`] each. The summation order is fixed by the code, not by the instruction set, so
 /// results are the same on every machine.
 const LANES: usize = 2;
@@ -141,7 +143,7 @@ const LANES: usize = 2;
 /// chunk of lanes to read zeros past either end.
 const PADDED: usize = ORDER + LANES;
 
-/// The Taylor coefficients of [`Expansion::new`] as structure-of-arrays, zero-padded, with
+/// The Taylor coefficients of [`Expansion::expand`] as structure-of-arrays, zero-padded, with
 /// those of `W` stored in reverse (`reversed[ORDER - m]` is the coefficient `m`) so that the
 /// sums `sum_j f[j] g[k - j]` read both factors forwards.
 struct Convolution {
@@ -154,19 +156,35 @@ struct Convolution {
 }
 
 impl Convolution {
+    fn zeros() -> Self {
+        Self {
+            q: [[0.0; PADDED]; 4],
+            a: [[0.0; PADDED]; 3],
+            reversed: [[0.0; PADDED]; 3],
+        }
+    }
+
+    /// Sets `w[m]` (and `a[m - 1]`) and clears `a[m]`: the products of the next order read it,
+    /// times a zero, and it may hold a coefficient of an earlier step.
     fn set_w(&mut self, m: usize, w: &Vector3<f64>) {
         for i in 0..3 {
             self.reversed[i][ORDER - m] = w[i];
             if m > 0 {
                 self.a[i][m - 1] = w[i] * m as f64;
             }
+            self.a[i][m] = 0.0;
         }
     }
 
+    /// Sets `q[m]` and clears `q[m + 1]`, as [`Self::set_w`] does. `reversed[ORDER + 1]`, the
+    /// only other entry read before it is written, is never written.
     fn set_q(&mut self, m: usize, q: &Quaternion<f64>) {
         self.q[0][m] = q.w;
         for i in 0..3 {
             self.q[i + 1][m] = q.coords[i];
+        }
+        if m + 1 < PADDED {
+            (0..4).for_each(|i| self.q[i][m + 1] = 0.0);
         }
     }
 
@@ -209,27 +227,38 @@ impl Convolution {
 }
 
 impl Expansion {
-    /// The coefficients of the solution through `start` with constant `c`, to the lowest order
-    /// that covers a step of `target` within the tolerance (at most [`ORDER`]), and the step
-    /// length that order allows (at most `target`).
-    fn new(
+    /// Room for the coefficients of the steps of one flow, reused from step to step (no
+    /// coefficient is read before the step that reads it has written it).
+    fn empty() -> Self {
+        Self {
+            order: 0,
+            q: [Quaternion::identity(); ORDER + 1],
+            w: [Vector3::zeros(); ORDER + 1],
+            series: Convolution::zeros(),
+        }
+    }
+
+    /// Expands the solution through `start` with constant `c` to the lowest order that covers a
+    /// step of `target` within the tolerance (at most [`ORDER`]); returns the step length that
+    /// order allows (at most `target`).
+    fn expand(
+        &mut self,
         start: &State,
         c: &Vector3<f64>,
         target: f64,
         velocity_scale: f64,
         accuracy: Accuracy,
-    ) -> (Self, f64) {
+    ) -> f64 {
         let tolerance = accuracy.tolerance;
-        let mut q = [Quaternion::identity(); ORDER + 1];
-        let mut w = [Vector3::zeros(); ORDER + 1];
+        let Self {
+            order: _,
+            q,
+            w,
+            series,
+        } = self;
         q[0] = start.q;
         w[0] = start.w;
         w[1] = start.a;
-        let mut series = Convolution {
-            q: [[0.0; PADDED]; 4],
-            a: [[0.0; PADDED]; 3],
-            reversed: [[0.0; PADDED]; 3],
-        };
         series.set_q(0, &q[0]);
         series.set_w(0, &w[0]);
         series.set_w(1, &w[1]);
@@ -256,7 +285,8 @@ impl Expansion {
                 let last = size(&q[order], &w[order]);
                 let before = size(&q[order - 1], &w[order - 1]);
                 if before * powers.0 <= tolerance && last * powers.1 <= tolerance {
-                    return (Self { order, q, w }, target);
+                    self.order = order;
+                    return target;
                 }
                 if order == accuracy.max_order {
                     let mut bound = f64::INFINITY;
@@ -265,7 +295,8 @@ impl Expansion {
                             bound = bound.min((tolerance / size).powf(1.0 / m as f64));
                         }
                     }
-                    return (Self { order, q, w }, bound.min(target));
+                    self.order = order;
+                    return bound.min(target);
                 }
             }
         }
@@ -331,11 +362,9 @@ impl<const D: usize> Variation<D> {
         to_columns(&self.da, &mut dw[1]);
         da[0] = dw[1];
         to_columns(&self.xi, &mut xi[0]);
-        let scale = 1.0_f64
-            .max(self.dw.amax())
-            .max(self.da.amax())
-            .max(self.xi.amax())
-            .max(dc.amax());
+        let scale = [&dw[0], &dw[1], &xi[0], &dc_columns]
+            .iter()
+            .fold(1.0_f64, |scale, m| scale.max(max_abs(m, chunks)));
         // Orders of the series of dW and xi actually summed.
         let (mut order_w, mut order_xi) = (e.order, e.order);
         let mut small_terms = 0;
@@ -543,10 +572,11 @@ pub(crate) fn flow(
         .max(c.amax());
     let direction = span.signum();
     let mut state = *start;
+    let mut e = Expansion::empty();
     let mut s = 0.0;
     for _ in 0..accuracy.max_steps {
         let remaining = (span - s).abs();
-        let (e, step) = Expansion::new(&state, c, remaining, velocity_scale, accuracy);
+        let step = e.expand(&state, c, remaining, velocity_scale, accuracy);
         if !(step.is_finite() && step > 0.0) {
             return None;
         }
