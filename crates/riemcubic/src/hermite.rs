@@ -10,7 +10,7 @@ use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
 
 use crate::continuation::continuation;
 use crate::so3;
-use crate::taylor::{self, Accuracy, Segment, State, Variation, ACCURATE, ROUGH};
+use crate::taylor::{self, Accuracy, Segment, State, Variation, ACCURATE, ROUGH, ROUGH_HERMITE};
 
 /// Residuals below this (times the data's velocity scale) end the iteration.
 pub(crate) const TARGET: f64 = 1e-14;
@@ -234,17 +234,19 @@ fn damped_newton<const D: usize>(
     Ok((p, shot, false))
 }
 
-/// Newton from `guess`: rough iterations to [`ROUGH_TARGET`] (or [`LOOSE_ROUGH_TARGET`]) and one
-/// more step, then accurate residuals with the rough Jacobian; if that stalls, accurate Newton.
+/// Newton from `guess`: rough iterations to [`ROUGH_TARGET`] (or [`LOOSE_ROUGH_TARGET`], with
+/// [`ROUGH_HERMITE`] variations) and one more step, then accurate residuals with the rough
+/// Jacobian; if that stalls, accurate Newton.
 /// `Err` carries the smallest residual reached.
 fn newton<const D: usize>(data: &HermiteData, guess: Unknowns) -> Result<HermiteSolution<D>, f64> {
     let scale = data.velocity_scale();
-    let rough_target = if D == 9 {
-        ROUGH_TARGET
+    let (rough_target, rough_accuracy) = if D == 9 {
+        (ROUGH_TARGET, ROUGH)
     } else {
-        LOOSE_ROUGH_TARGET
+        (LOOSE_ROUGH_TARGET, ROUGH_HERMITE)
     };
-    let (mut p, rough, reached) = damped_newton::<D>(data, guess, ROUGH, rough_target * scale)?;
+    let (mut p, rough, reached) =
+        damped_newton::<D>(data, guess, rough_accuracy, rough_target * scale)?;
     let solution = |p: Unknowns,
                     derivatives: Derivatives<D>,
                     (_, end, segments): (SVector<f64, 6>, State, Vec<Segment>)| {

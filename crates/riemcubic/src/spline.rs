@@ -10,7 +10,7 @@ use crate::hermite::{self, Derivatives, HermiteData, Unknowns};
 use crate::piece::Piece;
 use crate::so3;
 use crate::taylor::Segment;
-use crate::taylor::ROUGH;
+use crate::taylor::{Accuracy, COARSE, ROUGH};
 use crate::validate;
 use rayon::prelude::*;
 
@@ -354,10 +354,15 @@ impl C2Problem<'_> {
     }
 
     /// Every interval shot roughly (with derivatives) from `unknowns`.
-    fn rough(&self, v: &[Vector3<f64>], unknowns: &[Unknowns]) -> Option<Vec<Interval>> {
+    fn rough(
+        &self,
+        v: &[Vector3<f64>],
+        unknowns: &[Unknowns],
+        accuracy: Accuracy,
+    ) -> Option<Vec<Interval>> {
         map_intervals(self.h.len(), |k| {
             let data = self.data(v, k);
-            let shot = hermite::shoot::<9>(&data, &unknowns[k], ROUGH).ok_or(())?;
+            let shot = hermite::shoot::<9>(&data, &unknowns[k], accuracy).ok_or(())?;
             Interval::new(
                 unknowns[k],
                 &shot.residual,
@@ -409,7 +414,7 @@ impl C2Problem<'_> {
         let n = self.h.len();
         let guesses =
             unknowns.unwrap_or_else(|| (0..n).map(|k| self.data(&v, k).first_guess()).collect());
-        let mut intervals = self.rough(&v, &guesses)?;
+        let mut intervals = self.rough(&v, &guesses, COARSE)?;
         let mut m = self.measure(&intervals, None);
         let mut iterations = 0;
         while m.hermite > ROUGH_C2_TARGET || m.c2 > ROUGH_C2_TARGET {
@@ -425,7 +430,7 @@ impl C2Problem<'_> {
                 let trial_unknowns: Vec<Unknowns> = (0..n)
                     .map(|k| intervals[k].stepped(&step[k], &step[k + 1], self.h[k], damping))
                     .collect();
-                if let Some(next) = self.rough(&trial_v, &trial_unknowns) {
+                if let Some(next) = self.rough(&trial_v, &trial_unknowns, ROUGH) {
                     if self.measure(&next, Some(&m.scales)).merit < m.merit {
                         (v, intervals) = (trial_v, next);
                         m = self.measure(&intervals, None);

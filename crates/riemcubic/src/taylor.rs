@@ -44,12 +44,30 @@ pub(crate) const ACCURATE_LONG: Accuracy = Accuracy {
     max_steps: 10_000_000,
     ..ACCURATE
 };
-/// For the first Newton iterations, whose only job is to get within about 1e-8 of the solution:
-/// roughly a quarter of the work of [`ACCURATE`].
+/// For the first Newton iterations, whose only job is to get within about 1e-8 of the solution.
+/// The order may go up to 16: a step then often spans the whole interval, and the series of
+/// the variations stops by its own tolerance, usually well below that order.
 pub(crate) const ROUGH: Accuracy = Accuracy {
     tolerance: 1e-8,
     variation_tolerance: 1e-6,
-    max_order: 9,
+    max_order: 16,
+    max_steps: 500,
+};
+/// [`ROUGH`] for Newton on one Hermite problem when only the solution is kept: the Jacobian of
+/// the rough shot also serves the accurate iterations, whose rate (about 4e-5 per iteration)
+/// is set by the distance of that shot from the solution, so the variations need no more
+/// than 1e-4 (1e-3 costs accurate iterations, measured).
+pub(crate) const ROUGH_HERMITE: Accuracy = Accuracy {
+    variation_tolerance: 1e-4,
+    ..ROUGH
+};
+/// For the first Newton iteration of the C2 iteration, from the first guess (residuals of
+/// order 1e-2): its step needs the Jacobian only to about 1e-4, and its residuals to 1e-6 (the
+/// truncation error of the residuals, not of the Jacobian, sets the next residual).
+pub(crate) const COARSE: Accuracy = Accuracy {
+    tolerance: 1e-6,
+    variation_tolerance: 1e-4,
+    max_order: 16,
     max_steps: 500,
 };
 
