@@ -12,6 +12,98 @@ pub(crate) use sse2::F64x2;
 #[cfg(any(not(target_arch = "x86_64"), riemcubic_portable))]
 pub(crate) use portable::F64x2;
 
+#[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+pub(crate) use avx::F64x4;
+
+use core::ops::{Add, AddAssign, Div, Mul, Sub, SubAssign};
+
+/// Lane-wise arithmetic on a whole number of pairs of lanes, for code written once for several
+/// widths: [`F64x2`] everywhere, and on x86-64 `F64x4` (AVX) where the CPU has it. The lanes
+/// never mix, so the width does not change any result.
+pub(crate) trait Lanes:
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + AddAssign
+    + SubAssign
+{
+    /// Pairs of lanes in one value.
+    const PAIRS: usize;
+    fn zero() -> Self;
+    fn splat(x: f64) -> Self;
+    /// The first [`Self::PAIRS`] pairs of `pairs`.
+    fn load_pairs(pairs: &[[f64; 2]]) -> Self;
+    /// Into the first [`Self::PAIRS`] pairs of `pairs`.
+    fn store_pairs(self, pairs: &mut [[f64; 2]]);
+    /// The lane-wise larger of `self` and `other`, keeping `self` where `other` is NaN.
+    fn larger(self, other: Self) -> Self;
+    fn abs(self) -> Self;
+    /// The largest lane, NaN lanes ignored.
+    fn largest(self) -> f64;
+}
+
+impl Lanes for F64x2 {
+    const PAIRS: usize = 1;
+    #[inline(always)]
+    fn zero() -> Self {
+        F64x2::zero()
+    }
+    #[inline(always)]
+    fn splat(x: f64) -> Self {
+        F64x2::splat(x)
+    }
+    #[inline(always)]
+    fn load_pairs(pairs: &[[f64; 2]]) -> Self {
+        F64x2::load(&pairs[0])
+    }
+    #[inline(always)]
+    fn store_pairs(self, pairs: &mut [[f64; 2]]) {
+        self.store(&mut pairs[0])
+    }
+    #[inline(always)]
+    fn larger(self, other: Self) -> Self {
+        F64x2::larger(self, other)
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        F64x2::abs(self)
+    }
+    #[inline(always)]
+    fn largest(self) -> f64 {
+        let mut both = [0.0; 2];
+        self.store(&mut both);
+        if both[1] > both[0] {
+            both[1]
+        } else {
+            both[0]
+        }
+    }
+}
+
+/// `+`, `-`, `*`, `/` and their assignments on a wrapper of one x86-64 vector register, each
+/// one intrinsic.
+#[cfg(target_arch = "x86_64")]
+macro_rules! intrinsic_lane_wise {
+    ($type:ident, $trait:ident, $method:ident, $assign:ident, $assign_method:ident, $intrinsic:ident) => {
+        impl $trait for $type {
+            type Output = Self;
+            #[inline(always)]
+            #[allow(unused_unsafe)]
+            fn $method(self, other: Self) -> Self {
+                Self(unsafe { $intrinsic(self.0, other.0) })
+            }
+        }
+        impl $assign for $type {
+            #[inline(always)]
+            fn $assign_method(&mut self, other: Self) {
+                *self = $trait::$method(*self, other);
+            }
+        }
+    };
+}
+
 #[cfg(target_arch = "x86_64")]
 #[cfg_attr(riemcubic_portable, allow(dead_code))]
 mod sse2 {
@@ -71,28 +163,74 @@ mod sse2 {
         }
     }
 
-    macro_rules! lane_wise {
-        ($trait:ident, $method:ident, $assign:ident, $assign_method:ident, $intrinsic:ident) => {
-            impl $trait for F64x2 {
-                type Output = Self;
-                #[inline(always)]
-                #[allow(unused_unsafe)]
-                fn $method(self, other: Self) -> Self {
-                    Self(unsafe { $intrinsic(self.0, other.0) })
-                }
-            }
-            impl $assign for F64x2 {
-                #[inline(always)]
-                fn $assign_method(&mut self, other: Self) {
-                    *self = $trait::$method(*self, other);
-                }
-            }
-        };
+    intrinsic_lane_wise!(F64x2, Add, add, AddAssign, add_assign, _mm_add_pd);
+    intrinsic_lane_wise!(F64x2, Sub, sub, SubAssign, sub_assign, _mm_sub_pd);
+    intrinsic_lane_wise!(F64x2, Mul, mul, MulAssign, mul_assign, _mm_mul_pd);
+    intrinsic_lane_wise!(F64x2, Div, div, DivAssign, div_assign, _mm_div_pd);
+    use core::ops::{DivAssign, MulAssign};
+}
+
+/// Four lanes in one AVX register: used only inside functions compiled with AVX enabled and
+/// called after `is_x86_feature_detected!("avx")`, where these wrappers inline into plain
+/// AVX instructions.
+#[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+mod avx {
+    use core::arch::x86_64::{
+        __m256d, _mm256_add_pd, _mm256_andnot_pd, _mm256_div_pd, _mm256_loadu_pd, _mm256_max_pd,
+        _mm256_mul_pd, _mm256_set1_pd, _mm256_setzero_pd, _mm256_storeu_pd, _mm256_sub_pd,
+    };
+    use core::ops::{Add, AddAssign, Div, Mul, Sub, SubAssign};
+
+    #[derive(Clone, Copy, Debug)]
+    pub(crate) struct F64x4(__m256d);
+
+    // SAFETY (every `unsafe` block below): values of this type exist only on CPUs with AVX
+    // (see the module's documentation); the loads and stores go through arrays of four.
+    impl super::Lanes for F64x4 {
+        const PAIRS: usize = 2;
+        #[inline(always)]
+        fn zero() -> Self {
+            Self(unsafe { _mm256_setzero_pd() })
+        }
+        #[inline(always)]
+        fn splat(x: f64) -> Self {
+            Self(unsafe { _mm256_set1_pd(x) })
+        }
+        #[inline(always)]
+        fn load_pairs(pairs: &[[f64; 2]]) -> Self {
+            let four: &[[f64; 2]; 2] = pairs[..2].try_into().expect("two pairs");
+            Self(unsafe { _mm256_loadu_pd(four.as_ptr().cast()) })
+        }
+        #[inline(always)]
+        fn store_pairs(self, pairs: &mut [[f64; 2]]) {
+            let four: &mut [[f64; 2]; 2] = (&mut pairs[..2]).try_into().expect("two pairs");
+            unsafe { _mm256_storeu_pd(four.as_mut_ptr().cast(), self.0) }
+        }
+        #[inline(always)]
+        fn larger(self, other: Self) -> Self {
+            // As maxpd: the first operand where it is the greater, else the second.
+            Self(unsafe { _mm256_max_pd(other.0, self.0) })
+        }
+        #[inline(always)]
+        fn abs(self) -> Self {
+            Self(unsafe { _mm256_andnot_pd(_mm256_set1_pd(-0.0), self.0) })
+        }
+        #[inline(always)]
+        fn largest(self) -> f64 {
+            let mut four = [[0.0; 2]; 2];
+            self.store_pairs(&mut four);
+            let larger = |a: f64, b: f64| if b > a { b } else { a };
+            larger(
+                larger(four[0][0], four[0][1]),
+                larger(four[1][0], four[1][1]),
+            )
+        }
     }
-    lane_wise!(Add, add, AddAssign, add_assign, _mm_add_pd);
-    lane_wise!(Sub, sub, SubAssign, sub_assign, _mm_sub_pd);
-    lane_wise!(Mul, mul, MulAssign, mul_assign, _mm_mul_pd);
-    lane_wise!(Div, div, DivAssign, div_assign, _mm_div_pd);
+
+    intrinsic_lane_wise!(F64x4, Add, add, AddAssign, add_assign, _mm256_add_pd);
+    intrinsic_lane_wise!(F64x4, Sub, sub, SubAssign, sub_assign, _mm256_sub_pd);
+    intrinsic_lane_wise!(F64x4, Mul, mul, MulAssign, mul_assign, _mm256_mul_pd);
+    intrinsic_lane_wise!(F64x4, Div, div, DivAssign, div_assign, _mm256_div_pd);
     use core::ops::{DivAssign, MulAssign};
 }
 

@@ -10,7 +10,9 @@ use std::cell::RefCell;
 
 use nalgebra::{Quaternion, SMatrix, Vector3};
 
-use crate::lanes::F64x2;
+#[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+use crate::lanes::F64x4;
+use crate::lanes::{F64x2, Lanes};
 
 /// Highest order of the Taylor series of a step.
 pub(crate) const ORDER: usize = 20;
@@ -92,38 +94,33 @@ pub(crate) struct Expansion {
     series: Convolution,
 }
 
-/// Lanes of the loops over parameters in [`Variation::advance`]: each loop body handles this
-/// many parameters at once, in one [`F64x2`]. Parameters never mix, so the results do not
-/// depend on the lanes or the instruction set.
+/// Parameters per pair of the coefficient arrays of [`Variation::advance`]: its loops handle
+/// one chunk of pairs at once ([`Lanes::PAIRS`], in one vector register). Parameters never
+/// mix, so the results do not depend on the lanes or the instruction set.
 const PARAMETER_LANES: usize = 2;
-/// Room for the parameters of a variation, in chunks of lanes (`D` up to 12).
-const PARAMETER_CHUNKS: usize = 6;
+/// Room for the parameters of a variation, in pairs (`D` up to 12, in chunks of one or two
+/// pairs).
+const PARAMETER_PAIRS: usize = 6;
 
-/// One chunk of parameters of one component.
-type Lanes = [f64; PARAMETER_LANES];
-/// One Taylor coefficient of a variation, parameter-major: `[component][chunk][lane]`, so that
+/// One pair of parameters of one component.
+type Pair = [f64; PARAMETER_LANES];
+/// One Taylor coefficient of a variation, parameter-major: `[component][pair][lane]`, so that
 /// a chunk of parameters of one component is contiguous. Parameters past `D` hold zeros.
-type Columns = [[Lanes; PARAMETER_CHUNKS]; 3];
+type Columns = [[Pair; PARAMETER_PAIRS]; 3];
 /// A chunk of lanes of each component: the partial results of one loop body.
-type Chunk = [F64x2; 3];
+type Chunk<V> = [V; 3];
 
 /// The largest absolute entry of the first `chunks` chunks (NaN entries ignored), as one
 /// `maxpd` per chunk: nalgebra's `amax` and `f64::max` cost several times more here.
 #[inline(always)]
-fn max_abs(m: &Columns, chunks: usize) -> f64 {
-    let mut lanes = F64x2::zero();
+fn max_abs<V: Lanes>(m: &Columns, chunks: usize) -> f64 {
+    let mut lanes = V::zero();
     for column in m {
-        for chunk in &column[..chunks] {
-            lanes = lanes.larger(F64x2::load(chunk).abs());
+        for c in 0..chunks {
+            lanes = lanes.larger(V::load_pairs(&column[c * V::PAIRS..]).abs());
         }
     }
-    let mut both = [0.0; PARAMETER_LANES];
-    lanes.store(&mut both);
-    if both[1] > both[0] {
-        both[1]
-    } else {
-        both[0]
-    }
+    lanes.largest()
 }
 
 /// The entries of `m` (column `r` the parameter `r`) as [`Columns`], zeros past `D`.
@@ -144,13 +141,21 @@ fn from_columns<const D: usize>(m: &Columns) -> SMatrix<f64, 3, D> {
 
 /// Chunk `c` of the parameters of `m`.
 #[inline(always)]
-fn chunk(m: &Columns, c: usize) -> Chunk {
-    [0, 1, 2].map(|i| F64x2::load(&m[i][c]))
+fn chunk<V: Lanes>(m: &Columns, c: usize) -> Chunk<V> {
+    // Written out, not `map`ped: a closure the compiler leaves out of line would not be
+    // compiled with AVX.
+    let at = c * V::PAIRS;
+    [
+        V::load_pairs(&m[0][at..]),
+        V::load_pairs(&m[1][at..]),
+        V::load_pairs(&m[2][at..]),
+    ]
 }
 
 /// The three components of `v`, each repeated across the lanes.
-fn splat(v: &Vector3<f64>) -> Chunk {
-    [0, 1, 2].map(|i| F64x2::splat(v[i]))
+#[inline(always)]
+fn splat<V: Lanes>(v: &Vector3<f64>) -> Chunk<V> {
+    [V::splat(v.x), V::splat(v.y), V::splat(v.z)]
 }
 
 /// Lanes of the Cauchy products in [`Expansion::expand`]: partial sums per convolution, in one
@@ -351,30 +356,64 @@ pub(crate) struct Variation<const D: usize> {
     pub xi: SMatrix<f64, 3, D>,
 }
 
+/// One step of a variation: the expansion `e` of the step, its length `h`, the derivative
+/// `dc` of the constant `C` with respect to the parameters, and the truncation tolerance.
+struct Step<'a, const D: usize> {
+    e: &'a Expansion,
+    h: f64,
+    dc: &'a SMatrix<f64, 3, D>,
+    tolerance: f64,
+}
+
 impl<const D: usize> Variation<D> {
-    /// Carries the variation across one step of the expansion `e` of length `h`; `dc` is the
-    /// derivative of the constant `C` with respect to the parameters.
+    /// Carries the variation across one step.
     ///
     /// The variational equations are `dW'' = dW' x W + W' x dW + dC` and `xi' = xi x W + dW`;
     /// their series stops once two successive terms fall below the variation tolerance.
-    fn advance(
-        &self,
-        e: &Expansion,
-        h: f64,
-        dc: &SMatrix<f64, 3, D>,
-        tolerance: f64,
-        work: &mut VariationWork,
-    ) -> Self {
+    ///
+    /// On x86-64 CPUs with AVX in chunks of four parameters, else of two: the same arithmetic
+    /// on each parameter either way, so the same results.
+    fn advance(&self, step: &Step<D>, work: &mut VariationWork) -> Self {
+        #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+        if std::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU has AVX.
+            return unsafe { self.advance_avx(step, work) };
+        }
+        self.advance_in::<F64x2>(step, work)
+    }
+
+    /// [`Self::advance`] compiled with AVX enabled, in chunks of four.
+    ///
+    /// # Safety
+    /// The CPU must have AVX.
+    #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+    #[target_feature(enable = "avx")]
+    unsafe fn advance_avx(&self, step: &Step<D>, work: &mut VariationWork) -> Self {
+        self.advance_in::<F64x4>(step, work)
+    }
+
+    /// [`Self::advance`] in chunks of `V`.
+    #[inline(always)]
+    fn advance_in<V: Lanes>(&self, step: &Step<D>, work: &mut VariationWork) -> Self {
+        let Step {
+            e,
+            h,
+            dc,
+            tolerance,
+        } = *step;
         // Chunks of parameters handled (the parameters past D stay zero).
-        let chunks = D.div_ceil(PARAMETER_LANES);
-        assert!(chunks <= PARAMETER_CHUNKS, "room for the parameters");
+        let chunks = D.div_ceil(PARAMETER_LANES * V::PAIRS);
+        assert!(
+            chunks * V::PAIRS <= PARAMETER_PAIRS,
+            "room for the parameters"
+        );
         // Coefficients of W and of W' (a[m] = (m + 1) w[m + 1]), repeated across the lanes.
-        let w: [Chunk; ORDER + 1] = std::array::from_fn(|m| splat(&e.w[m]));
-        let a: [Chunk; ORDER] =
+        let w: [Chunk<V>; ORDER + 1] = std::array::from_fn(|m| splat(&e.w[m]));
+        let a: [Chunk<V>; ORDER] =
             std::array::from_fn(|m| splat(&(e.w[(m + 1).min(ORDER)] * (m + 1) as f64)));
         // Every coefficient is written before it is read, so the workspace needs no clearing.
         let VariationWork { dw, da, xi } = work;
-        let mut dc_columns = [[[0.0; PARAMETER_LANES]; PARAMETER_CHUNKS]; 3];
+        let mut dc_columns = [[[0.0; PARAMETER_LANES]; PARAMETER_PAIRS]; 3];
         to_columns(dc, &mut dc_columns);
         to_columns(&self.dw, &mut dw[0]);
         to_columns(&self.da, &mut dw[1]);
@@ -382,7 +421,7 @@ impl<const D: usize> Variation<D> {
         to_columns(&self.xi, &mut xi[0]);
         let scale = [&dw[0], &dw[1], &xi[0], &dc_columns]
             .iter()
-            .fold(1.0_f64, |scale, m| scale.max(max_abs(m, chunks)));
+            .fold(1.0_f64, |scale, m| scale.max(max_abs::<V>(m, chunks)));
         // Orders of the series of dW and xi actually summed.
         let (mut order_w, mut order_xi) = (e.order, e.order);
         let mut small_terms = 0;
@@ -391,29 +430,29 @@ impl<const D: usize> Variation<D> {
             // xi' = dW - W x xi.
             let (known, next) = xi.split_at_mut(k + 1);
             for at in 0..chunks {
-                let mut sum = chunk(&dw[k], at);
+                let mut sum = chunk::<V>(&dw[k], at);
                 for (v, xi_j) in w[..=k].iter().rev().zip(known.iter()) {
-                    let m = chunk(xi_j, at);
+                    let m = chunk::<V>(xi_j, at);
                     sum[0] -= v[1] * m[2] - v[2] * m[1];
                     sum[1] -= v[2] * m[0] - v[0] * m[2];
                     sum[2] -= v[0] * m[1] - v[1] * m[0];
                 }
-                let divisor = F64x2::splat((k + 1) as f64);
+                let divisor = V::splat((k + 1) as f64);
                 store(&mut next[0], at, sum.map(|x| x / divisor));
             }
             if k + 2 > e.order {
                 continue;
             }
             // dW'' = dW' x W + W' x dW + dC = W' x dW - W x dW' + dC.
-            let divisor = F64x2::splat(((k + 1) * (k + 2)) as f64);
-            let order = F64x2::splat((k + 2) as f64);
+            let divisor = V::splat(((k + 1) * (k + 2)) as f64);
+            let order = V::splat((k + 2) as f64);
             let (known_w, next_w) = dw.split_at_mut(k + 2);
             let (known_a, next_a) = da.split_at_mut(k + 1);
             for at in 0..chunks {
                 let mut sum = if k == 0 {
-                    chunk(&dc_columns, at)
+                    chunk::<V>(&dc_columns, at)
                 } else {
-                    [F64x2::zero(); 3]
+                    [V::zero(); 3]
                 };
                 // Terms j = 0..=k: a[j] x dW[k - j] - W[k - j] x dW'[j].
                 let terms = a[..=k]
@@ -421,7 +460,7 @@ impl<const D: usize> Variation<D> {
                     .zip(known_a.iter())
                     .zip(w[..=k].iter().rev().zip(known_w[..=k].iter().rev()));
                 for ((u, d), (v, x)) in terms {
-                    let (x, d) = (chunk(x, at), chunk(d, at));
+                    let (x, d) = (chunk::<V>(x, at), chunk::<V>(d, at));
                     sum[0] += (u[1] * x[2] - u[2] * x[1]) - (v[1] * d[2] - v[2] * d[1]);
                     sum[1] += (u[2] * x[0] - u[0] * x[2]) - (v[2] * d[0] - v[0] * d[2]);
                     sum[2] += (u[0] * x[1] - u[1] * x[0]) - (v[0] * d[1] - v[1] * d[0]);
@@ -431,8 +470,9 @@ impl<const D: usize> Variation<D> {
                 store(&mut next_a[0], at, next.map(|x| x * order));
             }
             power *= h.abs();
-            let term =
-                max_abs(&xi[k + 1], chunks).max(max_abs(&dw[k + 2], chunks) * h.abs()) * power;
+            let term = max_abs::<V>(&xi[k + 1], chunks)
+                .max(max_abs::<V>(&dw[k + 2], chunks) * h.abs())
+                * power;
             small_terms = if term <= tolerance * scale {
                 small_terms + 1
             } else {
@@ -446,19 +486,19 @@ impl<const D: usize> Variation<D> {
         // Horner's rule for dW, dW' and xi at h.
         let mut out_w = dw[order_w];
         let mut out_a = dw[order_w];
-        let step = F64x2::splat(h);
-        let highest = F64x2::splat(order_w as f64);
-        combine(&mut out_a, &dw[order_w], chunks, |_, y| y * highest);
+        let step = V::splat(h);
+        let highest = V::splat(order_w as f64);
+        combine::<V>(&mut out_a, &dw[order_w], chunks, |_, y| y * highest);
         for k in (0..order_w).rev() {
-            combine(&mut out_w, &dw[k], chunks, |x, y| x * step + y);
+            combine::<V>(&mut out_w, &dw[k], chunks, |x, y| x * step + y);
             if k > 0 {
-                let order = F64x2::splat(k as f64);
-                combine(&mut out_a, &dw[k], chunks, |x, y| x * step + y * order);
+                let order = V::splat(k as f64);
+                combine::<V>(&mut out_a, &dw[k], chunks, |x, y| x * step + y * order);
             }
         }
         let mut out_xi = xi[order_xi];
         for k in (0..order_xi).rev() {
-            combine(&mut out_xi, &xi[k], chunks, |x, y| x * step + y);
+            combine::<V>(&mut out_xi, &xi[k], chunks, |x, y| x * step + y);
         }
         Self {
             dw: from_columns(&out_w),
@@ -470,19 +510,20 @@ impl<const D: usize> Variation<D> {
 
 /// Writes `chunk` into chunk `c` of `m`.
 #[inline(always)]
-fn store(m: &mut Columns, c: usize, chunk: Chunk) {
+fn store<V: Lanes>(m: &mut Columns, c: usize, chunk: Chunk<V>) {
     for (column, values) in m.iter_mut().zip(chunk) {
-        values.store(&mut column[c]);
+        values.store_pairs(&mut column[c * V::PAIRS..]);
     }
 }
 
 /// Replaces each chunk `x` of the first `chunks` chunks of `m` by `f(x, y)`, `y` the chunk of
 /// `other` at the same place.
 #[inline(always)]
-fn combine(m: &mut Columns, other: &Columns, chunks: usize, f: impl Fn(F64x2, F64x2) -> F64x2) {
+fn combine<V: Lanes>(m: &mut Columns, other: &Columns, chunks: usize, f: impl Fn(V, V) -> V) {
     for (column, others) in m.iter_mut().zip(other) {
-        for (x, y) in column[..chunks].iter_mut().zip(others) {
-            f(F64x2::load(x), F64x2::load(y)).store(x);
+        for c in (0..chunks).map(|c| c * V::PAIRS) {
+            f(V::load_pairs(&column[c..]), V::load_pairs(&others[c..]))
+                .store_pairs(&mut column[c..]);
         }
     }
 }
@@ -494,14 +535,20 @@ struct VariationWork {
     xi: [Columns; ORDER + 1],
 }
 
+impl VariationWork {
+    fn zeros() -> Box<Self> {
+        Box::new(Self {
+            dw: [[[[0.0; PARAMETER_LANES]; PARAMETER_PAIRS]; 3]; ORDER + 1],
+            da: [[[[0.0; PARAMETER_LANES]; PARAMETER_PAIRS]; 3]; ORDER],
+            xi: [[[[0.0; PARAMETER_LANES]; PARAMETER_PAIRS]; 3]; ORDER + 1],
+        })
+    }
+}
+
 thread_local! {
     /// One workspace per thread: every coefficient is written before it is read, so it is
     /// never cleared, and a flow does not zero 18 kB before it starts.
-    static VARIATION_WORK: RefCell<Box<VariationWork>> = RefCell::new(Box::new(VariationWork {
-        dw: [[[[0.0; PARAMETER_LANES]; PARAMETER_CHUNKS]; 3]; ORDER + 1],
-        da: [[[[0.0; PARAMETER_LANES]; PARAMETER_CHUNKS]; 3]; ORDER],
-        xi: [[[[0.0; PARAMETER_LANES]; PARAMETER_CHUNKS]; 3]; ORDER + 1],
-    }));
+    static VARIATION_WORK: RefCell<Box<VariationWork>> = RefCell::new(VariationWork::zeros());
 }
 
 /// One step of the dense output: the Taylor coefficients scaled to the local variable
@@ -622,7 +669,13 @@ pub(crate) fn flow_with_variation<const D: usize>(
     let mut variation = variation;
     let end = VARIATION_WORK.with_borrow_mut(|work| {
         flow(start, c, span, accuracy, |e, _, h| {
-            variation = variation.advance(e, h, dc, accuracy.variation_tolerance, work);
+            let step = Step {
+                e,
+                h,
+                dc,
+                tolerance: accuracy.variation_tolerance,
+            };
+            variation = variation.advance(&step, work);
         })
     })?;
     Some((end, variation))
@@ -757,6 +810,54 @@ mod tests {
             y = flow(&y, &c, 1.0 / 7.0, ACCURATE, |_, _, _| {}).unwrap();
         }
         assert!(distance(&whole, &y) < 1e-12, "{}", distance(&whole, &y));
+    }
+
+    #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+    #[test]
+    fn variation_in_avx_equals_variation_in_sse2_bit_for_bit() {
+        if !std::is_x86_feature_detected!("avx") {
+            return;
+        }
+        fn check<const D: usize>(seed: f64) {
+            let s = start([0.5 * seed, -0.3, 1.2], [2.0, 1.0 * seed, -1.0]);
+            let c = Vector3::new(3.0, -2.0 * seed, 0.5);
+            let entry = |i: usize, j: usize| ((i * 7 + j * 3) as f64 * seed).sin();
+            let v = Variation::<D> {
+                dw: SMatrix::from_fn(entry),
+                da: SMatrix::from_fn(|i, j| entry(i + 3, j)),
+                xi: SMatrix::from_fn(|i, j| entry(i + 6, j)),
+            };
+            let dc = SMatrix::<f64, 3, D>::from_fn(|i, j| entry(i + 9, j));
+            let (mut sse2, mut avx) = (VariationWork::zeros(), VariationWork::zeros());
+            let mut steps = 0;
+            for accuracy in [ROUGH, ACCURATE] {
+                flow(&s, &c, 1.0, accuracy, |e, _, h| {
+                    let step = Step {
+                        e,
+                        h,
+                        dc: &dc,
+                        tolerance: accuracy.variation_tolerance,
+                    };
+                    let x = v.advance_in::<F64x2>(&step, &mut sse2);
+                    // SAFETY: the CPU has AVX (checked above).
+                    let y = unsafe { v.advance_avx(&step, &mut avx) };
+                    for (a, b) in [(x.dw, y.dw), (x.da, y.da), (x.xi, y.xi)] {
+                        assert!(a
+                            .iter()
+                            .zip(b.iter())
+                            .all(|(a, b)| a.to_bits() == b.to_bits()));
+                    }
+                    steps += 1;
+                })
+                .unwrap();
+            }
+            assert!(steps >= 2);
+        }
+        for seed in [1.0, -0.7, 2.5] {
+            check::<6>(seed);
+            check::<9>(seed);
+            check::<3>(seed);
+        }
     }
 
     #[test]
