@@ -46,6 +46,7 @@ mod continuation;
 mod dense;
 mod error;
 mod hermite;
+mod lanes;
 pub mod manifold;
 mod manifold_hermite;
 mod manifold_spline;

@@ -6,9 +6,15 @@
 //! chosen from the decay of the last two coefficients (Jorba and Zou, 2005). The truncated
 //! series of each step is kept as the dense output, so evaluation never re-integrates.
 
+use std::cell::RefCell;
+
 use nalgebra::{Quaternion, SMatrix, Vector3, Vector4};
 
 use crate::dense::Polynomials;
+
+#[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+use crate::lanes::F64x4;
+use crate::lanes::{F64x2, Lanes};
 
 /// Highest order of the Taylor series of a step.
 pub(crate) const ORDER: usize = 20;
@@ -42,12 +48,30 @@ pub(crate) const ACCURATE_LONG: Accuracy = Accuracy {
     max_steps: 10_000_000,
     ..ACCURATE
 };
-/// For the first Newton iterations, whose only job is to get within about 1e-8 of the solution:
-/// roughly a quarter of the work of [`ACCURATE`].
+/// For the first Newton iterations, whose only job is to get within about 1e-8 of the solution.
+/// The order may go up to 16: a step then often spans the whole interval, and the series of
+/// the variations stops by its own tolerance, usually well below that order.
 pub(crate) const ROUGH: Accuracy = Accuracy {
     tolerance: 1e-8,
     variation_tolerance: 1e-6,
-    max_order: 9,
+    max_order: 16,
+    max_steps: 500,
+};
+/// [`ROUGH`] for Newton on one Hermite problem when only the solution is kept: the Jacobian of
+/// the rough shot also serves the accurate iterations, whose rate (about 4e-5 per iteration)
+/// is set by the distance of that shot from the solution, so the variations need no more
+/// than 1e-4 (1e-3 costs accurate iterations, measured).
+pub(crate) const ROUGH_HERMITE: Accuracy = Accuracy {
+    variation_tolerance: 1e-4,
+    ..ROUGH
+};
+/// For the first Newton iteration of the C2 iteration, from the first guess (residuals of
+/// order 1e-2): its step needs the Jacobian only to about 1e-4, and its residuals to 1e-6 (the
+/// truncation error of the residuals, not of the Jacobian, sets the next residual).
+pub(crate) const COARSE: Accuracy = Accuracy {
+    tolerance: 1e-6,
+    variation_tolerance: 1e-4,
+    max_order: 16,
     max_steps: 500,
 };
 
@@ -68,48 +92,83 @@ pub(crate) struct Expansion {
     pub order: usize,
     pub q: [Quaternion<f64>; ORDER + 1],
     pub w: [Vector3<f64>; ORDER + 1],
+    /// The same coefficients laid out for the Cauchy products.
+    series: Convolution,
 }
 
-/// Derivatives with respect to `D` parameters, one row per parameter: the components lie in
-/// contiguous columns, so the cross products below vectorise over the parameters.
-type Rows<const D: usize> = SMatrix<f64, D, 3>;
+/// Parameters per pair of the coefficient arrays of [`Variation::advance`]: its loops handle
+/// one chunk of pairs at once ([`Lanes::PAIRS`], in one vector register). Parameters never
+/// mix, so the results do not depend on the lanes or the instruction set.
+const PARAMETER_LANES: usize = 2;
+/// Room for the parameters of a variation, in pairs (`D` up to 12, in chunks of one or two
+/// pairs).
+const PARAMETER_PAIRS: usize = 6;
 
-/// The largest absolute entry (NaN entries ignored), as one `maxpd` per pair of entries:
-/// nalgebra's `amax` and `f64::max` cost several times more in [`Variation::advance`]'s loop.
+/// One pair of parameters of one component.
+type Pair = [f64; PARAMETER_LANES];
+/// One Taylor coefficient of a variation, parameter-major: `[component][pair][lane]`, so that
+/// a chunk of parameters of one component is contiguous. Parameters past `D` hold zeros.
+type Columns = [[Pair; PARAMETER_PAIRS]; 3];
+/// A chunk of lanes of each component: the partial results of one loop body.
+type Chunk<V> = [V; 3];
+
+/// The largest absolute entry of the first `chunks` chunks (NaN entries ignored), as one
+/// `maxpd` per chunk: nalgebra's `amax` and `f64::max` cost several times more here.
 #[inline(always)]
-fn max_abs<const D: usize>(m: &Rows<D>) -> f64 {
-    let larger = |a: f64, b: f64| if b > a { b } else { a };
-    let mut lanes = [0.0; 2];
-    for pair in m.as_slice().chunks(2) {
-        for (lane, x) in lanes.iter_mut().zip(pair) {
-            *lane = larger(*lane, x.abs());
+fn max_abs<V: Lanes>(m: &Columns, chunks: usize) -> f64 {
+    let mut lanes = V::zero();
+    for column in m {
+        for c in 0..chunks {
+            lanes = lanes.larger(V::load_pairs(&column[c * V::PAIRS..]).abs());
         }
     }
-    larger(lanes[0], lanes[1])
+    lanes.largest()
 }
 
-/// The cross product of `v` with each row of `m`.
-#[inline(always)]
-fn cross_rows<const D: usize>(v: &Vector3<f64>, m: &Rows<D>) -> Rows<D> {
-    let mut out = Rows::<D>::zeros();
-    for i in 0..D {
-        let (x, y, z) = (m[(i, 0)], m[(i, 1)], m[(i, 2)]);
-        out[(i, 0)] = v.y * z - v.z * y;
-        out[(i, 1)] = v.z * x - v.x * z;
-        out[(i, 2)] = v.x * y - v.y * x;
+/// The entries of `m` (column `r` the parameter `r`) as [`Columns`], zeros past `D`.
+fn to_columns<const D: usize>(m: &SMatrix<f64, 3, D>, out: &mut Columns) {
+    for (i, column) in out.iter_mut().enumerate() {
+        for (c, chunk) in column.iter_mut().enumerate() {
+            for (l, x) in chunk.iter_mut().enumerate() {
+                let r = c * PARAMETER_LANES + l;
+                *x = if r < D { m[(i, r)] } else { 0.0 };
+            }
+        }
     }
-    out
 }
 
-/// Lanes of the Cauchy products in [`Expansion::new`]: partial sums per convolution, kept by
-/// the compiler in one vector register each. The summation order is fixed by the code,
-/// not by the instruction set, so results are the same on every machine.
+fn from_columns<const D: usize>(m: &Columns) -> SMatrix<f64, 3, D> {
+    SMatrix::from_fn(|i, r| m[i][r / PARAMETER_LANES][r % PARAMETER_LANES])
+}
+
+/// Chunk `c` of the parameters of `m`.
+#[inline(always)]
+fn chunk<V: Lanes>(m: &Columns, c: usize) -> Chunk<V> {
+    // Written out, not `map`ped: a closure the compiler leaves out of line would not be
+    // compiled with AVX.
+    let at = c * V::PAIRS;
+    [
+        V::load_pairs(&m[0][at..]),
+        V::load_pairs(&m[1][at..]),
+        V::load_pairs(&m[2][at..]),
+    ]
+}
+
+/// The three components of `v`, each repeated across the lanes.
+#[inline(always)]
+fn splat<V: Lanes>(v: &Vector3<f64>) -> Chunk<V> {
+    [V::splat(v.x), V::splat(v.y), V::splat(v.z)]
+}
+
+/// Lanes of the Cauchy products in [`Expansion::expand`]: partial sums per convolution, in one
+/// [`F64x2`] each. The summation order is fixed by the code, not by the instruction set, so
+/// results are the same on every machine.
 const LANES: usize = 2;
 /// Length of the coefficient arrays of [`Convolution`]: every order, plus room for the last
 /// chunk of lanes to read zeros past either end.
 const PADDED: usize = ORDER + LANES;
 
-/// The Taylor coefficients of [`Expansion::new`] as structure-of-arrays, zero-padded, with
+/// The Taylor coefficients of [`Expansion::expand`] as structure-of-arrays, zero-padded, with
 /// those of `W` stored in reverse (`reversed[ORDER - m]` is the coefficient `m`) so that the
 /// sums `sum_j f[j] g[k - j]` read both factors forwards.
 struct Convolution {
@@ -122,19 +181,35 @@ struct Convolution {
 }
 
 impl Convolution {
+    fn zeros() -> Self {
+        Self {
+            q: [[0.0; PADDED]; 4],
+            a: [[0.0; PADDED]; 3],
+            reversed: [[0.0; PADDED]; 3],
+        }
+    }
+
+    /// Sets `w[m]` (and `a[m - 1]`) and clears `a[m]`: the products of the next order read it,
+    /// times a zero, and it may hold a coefficient of an earlier step.
     fn set_w(&mut self, m: usize, w: &Vector3<f64>) {
         for i in 0..3 {
             self.reversed[i][ORDER - m] = w[i];
             if m > 0 {
                 self.a[i][m - 1] = w[i] * m as f64;
             }
+            self.a[i][m] = 0.0;
         }
     }
 
+    /// Sets `q[m]` and clears `q[m + 1]`, as [`Self::set_w`] does. `reversed[ORDER + 1]`, the
+    /// only other entry read before it is written, is never written.
     fn set_q(&mut self, m: usize, q: &Quaternion<f64>) {
         self.q[0][m] = q.w;
         for i in 0..3 {
             self.q[i + 1][m] = q.coords[i];
+        }
+        if m + 1 < PADDED {
+            (0..4).for_each(|i| self.q[i][m + 1] = 0.0);
         }
     }
 
@@ -147,62 +222,68 @@ impl Convolution {
         let chunks = (k + LANES) / LANES;
         let offset = ORDER - k;
         // One bounds check per chunk, so the loads are vector loads.
-        let lane = |v: &[f64; PADDED], at: usize| -> [f64; LANES] {
-            v[at..at + LANES].try_into().expect("a chunk of lanes")
+        let lane = |v: &[f64; PADDED], at: usize| {
+            F64x2::load(v[at..at + LANES].try_into().expect("a chunk of lanes"))
         };
-        let mut q = [[0.0; LANES]; 4];
+        let mut q = [F64x2::zero(); 4];
         for chunk in 0..chunks {
             let j = chunk * LANES;
             let [s, x, y, z] = [0, 1, 2, 3].map(|i| lane(&self.q[i], j));
             let [wx, wy, wz] = [0, 1, 2].map(|i| lane(&self.reversed[i], offset + j));
-            for l in 0..LANES {
-                // (s, v) (0, w) = (-v.w, s w + v x w).
-                q[0][l] += x[l] * wx[l] + y[l] * wy[l] + z[l] * wz[l];
-                q[1][l] += s[l] * wx[l] + (y[l] * wz[l] - z[l] * wy[l]);
-                q[2][l] += s[l] * wy[l] + (z[l] * wx[l] - x[l] * wz[l]);
-                q[3][l] += s[l] * wz[l] + (x[l] * wy[l] - y[l] * wx[l]);
-            }
+            // (s, v) (0, w) = (-v.w, s w + v x w).
+            q[0] += x * wx + y * wy + z * wz;
+            q[1] += s * wx + (y * wz - z * wy);
+            q[2] += s * wy + (z * wx - x * wz);
+            q[3] += s * wz + (x * wy - y * wx);
         }
-        let mut a = [[0.0; LANES]; 3];
+        let mut a = [F64x2::zero(); 3];
         for chunk in 0..chunks {
             let j = chunk * LANES;
             let [ax, ay, az] = [0, 1, 2].map(|i| lane(&self.a[i], j));
             let [wx, wy, wz] = [0, 1, 2].map(|i| lane(&self.reversed[i], offset + j));
-            for l in 0..LANES {
-                a[0][l] += ay[l] * wz[l] - az[l] * wy[l];
-                a[1][l] += az[l] * wx[l] - ax[l] * wz[l];
-                a[2][l] += ax[l] * wy[l] - ay[l] * wx[l];
-            }
+            a[0] += ay * wz - az * wy;
+            a[1] += az * wx - ax * wz;
+            a[2] += ax * wy - ay * wx;
         }
-        let total = |p: [f64; LANES]| p.iter().sum::<f64>();
-        let [s, x, y, z] = q.map(total);
-        let [ax, ay, az] = a.map(total);
+        let [s, x, y, z] = q.map(F64x2::sum);
+        let [ax, ay, az] = a.map(F64x2::sum);
         (Quaternion::new(-s, x, y, z), Vector3::new(ax, ay, az))
     }
 }
 
 impl Expansion {
-    /// The coefficients of the solution through `start` with constant `c`, to the lowest order
-    /// that covers a step of `target` within the tolerance (at most [`ORDER`]), and the step
-    /// length that order allows (at most `target`).
-    fn new(
+    /// Room for the coefficients of the steps of one flow, reused from step to step (no
+    /// coefficient is read before the step that reads it has written it).
+    fn empty() -> Self {
+        Self {
+            order: 0,
+            q: [Quaternion::identity(); ORDER + 1],
+            w: [Vector3::zeros(); ORDER + 1],
+            series: Convolution::zeros(),
+        }
+    }
+
+    /// Expands the solution through `start` with constant `c` to the lowest order that covers a
+    /// step of `target` within the tolerance (at most [`ORDER`]); returns the step length that
+    /// order allows (at most `target`).
+    fn expand(
+        &mut self,
         start: &State,
         c: &Vector3<f64>,
         target: f64,
         velocity_scale: f64,
         accuracy: Accuracy,
-    ) -> (Self, f64) {
+    ) -> f64 {
         let tolerance = accuracy.tolerance;
-        let mut q = [Quaternion::identity(); ORDER + 1];
-        let mut w = [Vector3::zeros(); ORDER + 1];
+        let Self {
+            order: _,
+            q,
+            w,
+            series,
+        } = self;
         q[0] = start.q;
         w[0] = start.w;
         w[1] = start.a;
-        let mut series = Convolution {
-            q: [[0.0; PADDED]; 4],
-            a: [[0.0; PADDED]; 3],
-            reversed: [[0.0; PADDED]; 3],
-        };
         series.set_q(0, &q[0]);
         series.set_w(0, &w[0]);
         series.set_w(1, &w[1]);
@@ -229,7 +310,8 @@ impl Expansion {
                 let last = size(&q[order], &w[order]);
                 let before = size(&q[order - 1], &w[order - 1]);
                 if before * powers.0 <= tolerance && last * powers.1 <= tolerance {
-                    return (Self { order, q, w }, target);
+                    self.order = order;
+                    return target;
                 }
                 if order == accuracy.max_order {
                     let mut bound = f64::INFINITY;
@@ -238,7 +320,8 @@ impl Expansion {
                             bound = bound.min((tolerance / size).powf(1.0 / m as f64));
                         }
                     }
-                    return (Self { order, q, w }, bound.min(target));
+                    self.order = order;
+                    return bound.min(target);
                 }
             }
         }
@@ -275,56 +358,123 @@ pub(crate) struct Variation<const D: usize> {
     pub xi: SMatrix<f64, 3, D>,
 }
 
+/// One step of a variation: the expansion `e` of the step, its length `h`, the derivative
+/// `dc` of the constant `C` with respect to the parameters, and the truncation tolerance.
+struct Step<'a, const D: usize> {
+    e: &'a Expansion,
+    h: f64,
+    dc: &'a SMatrix<f64, 3, D>,
+    tolerance: f64,
+}
+
 impl<const D: usize> Variation<D> {
-    /// Carries the variation across one step of the expansion `e` of length `h`; `dc` is the
-    /// derivative of the constant `C` with respect to the parameters.
+    /// Carries the variation across one step.
     ///
     /// The variational equations are `dW'' = dW' x W + W' x dW + dC` and `xi' = xi x W + dW`;
     /// their series stops once two successive terms fall below the variation tolerance.
-    fn advance(
-        &self,
-        e: &Expansion,
-        h: f64,
-        dc: &SMatrix<f64, 3, D>,
-        tolerance: f64,
-        work: &mut VariationWork<D>,
-    ) -> Self {
+    ///
+    /// On x86-64 CPUs with AVX in chunks of four parameters, else of two: the same arithmetic
+    /// on each parameter either way, so the same results.
+    fn advance(&self, step: &Step<D>, work: &mut VariationWork) -> Self {
+        #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+        if std::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU has AVX.
+            return unsafe { self.advance_avx(step, work) };
+        }
+        self.advance_in::<F64x2>(step, work)
+    }
+
+    /// [`Self::advance`] compiled with AVX enabled, in chunks of four.
+    ///
+    /// # Safety
+    /// The CPU must have AVX.
+    #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+    #[target_feature(enable = "avx")]
+    unsafe fn advance_avx(&self, step: &Step<D>, work: &mut VariationWork) -> Self {
+        self.advance_in::<F64x4>(step, work)
+    }
+
+    /// [`Self::advance`] in chunks of `V`.
+    #[inline(always)]
+    fn advance_in<V: Lanes>(&self, step: &Step<D>, work: &mut VariationWork) -> Self {
+        let Step {
+            e,
+            h,
+            dc,
+            tolerance,
+        } = *step;
+        // Chunks of parameters handled (the parameters past D stay zero).
+        let chunks = D.div_ceil(PARAMETER_LANES * V::PAIRS);
+        assert!(
+            chunks * V::PAIRS <= PARAMETER_PAIRS,
+            "room for the parameters"
+        );
+        // Coefficients of W and of W' (a[m] = (m + 1) w[m + 1]), repeated across the lanes.
+        let w: [Chunk<V>; ORDER + 1] = std::array::from_fn(|m| splat(&e.w[m]));
+        let a: [Chunk<V>; ORDER] =
+            std::array::from_fn(|m| splat(&(e.w[(m + 1).min(ORDER)] * (m + 1) as f64)));
         // Every coefficient is written before it is read, so the workspace needs no clearing.
         let VariationWork { dw, da, xi } = work;
-        // Coefficients of W' (a[m] = (m + 1) w[m + 1]) and of dW' (da likewise).
-        let a: [Vector3<f64>; ORDER] =
-            std::array::from_fn(|m| e.w[(m + 1).min(ORDER)] * (m + 1) as f64);
-        let dc = dc.transpose();
-        dw[0] = self.dw.transpose();
-        dw[1] = self.da.transpose();
+        let mut dc_columns = [[[0.0; PARAMETER_LANES]; PARAMETER_PAIRS]; 3];
+        to_columns(dc, &mut dc_columns);
+        to_columns(&self.dw, &mut dw[0]);
+        to_columns(&self.da, &mut dw[1]);
         da[0] = dw[1];
-        xi[0] = self.xi.transpose();
-        let scale = 1.0_f64
-            .max(self.dw.amax())
-            .max(self.da.amax())
-            .max(self.xi.amax())
-            .max(dc.amax());
+        to_columns(&self.xi, &mut xi[0]);
+        let scale = [&dw[0], &dw[1], &xi[0], &dc_columns]
+            .iter()
+            .fold(1.0_f64, |scale, m| scale.max(max_abs::<V>(m, chunks)));
         // Orders of the series of dW and xi actually summed.
         let (mut order_w, mut order_xi) = (e.order, e.order);
         let mut small_terms = 0;
         let mut power = 1.0;
         for k in 0..e.order {
-            let mut dxi = dw[k];
-            for (j, xi_j) in xi[..=k].iter().enumerate() {
-                dxi -= cross_rows(&e.w[k - j], xi_j);
+            // xi' = dW - W x xi.
+            let (known, next) = xi.split_at_mut(k + 1);
+            for at in 0..chunks {
+                let mut sum = chunk::<V>(&dw[k], at);
+                for (v, xi_j) in w[..=k].iter().rev().zip(known.iter()) {
+                    let m = chunk::<V>(xi_j, at);
+                    sum[0] -= v[1] * m[2] - v[2] * m[1];
+                    sum[1] -= v[2] * m[0] - v[0] * m[2];
+                    sum[2] -= v[0] * m[1] - v[1] * m[0];
+                }
+                let divisor = V::splat((k + 1) as f64);
+                store(&mut next[0], at, sum.map(|x| x / divisor));
             }
-            xi[k + 1] = dxi / (k + 1) as f64;
             if k + 2 > e.order {
                 continue;
             }
-            let mut ddw = if k == 0 { dc } else { Rows::zeros() };
-            for j in 0..=k {
-                ddw += cross_rows(&a[j], &dw[k - j]) - cross_rows(&e.w[k - j], &da[j]);
+            // dW'' = dW' x W + W' x dW + dC = W' x dW - W x dW' + dC.
+            let divisor = V::splat(((k + 1) * (k + 2)) as f64);
+            let order = V::splat((k + 2) as f64);
+            let (known_w, next_w) = dw.split_at_mut(k + 2);
+            let (known_a, next_a) = da.split_at_mut(k + 1);
+            for at in 0..chunks {
+                let mut sum = if k == 0 {
+                    chunk::<V>(&dc_columns, at)
+                } else {
+                    [V::zero(); 3]
+                };
+                // Terms j = 0..=k: a[j] x dW[k - j] - W[k - j] x dW'[j].
+                let terms = a[..=k]
+                    .iter()
+                    .zip(known_a.iter())
+                    .zip(w[..=k].iter().rev().zip(known_w[..=k].iter().rev()));
+                for ((u, d), (v, x)) in terms {
+                    let (x, d) = (chunk::<V>(x, at), chunk::<V>(d, at));
+                    sum[0] += (u[1] * x[2] - u[2] * x[1]) - (v[1] * d[2] - v[2] * d[1]);
+                    sum[1] += (u[2] * x[0] - u[0] * x[2]) - (v[2] * d[0] - v[0] * d[2]);
+                    sum[2] += (u[0] * x[1] - u[1] * x[0]) - (v[0] * d[1] - v[1] * d[0]);
+                }
+                let next = sum.map(|x| x / divisor);
+                store(&mut next_w[0], at, next);
+                store(&mut next_a[0], at, next.map(|x| x * order));
             }
-            dw[k + 2] = ddw / ((k + 1) * (k + 2)) as f64;
-            da[k + 1] = dw[k + 2] * (k + 2) as f64;
             power *= h.abs();
-            let term = max_abs(&xi[k + 1]).max(max_abs(&dw[k + 2]) * h.abs()) * power;
+            let term = max_abs::<V>(&xi[k + 1], chunks)
+                .max(max_abs::<V>(&dw[k + 2], chunks) * h.abs())
+                * power;
             small_terms = if term <= tolerance * scale {
                 small_terms + 1
             } else {
@@ -335,41 +485,72 @@ impl<const D: usize> Variation<D> {
                 break;
             }
         }
+        // Horner's rule for dW, dW' and xi at h.
         let mut out_w = dw[order_w];
-        let mut out_a = dw[order_w] * order_w as f64;
+        let mut out_a = dw[order_w];
+        let step = V::splat(h);
+        let highest = V::splat(order_w as f64);
+        combine::<V>(&mut out_a, &dw[order_w], chunks, |_, y| y * highest);
         for k in (0..order_w).rev() {
-            out_w = out_w * h + dw[k];
+            combine::<V>(&mut out_w, &dw[k], chunks, |x, y| x * step + y);
             if k > 0 {
-                out_a = out_a * h + dw[k] * k as f64;
+                let order = V::splat(k as f64);
+                combine::<V>(&mut out_a, &dw[k], chunks, |x, y| x * step + y * order);
             }
         }
         let mut out_xi = xi[order_xi];
         for k in (0..order_xi).rev() {
-            out_xi = out_xi * h + xi[k];
+            combine::<V>(&mut out_xi, &xi[k], chunks, |x, y| x * step + y);
         }
         Self {
-            dw: out_w.transpose(),
-            da: out_a.transpose(),
-            xi: out_xi.transpose(),
+            dw: from_columns(&out_w),
+            da: from_columns(&out_a),
+            xi: from_columns(&out_xi),
         }
     }
 }
 
-/// Scratch space for the Taylor coefficients of a variation, reused across steps.
-pub(crate) struct VariationWork<const D: usize> {
-    dw: [Rows<D>; ORDER + 1],
-    da: [Rows<D>; ORDER],
-    xi: [Rows<D>; ORDER + 1],
+/// Writes `chunk` into chunk `c` of `m`.
+#[inline(always)]
+fn store<V: Lanes>(m: &mut Columns, c: usize, chunk: Chunk<V>) {
+    for (column, values) in m.iter_mut().zip(chunk) {
+        values.store_pairs(&mut column[c * V::PAIRS..]);
+    }
 }
 
-impl<const D: usize> VariationWork<D> {
-    fn new() -> Self {
-        Self {
-            dw: [SMatrix::zeros(); ORDER + 1],
-            da: [SMatrix::zeros(); ORDER],
-            xi: [SMatrix::zeros(); ORDER + 1],
+/// Replaces each chunk `x` of the first `chunks` chunks of `m` by `f(x, y)`, `y` the chunk of
+/// `other` at the same place.
+#[inline(always)]
+fn combine<V: Lanes>(m: &mut Columns, other: &Columns, chunks: usize, f: impl Fn(V, V) -> V) {
+    for (column, others) in m.iter_mut().zip(other) {
+        for c in (0..chunks).map(|c| c * V::PAIRS) {
+            f(V::load_pairs(&column[c..]), V::load_pairs(&others[c..]))
+                .store_pairs(&mut column[c..]);
         }
     }
+}
+
+/// Scratch space for the Taylor coefficients of a variation, reused across steps and flows.
+struct VariationWork {
+    dw: [Columns; ORDER + 1],
+    da: [Columns; ORDER],
+    xi: [Columns; ORDER + 1],
+}
+
+impl VariationWork {
+    fn zeros() -> Box<Self> {
+        Box::new(Self {
+            dw: [[[[0.0; PARAMETER_LANES]; PARAMETER_PAIRS]; 3]; ORDER + 1],
+            da: [[[[0.0; PARAMETER_LANES]; PARAMETER_PAIRS]; 3]; ORDER],
+            xi: [[[[0.0; PARAMETER_LANES]; PARAMETER_PAIRS]; 3]; ORDER + 1],
+        })
+    }
+}
+
+thread_local! {
+    /// One workspace per thread: every coefficient is written before it is read, so it is
+    /// never cleared, and a flow does not zero 18 kB before it starts.
+    static VARIATION_WORK: RefCell<Box<VariationWork>> = RefCell::new(VariationWork::zeros());
 }
 
 /// One step of the dense output: the Taylor coefficients scaled to the local variable
@@ -461,10 +642,11 @@ pub(crate) fn flow(
         .max(c.amax());
     let direction = span.signum();
     let mut state = *start;
+    let mut e = Expansion::empty();
     let mut s = 0.0;
     for _ in 0..accuracy.max_steps {
         let remaining = (span - s).abs();
-        let (e, step) = Expansion::new(&state, c, remaining, velocity_scale, accuracy);
+        let step = e.expand(&state, c, remaining, velocity_scale, accuracy);
         if !(step.is_finite() && step > 0.0) {
             return None;
         }
@@ -490,9 +672,16 @@ pub(crate) fn flow_with_variation<const D: usize>(
     dc: &SMatrix<f64, 3, D>,
 ) -> Option<(State, Variation<D>)> {
     let mut variation = variation;
-    let mut work = VariationWork::new();
-    let end = flow(start, c, span, accuracy, |e, _, h| {
-        variation = variation.advance(e, h, dc, accuracy.variation_tolerance, &mut work);
+    let end = VARIATION_WORK.with_borrow_mut(|work| {
+        flow(start, c, span, accuracy, |e, _, h| {
+            let step = Step {
+                e,
+                h,
+                dc,
+                tolerance: accuracy.variation_tolerance,
+            };
+            variation = variation.advance(&step, work);
+        })
     })?;
     Some((end, variation))
 }
@@ -626,6 +815,54 @@ mod tests {
             y = flow(&y, &c, 1.0 / 7.0, ACCURATE, |_, _, _| {}).unwrap();
         }
         assert!(distance(&whole, &y) < 1e-12, "{}", distance(&whole, &y));
+    }
+
+    #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+    #[test]
+    fn variation_in_avx_equals_variation_in_sse2_bit_for_bit() {
+        if !std::is_x86_feature_detected!("avx") {
+            return;
+        }
+        fn check<const D: usize>(seed: f64) {
+            let s = start([0.5 * seed, -0.3, 1.2], [2.0, 1.0 * seed, -1.0]);
+            let c = Vector3::new(3.0, -2.0 * seed, 0.5);
+            let entry = |i: usize, j: usize| ((i * 7 + j * 3) as f64 * seed).sin();
+            let v = Variation::<D> {
+                dw: SMatrix::from_fn(entry),
+                da: SMatrix::from_fn(|i, j| entry(i + 3, j)),
+                xi: SMatrix::from_fn(|i, j| entry(i + 6, j)),
+            };
+            let dc = SMatrix::<f64, 3, D>::from_fn(|i, j| entry(i + 9, j));
+            let (mut sse2, mut avx) = (VariationWork::zeros(), VariationWork::zeros());
+            let mut steps = 0;
+            for accuracy in [ROUGH, ACCURATE] {
+                flow(&s, &c, 1.0, accuracy, |e, _, h| {
+                    let step = Step {
+                        e,
+                        h,
+                        dc: &dc,
+                        tolerance: accuracy.variation_tolerance,
+                    };
+                    let x = v.advance_in::<F64x2>(&step, &mut sse2);
+                    // SAFETY: the CPU has AVX (checked above).
+                    let y = unsafe { v.advance_avx(&step, &mut avx) };
+                    for (a, b) in [(x.dw, y.dw), (x.da, y.da), (x.xi, y.xi)] {
+                        assert!(a
+                            .iter()
+                            .zip(b.iter())
+                            .all(|(a, b)| a.to_bits() == b.to_bits()));
+                    }
+                    steps += 1;
+                })
+                .unwrap();
+            }
+            assert!(steps >= 2);
+        }
+        for seed in [1.0, -0.7, 2.5] {
+            check::<6>(seed);
+            check::<9>(seed);
+            check::<3>(seed);
+        }
     }
 
     #[test]
