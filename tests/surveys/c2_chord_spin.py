@@ -73,6 +73,7 @@ def main():
     parser.add_argument("--spacing", choices=["uniform", "walk", "jumps"], default="uniform")
     parser.add_argument("--cases", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--failures", help="append the keyframes of every case that raised to this JSON-lines file")
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     rows = []
@@ -93,8 +94,12 @@ def main():
                 check_spline(spline, times, rotations)
             except AssertionError as error:
                 outcome = f"WRONG: {error}"
-        except riemcubic.SolverError:
+        except riemcubic.SolverError as error:
             outcome = "SolverError"
+            if args.failures:
+                with open(args.failures, "a") as file:
+                    case = dict(times=times.tolist(), quats_xyzw=rotations.as_quat().tolist(), error=str(error))
+                    file.write(json.dumps(case) + "\n")
         rows.append(dict(n=n, spin=chord_spin(times, rotations), outcome=outcome, seconds=time.perf_counter() - start))
         print(json.dumps(rows[-1]), flush=True)
     print(f"{len(rows)} cases ({args.spacing} spacing, seed {args.seed}); chord spline's largest |w| h:")
