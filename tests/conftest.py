@@ -23,3 +23,12 @@ def random_keyframes(rng, n, max_angle, min_step=0.3, max_step=1.5):
     for step in steps:
         rotations.append(rotations[-1] * step)
     return times, Rotation.concatenate(rotations)
+
+
+def angle_about_z(spline, times, knots, angles):
+    """Unwrapped angle about z of the spline at ``times``, from the knot angles."""
+    k = np.clip(np.searchsorted(knots, times, side="right") - 1, 0, len(knots) - 2)
+    relative = Rotation.from_rotvec(np.outer(angles[k], [0, 0, 1])).inv() * spline(times)
+    rotvec = relative.as_rotvec()
+    assert np.abs(rotvec[:, :2]).max() < 1e-12
+    return angles[k] + rotvec[:, 2]

@@ -4,7 +4,7 @@ import re
 
 import numpy as np
 import pytest
-from conftest import random_keyframes
+from conftest import angle_about_z, random_keyframes
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
 from scipy.spatial.transform import RotationSpline as ScipyRotationSpline
@@ -22,14 +22,6 @@ def fixed_axis_keyframes(rng, n, periodic=False):
     return times, angles, Rotation.from_rotvec(np.outer(angles, [0, 0, 1]))
 
 
-def unwrapped_angle(spline, t, knots, angles):
-    k = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, len(knots) - 2)
-    relative = Rotation.from_rotvec(np.outer(angles[k], [0, 0, 1])).inv() * spline(t)
-    rotvec = relative.as_rotvec()
-    assert np.abs(rotvec[:, :2]).max() < 1e-12
-    return angles[k] + rotvec[:, 2]
-
-
 @pytest.mark.parametrize("bc", ["natural", "clamped", "periodic"])
 def test_fixed_axis_angle_is_scipys_cubic_spline(rng, bc):
     knots, angles, rotations = fixed_axis_keyframes(rng, 9, periodic=bc == "periodic")
@@ -41,7 +33,7 @@ def test_fixed_axis_angle_is_scipys_cubic_spline(rng, bc):
         reference = CubicSpline(knots, angles, bc_type=bc)
         spline = RotationSpline(knots, rotations, bc=bc)
     t = np.linspace(knots[0], knots[-1], 3001)
-    np.testing.assert_allclose(unwrapped_angle(spline, t, knots, angles), reference(t), rtol=0, atol=1e-10)
+    np.testing.assert_allclose(angle_about_z(spline, t, knots, angles), reference(t), rtol=0, atol=1e-10)
     np.testing.assert_allclose(spline(t, 1), np.outer(reference(t, 1), [0, 0, 1]), rtol=0, atol=1e-10)
     np.testing.assert_allclose(spline(t, 2), np.outer(reference(t, 2), [0, 0, 1]), rtol=0, atol=1e-9)
 

@@ -2,22 +2,13 @@
 
 import numpy as np
 import pytest
-from conftest import random_keyframes
+from conftest import angle_about_z, random_keyframes
 from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicHermiteSpline
 from scipy.spatial.transform import Rotation
 from stationarity import relative_first_variation
 
 from riemcubic import RotationSpline, integrate_reduced
-
-
-def angle_about_z(spline, times, knots, angles):
-    """Unwrapped angle about z of the spline at ``times``, from the knot angles."""
-    k = np.clip(np.searchsorted(knots, times, side="right") - 1, 0, len(knots) - 2)
-    relative = Rotation.from_rotvec(np.outer(angles[k], [0, 0, 1])).inv() * spline(times)
-    rotvec = relative.as_rotvec()
-    assert np.abs(rotvec[:, :2]).max() < 1e-12
-    return angles[k] + rotvec[:, 2]
 
 
 def test_fixed_axis_angle_is_the_scalar_hermite_cubic(rng):
