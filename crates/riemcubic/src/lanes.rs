@@ -1,8 +1,9 @@
-//! Two `f64` lanes of lane-wise arithmetic for the Taylor code's hot loops: SSE2 registers on
-//! x86-64 (part of its baseline, so no run-time dispatch), a plain pair elsewhere.
+//! Lane-wise `f64` arithmetic for the Taylor code's hot loops: two lanes in SSE2 registers on
+//! x86-64 (part of its baseline, so no run-time dispatch), a plain pair elsewhere; four lanes
+//! in AVX registers where the CPU has them, else as two pairs ([`F64x2x2`]).
 //!
 //! Every operation is one IEEE operation per lane, in the order written, with no fused
-//! multiply-add and no mixing of lanes except in [`F64x2::sum`], whose order is fixed: the
+//! multiply-add and no mixing of lanes except in the sums of the lanes, whose order is fixed: the
 //! results are the same on every machine and with either implementation (tested below; build
 //! with `RUSTFLAGS="--cfg riemcubic_portable"` to run everything on the portable one).
 
@@ -15,7 +16,7 @@ pub(crate) use portable::F64x2;
 #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
 pub(crate) use avx::F64x4;
 
-use core::ops::{Add, AddAssign, Div, Mul, Sub, SubAssign};
+use core::ops::{Add, AddAssign, Div, DivAssign, Mul, MulAssign, Sub, SubAssign};
 
 /// Lane-wise arithmetic on a whole number of pairs of lanes, for code written once for several
 /// widths: [`F64x2`] everywhere, and on x86-64 `F64x4` (AVX) where the CPU has it. The lanes
@@ -42,6 +43,11 @@ pub(crate) trait Lanes:
     fn abs(self) -> Self;
     /// The largest lane, NaN lanes ignored.
     fn largest(self) -> f64;
+    /// The first `2 * PAIRS` values of `values`.
+    fn load(values: &[f64]) -> Self;
+    /// The sum of the lanes, in an order fixed by the number of lanes: `l0 + l1`, or
+    /// `(l0 + l2) + (l1 + l3)`.
+    fn total(self) -> f64;
 }
 
 impl Lanes for F64x2 {
@@ -80,7 +86,113 @@ impl Lanes for F64x2 {
             both[0]
         }
     }
+    #[inline(always)]
+    fn load(values: &[f64]) -> Self {
+        F64x2::load(values[..2].try_into().expect("two values"))
+    }
+    #[inline(always)]
+    fn total(self) -> f64 {
+        self.sum()
+    }
 }
+
+/// Four lanes as two [`F64x2`]: the arithmetic of `F64x4` where AVX is missing, lane for lane
+/// and in the same order, so that code written for four lanes gives the same results on every
+/// machine.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct F64x2x2 {
+    low: F64x2,
+    high: F64x2,
+}
+
+impl Lanes for F64x2x2 {
+    const PAIRS: usize = 2;
+    #[inline(always)]
+    fn zero() -> Self {
+        Self {
+            low: F64x2::zero(),
+            high: F64x2::zero(),
+        }
+    }
+    #[inline(always)]
+    fn splat(x: f64) -> Self {
+        Self {
+            low: F64x2::splat(x),
+            high: F64x2::splat(x),
+        }
+    }
+    #[inline(always)]
+    fn load_pairs(pairs: &[[f64; 2]]) -> Self {
+        Self {
+            low: F64x2::load(&pairs[0]),
+            high: F64x2::load(&pairs[1]),
+        }
+    }
+    #[inline(always)]
+    fn store_pairs(self, pairs: &mut [[f64; 2]]) {
+        self.low.store(&mut pairs[0]);
+        self.high.store(&mut pairs[1]);
+    }
+    #[inline(always)]
+    fn larger(self, other: Self) -> Self {
+        Self {
+            low: self.low.larger(other.low),
+            high: self.high.larger(other.high),
+        }
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        Self {
+            low: self.low.abs(),
+            high: self.high.abs(),
+        }
+    }
+    #[inline(always)]
+    fn largest(self) -> f64 {
+        let (low, high) = (Lanes::largest(self.low), Lanes::largest(self.high));
+        if high > low {
+            high
+        } else {
+            low
+        }
+    }
+    #[inline(always)]
+    fn load(values: &[f64]) -> Self {
+        Self {
+            low: <F64x2 as Lanes>::load(&values[..2]),
+            high: <F64x2 as Lanes>::load(&values[2..4]),
+        }
+    }
+    #[inline(always)]
+    fn total(self) -> f64 {
+        (self.low + self.high).sum()
+    }
+}
+
+macro_rules! lane_pair_wise {
+    ($trait:ident, $method:ident, $assign:ident, $assign_method:ident) => {
+        impl $trait for F64x2x2 {
+            type Output = Self;
+            #[inline(always)]
+            fn $method(self, other: Self) -> Self {
+                Self {
+                    low: $trait::$method(self.low, other.low),
+                    high: $trait::$method(self.high, other.high),
+                }
+            }
+        }
+        impl $assign for F64x2x2 {
+            #[inline(always)]
+            fn $assign_method(&mut self, other: Self) {
+                *self = $trait::$method(*self, other);
+            }
+        }
+    };
+}
+lane_pair_wise!(Add, add, AddAssign, add_assign);
+lane_pair_wise!(Sub, sub, SubAssign, sub_assign);
+lane_pair_wise!(Mul, mul, MulAssign, mul_assign);
+lane_pair_wise!(Div, div, DivAssign, div_assign);
 
 /// `+`, `-`, `*`, `/` and their assignments on a wrapper of one x86-64 vector register, each
 /// one intrinsic.
@@ -224,6 +336,17 @@ mod avx {
                 larger(four[0][0], four[0][1]),
                 larger(four[1][0], four[1][1]),
             )
+        }
+        #[inline(always)]
+        fn load(values: &[f64]) -> Self {
+            let four: &[f64; 4] = values[..4].try_into().expect("four values");
+            Self(unsafe { _mm256_loadu_pd(four.as_ptr()) })
+        }
+        #[inline(always)]
+        fn total(self) -> f64 {
+            let mut four = [0.0; 4];
+            unsafe { _mm256_storeu_pd(four.as_mut_ptr(), self.0) }
+            (four[0] + four[2]) + (four[1] + four[3])
         }
     }
 

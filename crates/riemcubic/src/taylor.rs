@@ -14,7 +14,7 @@ use crate::dense::Polynomials;
 
 #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
 use crate::lanes::F64x4;
-use crate::lanes::{F64x2, Lanes};
+use crate::lanes::{F64x2, F64x2x2, Lanes};
 
 /// Highest order of the Taylor series of a step.
 pub(crate) const ORDER: usize = 20;
@@ -161,9 +161,9 @@ fn splat<V: Lanes>(v: &Vector3<f64>) -> Chunk<V> {
 }
 
 /// Lanes of the Cauchy products in [`Expansion::expand`]: partial sums per convolution, in one
-/// [`F64x2`] each. The summation order is fixed by the code, not by the instruction set, so
-/// results are the same on every machine.
-const LANES: usize = 2;
+/// `F64x4` each where the CPU has AVX, else in an [`F64x2x2`]. The summation order is fixed by
+/// the code, not by the instruction set, so results are the same on every machine.
+const LANES: usize = 4;
 /// Length of the coefficient arrays of [`Convolution`]: every order, plus room for the last
 /// chunk of lanes to read zeros past either end.
 const PADDED: usize = ORDER + LANES;
@@ -189,43 +189,41 @@ impl Convolution {
         }
     }
 
-    /// Sets `w[m]` (and `a[m - 1]`) and clears `a[m]`: the products of the next order read it,
-    /// times a zero, and it may hold a coefficient of an earlier step.
+    /// Sets `w[m]` (and `a[m - 1]`) and clears the `a` from `m` on that the products of the
+    /// next order read, times a zero: they may hold coefficients of an earlier step.
     fn set_w(&mut self, m: usize, w: &Vector3<f64>) {
         for i in 0..3 {
             self.reversed[i][ORDER - m] = w[i];
             if m > 0 {
                 self.a[i][m - 1] = w[i] * m as f64;
             }
-            self.a[i][m] = 0.0;
+            let end = (m + LANES - 1).min(PADDED);
+            self.a[i][m..end].fill(0.0);
         }
     }
 
-    /// Sets `q[m]` and clears `q[m + 1]`, as [`Self::set_w`] does. `reversed[ORDER + 1]`, the
-    /// only other entry read before it is written, is never written.
+    /// Sets `q[m]` and clears the `q` after it that the next products read, as
+    /// [`Self::set_w`] does. The `reversed` entries past `ORDER`, the only others read before
+    /// they are written, are never written.
     fn set_q(&mut self, m: usize, q: &Quaternion<f64>) {
         self.q[0][m] = q.w;
         for i in 0..3 {
             self.q[i + 1][m] = q.coords[i];
         }
-        if m + 1 < PADDED {
-            (0..4).for_each(|i| self.q[i][m + 1] = 0.0);
-        }
+        let end = (m + LANES).min(PADDED);
+        (0..4).for_each(|i| self.q[i][m + 1..end].fill(0.0));
     }
 
     /// At order `k`: `sum_j q[j] (0, w[k - j])` as a quaternion and `sum_j a[j] x w[k - j]`.
     #[inline(always)]
-    fn products(&self, k: usize) -> (Quaternion<f64>, Vector3<f64>) {
+    fn products<V: Lanes>(&self, k: usize) -> (Quaternion<f64>, Vector3<f64>) {
         // Each sum in LANES partial sums; the entries past k are zeros on one side or the other.
         // Two passes, four sums for the quaternion and three for the cross product, so that the
         // partial sums and the loaded chunks fit in the sixteen vector registers.
         let chunks = (k + LANES) / LANES;
         let offset = ORDER - k;
-        // One bounds check per chunk, so the loads are vector loads.
-        let lane = |v: &[f64; PADDED], at: usize| {
-            F64x2::load(v[at..at + LANES].try_into().expect("a chunk of lanes"))
-        };
-        let mut q = [F64x2::zero(); 4];
+        let lane = |v: &[f64; PADDED], at: usize| V::load(&v[at..at + LANES]);
+        let mut q = [V::zero(); 4];
         for chunk in 0..chunks {
             let j = chunk * LANES;
             let [s, x, y, z] = [0, 1, 2, 3].map(|i| lane(&self.q[i], j));
@@ -236,7 +234,7 @@ impl Convolution {
             q[2] += s * wy + (z * wx - x * wz);
             q[3] += s * wz + (x * wy - y * wx);
         }
-        let mut a = [F64x2::zero(); 3];
+        let mut a = [V::zero(); 3];
         for chunk in 0..chunks {
             let j = chunk * LANES;
             let [ax, ay, az] = [0, 1, 2].map(|i| lane(&self.a[i], j));
@@ -245,8 +243,8 @@ impl Convolution {
             a[1] += az * wx - ax * wz;
             a[2] += ax * wy - ay * wx;
         }
-        let [s, x, y, z] = q.map(F64x2::sum);
-        let [ax, ay, az] = a.map(F64x2::sum);
+        let [s, x, y, z] = q.map(V::total);
+        let [ax, ay, az] = a.map(V::total);
         (Quaternion::new(-s, x, y, z), Vector3::new(ax, ay, az))
     }
 }
@@ -266,7 +264,45 @@ impl Expansion {
     /// Expands the solution through `start` with constant `c` to the lowest order that covers a
     /// step of `target` within the tolerance (at most [`ORDER`]); returns the step length that
     /// order allows (at most `target`).
+    ///
+    /// On x86-64 CPUs with AVX in `F64x4` lanes, else in [`F64x2x2`]: the same arithmetic
+    /// either way, so the same results.
     fn expand(
+        &mut self,
+        start: &State,
+        c: &Vector3<f64>,
+        target: f64,
+        velocity_scale: f64,
+        accuracy: Accuracy,
+    ) -> f64 {
+        #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+        if std::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU has AVX.
+            return unsafe { self.expand_avx(start, c, target, velocity_scale, accuracy) };
+        }
+        self.expand_in::<F64x2x2>(start, c, target, velocity_scale, accuracy)
+    }
+
+    /// [`Self::expand`] compiled with AVX enabled.
+    ///
+    /// # Safety
+    /// The CPU must have AVX.
+    #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+    #[target_feature(enable = "avx")]
+    unsafe fn expand_avx(
+        &mut self,
+        start: &State,
+        c: &Vector3<f64>,
+        target: f64,
+        velocity_scale: f64,
+        accuracy: Accuracy,
+    ) -> f64 {
+        self.expand_in::<F64x4>(start, c, target, velocity_scale, accuracy)
+    }
+
+    /// [`Self::expand`] in lanes `V`.
+    #[inline(always)]
+    fn expand_in<V: Lanes>(
         &mut self,
         start: &State,
         c: &Vector3<f64>,
@@ -296,7 +332,7 @@ impl Expansion {
         let mut powers = (1.0, 1.0);
         for k in 0..accuracy.max_order {
             // q' = q (0, W) / 2 and W'' = W' x W + C, order by order.
-            let (dq, dda) = series.products(k);
+            let (dq, dda) = series.products::<V>(k);
             q[k + 1] = dq * (0.5 / (k + 1) as f64);
             series.set_q(k + 1, &q[k + 1]);
             if k + 2 <= ORDER {
@@ -857,6 +893,34 @@ mod tests {
             y = flow(&y, &c, 1.0 / 7.0, ACCURATE, |_, _, _| {}).unwrap();
         }
         assert!(distance(&whole, &y) < 1e-12, "{}", distance(&whole, &y));
+    }
+
+    #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+    #[test]
+    fn expansion_in_avx_equals_expansion_in_sse2_bit_for_bit() {
+        if !std::is_x86_feature_detected!("avx") {
+            return;
+        }
+        let bits = |e: &Expansion| -> Vec<u64> {
+            let q = e.q[..=e.order]
+                .iter()
+                .flat_map(|q| q.coords.iter().copied());
+            let w = e.w[..=e.order].iter().flat_map(|w| w.iter().copied());
+            q.chain(w).map(f64::to_bits).collect()
+        };
+        for (seed, target) in [(1.0, 1.0), (-0.7, 0.3), (2.5, 1.0), (40.0, 0.05)] {
+            let s = start([0.5 * seed, -0.3, 1.2], [2.0, 1.0 * seed, -1.0]);
+            let c = Vector3::new(3.0, -2.0 * seed, 0.5);
+            for accuracy in [COARSE, ROUGH, ACCURATE] {
+                let (mut sse2, mut avx) = (Expansion::empty(), Expansion::empty());
+                let x = sse2.expand_in::<F64x2x2>(&s, &c, target, 2.0, accuracy);
+                // SAFETY: the CPU has AVX (checked above).
+                let y = unsafe { avx.expand_avx(&s, &c, target, 2.0, accuracy) };
+                assert_eq!(x.to_bits(), y.to_bits());
+                assert_eq!(sse2.order, avx.order);
+                assert_eq!(bits(&sse2), bits(&avx));
+            }
+        }
     }
 
     #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
