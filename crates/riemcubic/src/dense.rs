@@ -102,6 +102,34 @@ impl Polynomials<'_> {
         };
         v * self.inverse_length.powi(N as i32)
     }
+
+    /// `integral |W'(s)|^2 ds` over the segment.
+    pub fn acceleration_energy(&self) -> f64 {
+        // W'(s) = sum_k d_k u^(k-1) / length with d_k = k w_k, and ds = length du, so the
+        // integral is sum_(k,l) d_k.d_l / (k + l - 1) / length: summed along the anti-diagonals
+        // k + l = m + 1, each pair once, it divides 2 order - 1 times rather than order^2.
+        let n = self.w.len() - 1;
+        let mut d = [Vector3::zeros(); ORDER + 1];
+        for (k, dk) in d.iter_mut().enumerate().take(n + 1).skip(1) {
+            *dk = self.w[n - k] * k as f64;
+        }
+        let mut total = 0.0;
+        for m in 1..2 * n {
+            let first = m.saturating_sub(n - 1).max(1);
+            let mut diagonal = 0.0;
+            let (mut k, mut l) = (first, m + 1 - first);
+            while k < l {
+                diagonal += 2.0 * d[k].dot(&d[l]);
+                k += 1;
+                l -= 1;
+            }
+            if k == l {
+                diagonal += d[k].norm_squared();
+            }
+            total += diagonal / m as f64;
+        }
+        total * self.inverse_length.abs()
+    }
 }
 
 /// Where one segment's coefficients lie in [`PackedSegments`].
@@ -159,6 +187,22 @@ impl PackedSegments {
         packed
     }
 
+    /// The polynomials of the segments of interval `k`, in the order of `s`.
+    pub fn segments(&self, k: usize) -> impl Iterator<Item = Polynomials<'_>> {
+        self.headers[self.first[k]..self.first[k + 1]]
+            .iter()
+            .map(|h| self.polynomials(h))
+    }
+
+    fn polynomials(&self, h: &Header) -> Polynomials<'_> {
+        let range = h.offset..h.offset + h.len;
+        Polynomials {
+            q: &self.q[range.clone()],
+            w: &self.w[range],
+            inverse_length: h.inverse_length,
+        }
+    }
+
     /// The polynomials of the segment of interval `k` that holds the scaled time `s`, and
     /// the local variable there.
     #[inline(always)]
@@ -167,20 +211,15 @@ impl PackedSegments {
         while j + 1 < end && self.headers[j + 1].start <= s {
             j += 1;
         }
-        let h = self.headers[j];
-        let range = h.offset..h.offset + h.len;
-        let polynomials = Polynomials {
-            q: &self.q[range.clone()],
-            w: &self.w[range],
-            inverse_length: h.inverse_length,
-        };
-        (polynomials, (s - h.start) * h.inverse_length)
+        let h = &self.headers[j];
+        (self.polynomials(h), (s - h.start) * h.inverse_length)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::taylor::{record, State, ACCURATE};
 
     /// Coefficients of every degree up to `ORDER` from a fixed sequence of well-spread values.
     fn coefficients(len: usize) -> Vec<Vector3<f64>> {
@@ -227,6 +266,37 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    #[test]
+    fn acceleration_energy_matches_quadrature_of_the_samples() {
+        // Composite Simpson on |W'|^2 from the dense output's own derivative, 2000 panels.
+        let s = State {
+            q: nalgebra::Quaternion::identity(),
+            w: Vector3::new(0.5, -0.3, 1.2),
+            a: Vector3::new(2.0, 1.0, -1.0),
+        };
+        let c = Vector3::new(3.0, -2.0, 0.5);
+        let (_, segments) = record(&s, &c, 1.0, ACCURATE).unwrap();
+        assert!(segments.len() >= 2);
+        for seg in &segments {
+            let panels = 2000;
+            let f = |i: usize| {
+                seg.velocity_derivative(i as f64 / panels as f64, 1)
+                    .norm_squared()
+            };
+            let simpson: f64 = (0..panels / 2)
+                .map(|j| f(2 * j) + 4.0 * f(2 * j + 1) + f(2 * j + 2))
+                .sum::<f64>()
+                / (3.0 * panels as f64);
+            // velocity_derivative is d/ds; the energy is integral ds = length du.
+            let expected = simpson * seg.length.abs();
+            let energy = seg.polynomials().acceleration_energy();
+            assert!(
+                (energy - expected).abs() < 1e-10 * expected,
+                "{energy} against {expected}"
+            );
         }
     }
 }

@@ -47,9 +47,4 @@ impl Piece {
     pub fn segments(&self) -> &[Segment] {
         &self.segments
     }
-
-    /// `integral_0^1 |W'(s)|^2 ds`.
-    pub fn acceleration_energy(&self) -> f64 {
-        self.segments.iter().map(Segment::acceleration_energy).sum()
-    }
 }

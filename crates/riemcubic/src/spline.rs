@@ -16,6 +16,7 @@ use crate::taylor::Segment;
 use crate::taylor::{Accuracy, COARSE, ROUGH};
 use crate::validate;
 use rayon::prelude::*;
+use std::sync::OnceLock;
 
 /// Frame in which angular velocities and accelerations are expressed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -108,8 +109,8 @@ pub struct RotationSpline {
     knot_velocities: Vec<Vector3<f64>>,
     /// The dense output of every interval, in the interval's scaled time.
     dense: PackedSegments,
-    /// `Phi` on each interval.
-    energies: Vec<f64>,
+    /// `Phi` on each interval, computed when first asked for: most uses never need it.
+    energies: OnceLock<Vec<f64>>,
 }
 
 /// One interval's solution linearised in the knot velocities (unscaled units): `w'` at its
@@ -837,17 +838,12 @@ impl RotationSpline {
 
     fn assemble(times: &[f64], knot_velocities: Vec<Vector3<f64>>, pieces: Vec<Piece>) -> Self {
         let inverse_lengths = times.windows(2).map(|w| 1.0 / (w[1] - w[0])).collect();
-        let energies = pieces
-            .iter()
-            .zip(times.windows(2))
-            .map(|(p, w)| p.acceleration_energy() / (w[1] - w[0]).powi(3))
-            .collect();
         Self {
             times: times.to_vec(),
             inverse_lengths,
             knot_velocities,
             dense: PackedSegments::new(pieces),
-            energies,
+            energies: OnceLock::new(),
         }
     }
 
@@ -1014,7 +1010,21 @@ impl RotationSpline {
 
     /// `Phi` on each interval: `integral |w'|^2 dt` (rad^2/s^3).
     pub fn interval_energies(&self) -> Vec<f64> {
-        self.energies.clone()
+        self.energies
+            .get_or_init(|| {
+                // Phi = integral |W'(s)|^2 ds / h^3 in the scaled time s = (t - t_k) / h.
+                (0..self.inverse_lengths.len())
+                    .map(|k| {
+                        let scaled: f64 = self
+                            .dense
+                            .segments(k)
+                            .map(|p| p.acceleration_energy())
+                            .sum();
+                        scaled * self.inverse_lengths[k].powi(3)
+                    })
+                    .collect()
+            })
+            .clone()
     }
 
     /// `Phi = integral |w'|^2 dt` over `[t_0, t_N]` (rad^2/s^3).

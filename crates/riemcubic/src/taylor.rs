@@ -647,34 +647,6 @@ impl Segment {
             _ => p.velocity_derivative::<2>(u),
         }
     }
-
-    /// `integral |W'(s)|^2 ds` over the segment.
-    pub fn acceleration_energy(&self) -> f64 {
-        // W'(s) = sum_k d_k u^(k-1) / length with d_k = k w_k, and ds = length du, so the
-        // integral is sum_(k,l) d_k.d_l / (k + l - 1) / length: summed along the anti-diagonals
-        // k + l = m + 1, each pair once, it divides 2 order - 1 times rather than order^2.
-        let n = self.order;
-        let mut d = [Vector3::zeros(); ORDER + 1];
-        for (k, dk) in d.iter_mut().enumerate().take(n + 1).skip(1) {
-            *dk = self.w[n - k] * k as f64;
-        }
-        let mut total = 0.0;
-        for m in 1..2 * n {
-            let first = m.saturating_sub(n - 1).max(1);
-            let mut diagonal = 0.0;
-            let (mut k, mut l) = (first, m + 1 - first);
-            while k < l {
-                diagonal += 2.0 * d[k].dot(&d[l]);
-                k += 1;
-                l -= 1;
-            }
-            if k == l {
-                diagonal += d[k].norm_squared();
-            }
-            total += diagonal / m as f64;
-        }
-        total / self.length.abs()
-    }
 }
 
 /// Integrates from `start` over a scaled time `span` (either sign), calling `each_step` with the
@@ -845,33 +817,6 @@ mod tests {
                 assert!((energy - energy0).abs() < 1e-10 * energy0.abs().max(1.0));
                 assert!((q.norm() - 1.0).abs() < 1e-13);
             }
-        }
-    }
-
-    #[test]
-    fn acceleration_energy_matches_quadrature_of_the_samples() {
-        // Composite Simpson on |W'|^2 from the dense output's own derivative, 2000 panels.
-        let s = start([0.5, -0.3, 1.2], [2.0, 1.0, -1.0]);
-        let c = Vector3::new(3.0, -2.0, 0.5);
-        let (_, segments) = record(&s, &c, 1.0, ACCURATE).unwrap();
-        assert!(segments.len() >= 2);
-        for seg in &segments {
-            let panels = 2000;
-            let f = |i: usize| {
-                seg.velocity_derivative(i as f64 / panels as f64, 1)
-                    .norm_squared()
-            };
-            let simpson: f64 = (0..panels / 2)
-                .map(|j| f(2 * j) + 4.0 * f(2 * j + 1) + f(2 * j + 2))
-                .sum::<f64>()
-                / (3.0 * panels as f64);
-            // velocity_derivative is d/ds; the energy is integral ds = length du.
-            let expected = simpson * seg.length.abs();
-            let energy = seg.acceleration_energy();
-            assert!(
-                (energy - expected).abs() < 1e-10 * expected,
-                "{energy} against {expected}"
-            );
         }
     }
 
