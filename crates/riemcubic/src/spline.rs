@@ -1,7 +1,7 @@
 //! Riemannian cubic splines on SO(3): Hermite (C1, velocities given) and C2 interpolation.
 
 use nalgebra::{
-    DMatrix, DVector, Matrix3, Quaternion, SMatrix, SVector, UnitQuaternion, Vector3, U3,
+    DMatrix, DVector, Matrix3, Quaternion, SMatrix, SVector, UnitQuaternion, Vector3, LU, U3, U6,
 };
 
 use crate::assembly::{self, Ends, Intervals, Sensitivity};
@@ -117,79 +117,109 @@ pub struct RotationSpline {
 /// start and end and their derivatives with respect to the velocities at its two knots.
 type Linearisation = assembly::Linearisation<U3>;
 
-/// One interval of the C2 iteration, linearised at its current unknowns and knot velocities.
-struct Interval {
-    unknowns: Unknowns,
-    /// The Newton correction of the unknowns at fixed knot velocities, `-F_p^-1 F`.
-    correction: Unknowns,
+/// An interval's derivatives solved by the implicit function theorem: the same for every
+/// accurate residual that the polish takes with them, so worked out once per rough shot.
+#[derive(Clone)]
+struct Response {
+    /// The derivative `F_p` of the Hermite residual `F` with respect to the unknowns, factored.
+    lu: LU<f64, U6, U6>,
     /// Derivatives of the unknowns with respect to the scaled knot velocities.
     unknowns_first: SMatrix<f64, 6, 3>,
     unknowns_second: SMatrix<f64, 6, 3>,
-    /// `w'` at the ends as they are, and linearised with the correction applied.
-    current: Linearisation,
-    corrected: Linearisation,
-    /// The Hermite residual's max-norm relative to the data's velocity scale.
-    hermite_residual: f64,
-    /// The derivatives the linearisation came from.
-    derivatives: Derivatives<9>,
-    /// The dense output (empty for rough shots).
-    segments: Vec<Segment>,
+    /// Derivative of the scaled `W'(1)` with respect to the unknowns.
+    end_unknowns: SMatrix<f64, 3, 6>,
+    /// Derivatives of `w'` at the ends with respect to the knot velocities (unscaled).
+    start_first: Matrix3<f64>,
+    start_second: Matrix3<f64>,
+    end_first: Matrix3<f64>,
+    end_second: Matrix3<f64>,
 }
 
-impl Interval {
-    /// By the implicit function theorem from the derivatives of the Hermite residual `F`.
-    fn new(
-        unknowns: Unknowns,
-        residual: &SVector<f64, 6>,
-        end_acceleration: &Vector3<f64>,
-        derivatives: &Derivatives<9>,
-        segments: Vec<Segment>,
-        data: &HermiteData,
-        h: f64,
-    ) -> Option<Self> {
+impl Response {
+    fn new(derivatives: &Derivatives<9>, h: f64) -> Option<Self> {
         let lu = derivatives.residual.fixed_columns::<6>(3).into_owned().lu();
         let residual_first: SMatrix<f64, 6, 3> = derivatives.residual.fixed_columns::<3>(0).into();
         let mut residual_second = SMatrix::<f64, 6, 3>::zeros();
         residual_second
             .fixed_rows_mut::<3>(0)
             .copy_from(&-Matrix3::identity());
-        let correction = -lu.solve(residual)?;
         let unknowns_first = -lu.solve(&residual_first)?;
         let unknowns_second = -lu.solve(&residual_second)?;
         let end_jac = &derivatives.end_acceleration;
-        let end_unknowns = end_jac.fixed_columns::<6>(3);
-        let a0: Vector3<f64> = unknowns.fixed_rows::<3>(0).into();
-        let current = Linearisation {
-            start: a0 / (h * h),
-            end: end_acceleration / (h * h),
+        let end_unknowns: SMatrix<f64, 3, 6> = end_jac.fixed_columns::<6>(3).into();
+        Some(Self {
             start_first: unknowns_first.fixed_rows::<3>(0) / h,
             start_second: unknowns_second.fixed_rows::<3>(0) / h,
             end_first: (end_jac.fixed_columns::<3>(0) + end_unknowns * unknowns_first) / h,
             end_second: (end_unknowns * unknowns_second) / h,
+            lu,
+            unknowns_first,
+            unknowns_second,
+            end_unknowns,
+        })
+    }
+}
+
+/// One interval of the C2 iteration, linearised at its current unknowns and knot velocities.
+struct Interval {
+    unknowns: Unknowns,
+    /// The Newton correction of the unknowns at fixed knot velocities, `-F_p^-1 F`.
+    correction: Unknowns,
+    /// The derivatives the linearisation came from.
+    response: Response,
+    /// `w'` at the ends as they are, and linearised with the correction applied.
+    current: Linearisation,
+    corrected: Linearisation,
+    /// The Hermite residual's max-norm relative to the data's velocity scale.
+    hermite_residual: f64,
+    /// The dense output (empty for rough shots).
+    segments: Vec<Segment>,
+}
+
+impl Interval {
+    /// The linearisation at `unknowns` from the residual `F` there and the `response` of a
+    /// nearby shot.
+    fn new(
+        unknowns: Unknowns,
+        residual: &SVector<f64, 6>,
+        end_acceleration: &Vector3<f64>,
+        response: Response,
+        segments: Vec<Segment>,
+        data: &HermiteData,
+        h: f64,
+    ) -> Option<Self> {
+        let correction = -response.lu.solve(residual)?;
+        let a0: Vector3<f64> = unknowns.fixed_rows::<3>(0).into();
+        let current = Linearisation {
+            start: a0 / (h * h),
+            end: end_acceleration / (h * h),
+            start_first: response.start_first,
+            start_second: response.start_second,
+            end_first: response.end_first,
+            end_second: response.end_second,
             scale: assembly::acceleration_scale(data.velocity_scale(), h),
         };
         let corrected = Linearisation {
             start: current.start + correction.fixed_rows::<3>(0) / (h * h),
-            end: current.end + end_unknowns * correction / (h * h),
+            end: current.end + response.end_unknowns * correction / (h * h),
             ..current.clone()
         };
         Some(Self {
             unknowns,
             correction,
-            unknowns_first,
-            unknowns_second,
+            response,
             current,
             corrected,
             hermite_residual: residual.amax() / data.velocity_scale(),
-            derivatives: *derivatives,
             segments,
         })
     }
 
     /// The unknowns after a Newton step of `damping` times `(dv0, dv1)` in the knot velocities.
     fn stepped(&self, dv0: &Vector3<f64>, dv1: &Vector3<f64>, h: f64, damping: f64) -> Unknowns {
+        let r = &self.response;
         self.unknowns
-            + (self.correction + self.unknowns_first * (dv0 * h) + self.unknowns_second * (dv1 * h))
+            + (self.correction + r.unknowns_first * (dv0 * h) + r.unknowns_second * (dv1 * h))
                 * damping
     }
 }
@@ -378,7 +408,7 @@ impl C2Problem<'_> {
                 unknowns[k],
                 &shot.residual,
                 &shot.end_acceleration,
-                &shot.derivatives,
+                Response::new(&shot.derivatives, self.h[k]).ok_or(())?,
                 Vec::new(),
                 &data,
                 self.h[k],
@@ -393,7 +423,7 @@ impl C2Problem<'_> {
         &self,
         v: &[Vector3<f64>],
         unknowns: &[Unknowns],
-        previous: &[Derivatives<9>],
+        previous: &[Response],
     ) -> Option<Vec<Interval>> {
         map_intervals(self.h.len(), |k| {
             let data = self.data(v, k);
@@ -402,7 +432,7 @@ impl C2Problem<'_> {
                 unknowns[k],
                 &residual,
                 &end.a,
-                &previous[k],
+                previous[k].clone(),
                 segments,
                 &data,
                 self.h[k],
@@ -461,10 +491,10 @@ impl C2Problem<'_> {
             .map(|k| intervals[k].stepped(&step[k], &step[k + 1], self.h[k], 1.0))
             .collect();
         v.iter_mut().zip(&step).for_each(|(v, s)| *v += s);
-        let derivatives: Vec<Derivatives<9>> = intervals.iter().map(|i| i.derivatives).collect();
+        let responses: Vec<Response> = intervals.iter().map(|i| i.response.clone()).collect();
         let mut polished = 0;
         loop {
-            intervals = self.accurate(&v, &unknowns, &derivatives)?;
+            intervals = self.accurate(&v, &unknowns, &responses)?;
             m = self.measure(&intervals, None);
             if (m.hermite <= hermite::TARGET && m.c2 <= C2_TARGET) || polished == POLISH_ITERATIONS
             {

@@ -716,7 +716,9 @@ pub(crate) fn record(
     span: f64,
     accuracy: Accuracy,
 ) -> Option<(State, Vec<Segment>)> {
-    let mut segments = Vec::new();
+    // Room for the two steps that a knot interval usually takes: a segment is over 1 kB, and
+    // growing from one would copy it.
+    let mut segments = Vec::with_capacity(2);
     let end = flow(start, c, span, accuracy, |e, s, h| {
         segments.push(Segment::new(e, s, h))
     })?;
