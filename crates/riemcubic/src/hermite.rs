@@ -10,7 +10,8 @@ use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
 
 use crate::continuation::continuation;
 use crate::so3;
-use crate::taylor::{self, Accuracy, Segment, State, Variation, ACCURATE, ROUGH, ROUGH_HERMITE};
+use crate::symmetries;
+use crate::taylor::{self, Accuracy, Segment, State, ACCURATE, ROUGH, ROUGH_HERMITE};
 
 /// Residuals below this (times the data's velocity scale) end the iteration.
 pub(crate) const TARGET: f64 = 1e-14;
@@ -139,24 +140,7 @@ pub(crate) fn shoot<const D: usize>(
     accuracy: Accuracy,
 ) -> Option<Shot<D>> {
     let (start, c) = data.start(p);
-    let mut variation = Variation::<D> {
-        dw: SMatrix::zeros(),
-        da: SMatrix::zeros(),
-        xi: SMatrix::zeros(),
-    };
-    let mut dc = SMatrix::<f64, 3, D>::zeros();
-    if D == 9 {
-        variation
-            .dw
-            .fixed_view_mut::<3, 3>(0, 0)
-            .fill_with_identity();
-    }
-    variation
-        .da
-        .fixed_view_mut::<3, 3>(0, D - 6)
-        .fill_with_identity();
-    dc.fixed_view_mut::<3, 3>(0, D - 3).fill_with_identity();
-    let (end, var) = taylor::flow_with_variation(&start, &c, 1.0, accuracy, variation, &dc)?;
+    let (end, var) = symmetries::flow_with_jacobian::<D>(&start, &c, accuracy)?;
     // Moving x(1) to x(1) exp(xi) changes e = log(x(1)^-1 x1) by -J_l^-1(e) xi.
     let (residual, e) = data.residual(&end);
     let mut jacobian = SMatrix::<f64, 6, D>::zeros();

@@ -55,6 +55,7 @@ mod pose;
 mod reduced;
 pub mod so3;
 mod spline;
+mod symmetries;
 mod taylor;
 mod validate;
 

@@ -1,0 +1,328 @@
+//! The Jacobian of a flow of the reduced equation, with most of its columns in closed form from
+//! the symmetries of the equation, so that only the directions they miss are integrated.
+//!
+//! Take the parameters `p = (W(0), W'(0), C)` of a flow over `s` in `[0, 1]` from a fixed
+//! rotation `x(0)`, and its response `(dW(1), dW'(1), xi)` with `x(1) -> x(1) exp(xi)`. Every
+//! one-parameter symmetry of `W'' = W' x W + C`, `x' = x W` maps solutions to solutions, so its
+//! generator is a solution of the variational equations, known from the solution itself:
+//! - time translation, `x(s + e)`: `dW = W'`, `dW' = W''`, `dC = 0`, `xi = W`;
+//! - time scaling, `x((1 + e) s)`: `dW = W + s W'`, `dW' = 2 W' + s W''`, `dC = 3 C`,
+//!   `xi = s W`;
+//! - right translation, `x(s) exp(e zeta)`: `dW = -zeta x W`, `dW' = -zeta x W'`,
+//!   `dC = -zeta x C`, `xi = zeta`;
+//! - left translation, `x(0) exp(e zeta) x(0)^-1 x(s)`: `W` unchanged and `xi = r^-1 zeta`
+//!   with `r = x(0)^-1 x(s)`, which takes the start rotation out of the first and the third.
+//!
+//! These give up to five of the nine directions of `p`, so only four parameters (five for a
+//! rotation about a fixed axis, nine at rest) need their variations integrated: four lanes of
+//! one vector register instead of nine. Row elimination on the known directions chooses which
+//! (see [`Split`]), and `J K = Y_K` gives the responses to the others.
+
+use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
+
+use crate::taylor::{self, Accuracy, State, Variation};
+
+/// A direction in the parameters `(W(0), W'(0), C)`, or a response `(dW(1), dW'(1), xi)`.
+type Nine = SVector<f64, 9>;
+
+/// A known direction is used only if at least this fraction of its length lies off the span of
+/// those taken before it: their responses carry the nominal flow's truncation error, which
+/// a nearly dependent set would amplify.
+const INDEPENDENCE: f64 = 0.1;
+
+/// The number of symmetry directions: time translation, time scaling, and right translation
+/// about each axis.
+const SYMMETRIES: usize = 5;
+
+fn stack(a: &Vector3<f64>, b: &Vector3<f64>, c: &Vector3<f64>) -> Nine {
+    let mut v = Nine::zeros();
+    v.fixed_rows_mut::<3>(0).copy_from(a);
+    v.fixed_rows_mut::<3>(3).copy_from(b);
+    v.fixed_rows_mut::<3>(6).copy_from(c);
+    v
+}
+
+/// The symmetry directions at the start of a flow.
+fn directions(start: &State, c: &Vector3<f64>) -> [Nine; SYMMETRIES] {
+    let (w, a) = (start.w, start.a);
+    let turn = |zeta: Vector3<f64>| stack(&-zeta.cross(&w), &-zeta.cross(&a), &-zeta.cross(c));
+    [
+        stack(&a, &(a.cross(&w) + c), &Vector3::zeros()),
+        stack(&w, &(2.0 * a), &(3.0 * c)),
+        turn(Vector3::x()),
+        turn(Vector3::y()),
+        turn(Vector3::z()),
+    ]
+}
+
+/// Their responses at the end of the flow, in the order of [`directions`].
+fn responses_of_symmetries(start: &State, end: &State, c: &Vector3<f64>) -> [Nine; SYMMETRIES] {
+    let (w, a) = (end.w, end.a);
+    let jerk = a.cross(&w) + c;
+    // r^-1 v with r = x(0)^-1 x(1).
+    let relative =
+        UnitQuaternion::new_normalize(end.q).inverse() * UnitQuaternion::new_normalize(start.q);
+    let turn = |zeta: Vector3<f64>| {
+        stack(
+            &-zeta.cross(&w),
+            &-zeta.cross(&a),
+            &(zeta - relative * zeta),
+        )
+    };
+    [
+        stack(&a, &jerk, &(w - relative * start.w)),
+        stack(&(w + a), &(2.0 * a + jerk), &w),
+        turn(Vector3::x()),
+        turn(Vector3::y()),
+        turn(Vector3::z()),
+    ]
+}
+
+/// Which parameters to integrate and which to take from the symmetries: row elimination with
+/// partial pivoting on the known directions `K` picks one pivot parameter per independent
+/// direction; the other parameters are integrated as unit directions, and the responses to the
+/// pivot parameters follow from `K`.
+struct Split {
+    /// The independent known directions (the first `known`), in the order of `directions`.
+    columns: [usize; SYMMETRIES],
+    /// Their pivot parameters.
+    pivots: [usize; SYMMETRIES],
+    known: usize,
+    /// The parameters integrated (the first `integrated`), in increasing order.
+    free: [usize; 9],
+    integrated: usize,
+}
+
+impl Split {
+    fn new(directions: &[Nine; SYMMETRIES]) -> Self {
+        let mut split = Self {
+            columns: [0; SYMMETRIES],
+            pivots: [0; SYMMETRIES],
+            known: 0,
+            free: [0; 9],
+            integrated: 0,
+        };
+        // The eliminated directions, each 1 at its pivot and 0 at the pivots before it.
+        let mut eliminated = [Nine::zeros(); SYMMETRIES];
+        for (i, d) in directions.iter().enumerate() {
+            let size = d.amax();
+            if !(size > 0.0 && size.is_finite()) {
+                continue;
+            }
+            let mut v = *d;
+            for (l, &p) in eliminated.iter().zip(&split.pivots).take(split.known) {
+                v.axpy(-v[p], l, 1.0);
+            }
+            let pivots = &split.pivots[..split.known];
+            let (p, largest) = (0..9)
+                .filter(|r| !pivots.contains(r))
+                .map(|r| (r, v[r].abs()))
+                .fold((0, -1.0), |best, x| if x.1 > best.1 { x } else { best });
+            if largest >= INDEPENDENCE * size {
+                eliminated[split.known] = v / v[p];
+                split.columns[split.known] = i;
+                split.pivots[split.known] = p;
+                split.known += 1;
+            }
+        }
+        for r in 0..9 {
+            if !split.pivots[..split.known].contains(&r) {
+                split.free[split.integrated] = r;
+                split.integrated += 1;
+            }
+        }
+        split
+    }
+
+    /// Every parameter integrated.
+    fn none() -> Self {
+        Self {
+            columns: [0; SYMMETRIES],
+            pivots: [0; SYMMETRIES],
+            known: 0,
+            free: std::array::from_fn(|j| j),
+            integrated: 9,
+        }
+    }
+}
+
+/// The flow, and the responses to the unit directions of the parameters `free` (of
+/// `(W(0), W'(0), C)`), integrated as a variation.
+fn integrated<const F: usize>(
+    start: &State,
+    c: &Vector3<f64>,
+    accuracy: Accuracy,
+    free: &[usize],
+) -> Option<(State, [Nine; F])> {
+    let unit = |offset: usize| -> SMatrix<f64, 3, F> {
+        SMatrix::from_fn(|i, j| f64::from(free[j] == offset + i))
+    };
+    let variation = Variation::<F> {
+        dw: unit(0),
+        da: unit(3),
+        xi: SMatrix::zeros(),
+    };
+    let (end, v) = taylor::flow_with_variation(start, c, 1.0, accuracy, variation, &unit(6))?;
+    let responses = std::array::from_fn(|j| {
+        stack(
+            &v.dw.column(j).into(),
+            &v.da.column(j).into(),
+            &v.xi.column(j).into(),
+        )
+    });
+    Some((end, responses))
+}
+
+/// The flow from `start` with constant `c` over `s` in `[0, 1]`, and its Jacobian with respect
+/// to the last `D` of the parameters `(W(0), W'(0), C)`, as a variation.
+pub(crate) fn flow_with_jacobian<const D: usize>(
+    start: &State,
+    c: &Vector3<f64>,
+    accuracy: Accuracy,
+) -> Option<(State, Variation<D>)> {
+    let last: [usize; D] = std::array::from_fn(|j| 9 - D + j);
+    if D < 9 {
+        // Six parameters (a Hermite Jacobian in W'(0) and C) fit in two registers of four
+        // anyway, and then the symmetries' own arithmetic costs more than it saves (measured).
+        let (end, responses) = integrated::<D>(start, c, accuracy, &last)?;
+        let column = |rows: usize| SMatrix::from_fn(|i, j| responses[j][rows + i]);
+        let variation = Variation {
+            dw: column(0),
+            da: column(3),
+            xi: column(6),
+        };
+        return Some((end, variation));
+    }
+    let directions = directions(start, c);
+    let mut split = Split::new(&directions);
+    // The number of parameters integrated is a constant of the code that integrates them:
+    // four (the general case) or five (a rotation about a fixed axis), else all nine.
+    let free = &split.free[..split.integrated];
+    fn padded<const F: usize>((end, r): (State, [Nine; F])) -> (State, [Nine; 9]) {
+        let mut all = [Nine::zeros(); 9];
+        all[..F].copy_from_slice(&r);
+        (end, all)
+    }
+    let (end, responses) = match split.integrated {
+        4 => padded(integrated::<4>(start, c, accuracy, free)?),
+        5 => padded(integrated::<5>(start, c, accuracy, free)?),
+        _ => {
+            split = Split::none();
+            integrated::<9>(start, c, accuracy, &split.free)?
+        }
+    };
+    let mut jacobian = SMatrix::<f64, 9, 9>::zeros();
+    for (&r, response) in split.free[..split.integrated].iter().zip(&responses) {
+        jacobian.set_column(r, response);
+    }
+    if split.known > 0 {
+        // J K = Y_K: with K split into its pivot rows K_p and the rest, the columns of J at the
+        // pivots are (Y_K - J_free K_free) K_p^-1. Padded to five with the identity.
+        let known = responses_of_symmetries(start, &end, c);
+        let mut z = SMatrix::<f64, 9, SYMMETRIES>::zeros();
+        let mut pivot_rows = SMatrix::<f64, SYMMETRIES, SYMMETRIES>::identity();
+        for j in 0..split.known {
+            let (d, mut y) = (&directions[split.columns[j]], known[split.columns[j]]);
+            for &r in &split.free[..split.integrated] {
+                y.axpy(-d[r], &jacobian.column(r), 1.0);
+            }
+            z.set_column(j, &y);
+            for (k, &p) in split.pivots[..split.known].iter().enumerate() {
+                pivot_rows[(k, j)] = d[p];
+            }
+        }
+        // J_p K_p = Z, so K_p^T J_p^T = Z^T.
+        let solved = pivot_rows.transpose().lu().solve(&z.transpose())?;
+        for (k, &p) in split.pivots[..split.known].iter().enumerate() {
+            jacobian.set_column(p, &solved.row(k).transpose());
+        }
+    }
+    Some((
+        end,
+        Variation {
+            dw: jacobian.fixed_view::<3, D>(0, 9 - D).into(),
+            da: jacobian.fixed_view::<3, D>(3, 9 - D).into(),
+            xi: jacobian.fixed_view::<3, D>(6, 9 - D).into(),
+        },
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::taylor::{flow, ACCURATE, ROUGH};
+    use nalgebra::Quaternion;
+
+    fn jacobian_by_integration(start: &State, c: &Vector3<f64>) -> Variation<9> {
+        let all: [usize; 9] = std::array::from_fn(|j| j);
+        let (_, r) = integrated::<9>(start, c, ACCURATE, &all).unwrap();
+        let column = |rows: usize| SMatrix::from_fn(|i, j| r[j][rows + i]);
+        Variation {
+            dw: column(0),
+            da: column(3),
+            xi: column(6),
+        }
+    }
+
+    fn state(q: [f64; 4], w: [f64; 3], a: [f64; 3]) -> State {
+        State {
+            q: Quaternion::new(q[0], q[1], q[2], q[3]).normalize(),
+            w: Vector3::from(w),
+            a: Vector3::from(a),
+        }
+    }
+
+    #[test]
+    fn jacobian_matches_the_integrated_variations() {
+        // General data (five known directions), a rotation about a fixed axis (four), and
+        // rest (none): each against all nine variations integrated.
+        let cases = [
+            (
+                state([0.8, 0.1, -0.5, 0.3], [0.5, -0.3, 1.2], [2.0, 1.0, -1.0]),
+                Vector3::new(3.0, -2.0, 0.5),
+                5,
+            ),
+            (
+                state([1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.7], [0.0, 0.0, -0.4]),
+                Vector3::new(0.0, 0.0, 0.9),
+                4,
+            ),
+            (
+                state([0.2, 0.9, 0.1, -0.3], [0.0; 3], [0.0; 3]),
+                Vector3::zeros(),
+                0,
+            ),
+        ];
+        for (start, c, known) in cases {
+            assert_eq!(Split::new(&directions(&start, &c)).known, known);
+            let (_, fast) = flow_with_jacobian::<9>(&start, &c, ACCURATE).unwrap();
+            let full = jacobian_by_integration(&start, &c);
+            for (x, y) in [(fast.dw, full.dw), (fast.da, full.da), (fast.xi, full.xi)] {
+                assert!((x - y).amax() < 1e-9, "{x} against {y}");
+            }
+        }
+    }
+
+    #[test]
+    fn known_responses_are_variations() {
+        // Each symmetry direction integrated as a variation (from the start rotation moved as
+        // its generator says) ends at its closed-form response.
+        let start = state([0.8, 0.1, -0.5, 0.3], [0.5, -0.3, 1.2], [2.0, 1.0, -1.0]);
+        let c = Vector3::new(3.0, -2.0, 0.5);
+        let end = flow(&start, &c, 1.0, ROUGH, |_, _, _| {}).unwrap();
+        let full = jacobian_by_integration(&start, &c);
+        let j = SMatrix::<f64, 9, 9>::from_fn(|i, k| match i / 3 {
+            0 => full.dw[(i % 3, k)],
+            1 => full.da[(i % 3, k)],
+            _ => full.xi[(i % 3, k)],
+        });
+        let known = responses_of_symmetries(&start, &end, &c);
+        for (d, r) in directions(&start, &c).iter().zip(known) {
+            assert!(
+                (j * d - r).amax() < 1e-6 * r.amax().max(1.0),
+                "{}",
+                j * d - r
+            );
+        }
+    }
+}
