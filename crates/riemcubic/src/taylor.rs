@@ -189,29 +189,27 @@ impl Convolution {
         }
     }
 
-    /// Sets `w[m]` (and `a[m - 1]`) and clears the `a` from `m` on that the products of the
-    /// next order read, times a zero: they may hold coefficients of an earlier step.
+    /// Sets `w[m]` (and `a[m - 1]`).
+    ///
+    /// The products of the next orders also read the `a` and `q` of the orders above, which
+    /// may hold the coefficients of an earlier step of the same flow (finite, or the flow would
+    /// have ended) or the zeros of [`Self::zeros`], but always times the zeros past `ORDER` in
+    /// `reversed`, which are never written.
     fn set_w(&mut self, m: usize, w: &Vector3<f64>) {
         for i in 0..3 {
             self.reversed[i][ORDER - m] = w[i];
             if m > 0 {
                 self.a[i][m - 1] = w[i] * m as f64;
             }
-            let end = (m + LANES - 1).min(PADDED);
-            self.a[i][m..end].fill(0.0);
         }
     }
 
-    /// Sets `q[m]` and clears the `q` after it that the next products read, as
-    /// [`Self::set_w`] does. The `reversed` entries past `ORDER`, the only others read before
-    /// they are written, are never written.
+    /// Sets `q[m]`.
     fn set_q(&mut self, m: usize, q: &Quaternion<f64>) {
         self.q[0][m] = q.w;
         for i in 0..3 {
             self.q[i + 1][m] = q.coords[i];
         }
-        let end = (m + LANES).min(PADDED);
-        (0..4).for_each(|i| self.q[i][m + 1..end].fill(0.0));
     }
 
     /// At order `k`: `sum_j q[j] (0, w[k - j])` as a quaternion and `sum_j a[j] x w[k - j]`.
