@@ -288,8 +288,10 @@ mod sse2 {
 #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
 mod avx {
     use core::arch::x86_64::{
-        __m256d, _mm256_add_pd, _mm256_andnot_pd, _mm256_div_pd, _mm256_loadu_pd, _mm256_max_pd,
-        _mm256_mul_pd, _mm256_set1_pd, _mm256_setzero_pd, _mm256_storeu_pd, _mm256_sub_pd,
+        __m256d, _mm256_add_pd, _mm256_andnot_pd, _mm256_castpd256_pd128, _mm256_div_pd,
+        _mm256_extractf128_pd, _mm256_loadu_pd, _mm256_max_pd, _mm256_mul_pd, _mm256_set1_pd,
+        _mm256_setzero_pd, _mm256_storeu_pd, _mm256_sub_pd, _mm_add_pd, _mm_add_sd, _mm_cvtsd_f64,
+        _mm_unpackhi_pd,
     };
     use core::ops::{Add, AddAssign, Div, Mul, Sub, SubAssign};
 
@@ -344,9 +346,14 @@ mod avx {
         }
         #[inline(always)]
         fn total(self) -> f64 {
-            let mut four = [0.0; 4];
-            unsafe { _mm256_storeu_pd(four.as_mut_ptr(), self.0) }
-            (four[0] + four[2]) + (four[1] + four[3])
+            // (l0 + l2, l1 + l3), then the sum of those two: the order of F64x2x2.
+            unsafe {
+                let halves = _mm_add_pd(
+                    _mm256_castpd256_pd128(self.0),
+                    _mm256_extractf128_pd::<1>(self.0),
+                );
+                _mm_cvtsd_f64(_mm_add_sd(halves, _mm_unpackhi_pd(halves, halves)))
+            }
         }
     }
 
