@@ -3,8 +3,8 @@
 //! In scaled time `s` in `[0, 1]`, given the end rotations `x0`, `x1` and the scaled body
 //! velocities `W0`, `W1`, find `A0 = W'(0)` and the constant `C` of `W'' = W' x W + C` such that
 //! `W(1) = W1` and `x(1) = x1`. Newton shooting with the Jacobian from the variational
-//! equations, started at the Lie-algebra cubic; damped by backtracking, and if that fails,
-//! continued in the data from the trivial problem.
+//! equations, started at the Lie-algebra cubic corrected to fourth order in the data; damped by
+//! backtracking, and if that fails, continued in the data from the trivial problem.
 
 use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
 
@@ -58,21 +58,65 @@ impl HermiteData {
     /// `W'(0)`), while `W(1) = W1` asks `phi'(1) = W1 + r x W1 / 2`. So the Lie-algebra cubic of
     /// the shifted data `r - g / 6`, `W1 + r x W1 / 2 - g / 2` solves it to third order.
     fn second_order(&self) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
-        let cubic = |r: Vector3<f64>, w1: Vector3<f64>| {
-            (
-                6.0 * r - 4.0 * self.w0 - 2.0 * w1,
-                6.0 * (self.w0 + w1) - 12.0 * r,
-            )
-        };
         let r = self.chord();
-        let (a, _) = cubic(r, self.w1);
+        let (a, _) = self.cubic(r, self.w1);
         let g = 0.5 * a.cross(&self.w0);
-        let (a0, c) = cubic(r - g / 6.0, self.w1 + 0.5 * r.cross(&self.w1) - g / 2.0);
+        let (a0, c) = self.cubic(r - g / 6.0, self.w1 + 0.5 * r.cross(&self.w1) - g / 2.0);
         (a0, c, g)
     }
 
-    /// The first guess of the unknowns: the second-order cubic.
+    /// `(W'(0), C)` of the Lie-algebra cubic `phi` from `W0` to `phi(1) = r`, `phi'(1) = w1`.
+    fn cubic(&self, r: Vector3<f64>, w1: Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+        (
+            6.0 * r - 4.0 * self.w0 - 2.0 * w1,
+            6.0 * (self.w0 + w1) - 12.0 * r,
+        )
+    }
+
+    /// The first guess of the unknowns: the solution to fourth order in the data.
+    ///
+    /// With `x = x0 exp(phi)` and `W = phi' - phi x phi' / 2 + phi x (phi x phi') / 6 + O(4)`,
+    /// the equation is `phi''' = C + N(s)` with, to third order,
+    /// `N = phi'' x phi' / 2 + phi x phi''' / 2 - 2/3 phi'' x (phi x phi')
+    /// + [phi' x (phi x phi'') - phi x (phi' x phi'') - phi x (phi x C)] / 6`,
+    /// and the end conditions are exactly `phi(1) = r`, `phi'(1) = J_r^-1(r) W1`. `N` from the
+    /// second-order cubic is right to third order; the Lie-algebra cubic of the data shifted by
+    /// the triple integral `P` of `N` (`P(1) = int (1 - s)^2 / 2 N`, `P'(1) = int (1 - s) N`,
+    /// exact by five-point Gauss-Legendre, `N` being of degree six) then solves to fourth order,
+    /// with `W'(0) = phi''(0)` and `C` those of the cubic (`P` starts with `N(0) s^3 / 6`).
     pub fn first_guess(&self) -> Unknowns {
+        // Gauss-Legendre nodes and weights on [0, 1].
+        const GAUSS: [(f64, f64); 5] = [
+            (0.046_910_077_030_668_004, 0.118_463_442_528_094_54),
+            (0.230_765_344_947_158_45, 0.239_314_335_249_683_24),
+            (0.5, 0.284_444_444_444_444_44),
+            (0.769_234_655_052_841_5, 0.239_314_335_249_683_24),
+            (0.953_089_922_969_332, 0.118_463_442_528_094_54),
+        ];
+        let (a, c, g) = self.second_order();
+        // The second-order cubic: phi = W0 s + a s^2 / 2 + b s^3 / 6.
+        let b = c + g;
+        let (mut shift, mut slope_shift) = (Vector3::zeros(), Vector3::zeros());
+        for (s, weight) in GAUSS {
+            let d2 = a + s * b;
+            let d1 = self.w0 + s * (a + s * b / 2.0);
+            let phi = s * (self.w0 + s * (a / 2.0 + s * b / 6.0));
+            let n = 0.5 * (d2.cross(&d1) + phi.cross(&b)) - (2.0 / 3.0) * d2.cross(&phi.cross(&d1))
+                + (d1.cross(&phi.cross(&d2))
+                    - phi.cross(&d1.cross(&d2))
+                    - phi.cross(&phi.cross(&c)))
+                    / 6.0;
+            shift += n * (weight * (1.0 - s) * (1.0 - s) / 2.0);
+            slope_shift += n * (weight * (1.0 - s));
+        }
+        let r = self.chord();
+        let w1 = so3::left_jacobian_inverse(&-r) * self.w1;
+        let (a0, c) = self.cubic(r - shift, w1 - slope_shift);
+        Unknowns::new(a0.x, a0.y, a0.z, c.x, c.y, c.z)
+    }
+
+    /// The unknowns of the second-order cubic.
+    fn second_order_guess(&self) -> Unknowns {
         let (a0, c, _) = self.second_order();
         Unknowns::new(a0.x, a0.y, a0.z, c.x, c.y, c.z)
     }
@@ -320,7 +364,7 @@ fn continued<const D: usize>(data: &HermiteData) -> Result<HermiteSolution<D>, f
         let guess = if lambda > 0.0 {
             current + (current - previous.1) * ((next - lambda) / (lambda - previous.0))
         } else {
-            scaled(next).first_guess()
+            scaled(next).second_order_guess()
         };
         match newton::<D>(&scaled(next), guess) {
             Ok(solution) => {
@@ -337,15 +381,20 @@ fn continued<const D: usize>(data: &HermiteData) -> Result<HermiteSolution<D>, f
     solved.filter(|_| reached).ok_or(best)
 }
 
-/// Solves the Hermite problem from `guess` (the Lie-algebra cubic if `None`); `Err` carries
-/// the smallest residual reached.
+/// Solves the Hermite problem from `guess`; if `None`, from the fourth-order guess, or where
+/// Newton fails from it (large data, beyond the reach of the series), from the second-order
+/// cubic. `Err` carries the smallest residual reached.
 pub(crate) fn solve<const D: usize>(
     data: &HermiteData,
     guess: Option<Unknowns>,
 ) -> Result<HermiteSolution<D>, f64> {
-    let guess = guess.unwrap_or_else(|| data.first_guess());
-    newton::<D>(data, guess)
-        .or_else(|first| continued::<D>(data).map_err(|second| first.min(second)))
+    let first = match guess {
+        Some(guess) => newton::<D>(data, guess),
+        None => newton::<D>(data, data.first_guess()).or_else(|first| {
+            newton::<D>(data, data.second_order_guess()).map_err(|second| first.min(second))
+        }),
+    };
+    first.or_else(|first| continued::<D>(data).map_err(|second| first.min(second)))
 }
 
 #[cfg(test)]
@@ -385,6 +434,26 @@ mod tests {
                 .unwrap_or_else(|r| panic!("seed {seed}: residual {r:e}, data {data:?}"));
             let (residual, _, _) = accurate(&data, &solution.unknowns).unwrap();
             assert!(residual.amax() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn first_guess_is_right_to_fourth_order() {
+        // Halving the data divides the error of the guess by 16 (by 8 at third order).
+        for seed in 0..6 {
+            let data = random_data(seed, 2.0, 2.0);
+            let error = |scale: f64| {
+                let scaled = HermiteData {
+                    x0: data.x0,
+                    x1: data.x0 * so3::exp(&(data.chord() * scale)),
+                    w0: data.w0 * scale,
+                    w1: data.w1 * scale,
+                };
+                let solution = solve::<6>(&scaled, None).unwrap();
+                (scaled.first_guess() - solution.unknowns).amax()
+            };
+            let ratio = error(0.1) / error(0.05);
+            assert!(ratio > 13.0, "seed {seed}: error ratio {ratio}");
         }
     }
 
