@@ -40,6 +40,10 @@ pub(crate) struct HermiteData {
 /// The unknowns: `A0 = W'(0)` and `C`.
 pub(crate) type Unknowns = SVector<f64, 6>;
 
+fn unknowns(a0: &Vector3<f64>, c: &Vector3<f64>) -> Unknowns {
+    Unknowns::new(a0.x, a0.y, a0.z, c.x, c.y, c.z)
+}
+
 impl HermiteData {
     pub fn velocity_scale(&self) -> f64 {
         1.0_f64.max(self.w0.amax()).max(self.w1.amax())
@@ -57,8 +61,8 @@ impl HermiteData {
     /// `phi''' = C + g` with `g = A x W0 / 2` constant to second order (`A` the first-order
     /// `W'(0)`), while `W(1) = W1` asks `phi'(1) = W1 + r x W1 / 2`. So the Lie-algebra cubic of
     /// the shifted data `r - g / 6`, `W1 + r x W1 / 2 - g / 2` solves it to third order.
-    fn second_order(&self) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
-        let r = self.chord();
+    /// `r` is the [`chord`](Self::chord).
+    fn second_order(&self, r: Vector3<f64>) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
         let (a, _) = self.cubic(r, self.w1);
         let g = 0.5 * a.cross(&self.w0);
         let (a0, c) = self.cubic(r - g / 6.0, self.w1 + 0.5 * r.cross(&self.w1) - g / 2.0);
@@ -79,7 +83,8 @@ impl HermiteData {
     /// the equation is `phi''' = C + N(s)` with, to third order,
     /// `N = phi'' x phi' / 2 + phi x phi''' / 2 - 2/3 phi'' x (phi x phi')
     /// + [phi' x (phi x phi'') - phi x (phi' x phi'') - phi x (phi x C)] / 6`,
-    /// and the end conditions are exactly `phi(1) = r`, `phi'(1) = J_r^-1(r) W1`. `N` from the
+    /// and the end conditions are `phi(1) = r`,
+    /// `phi'(1) = J_r^-1(r) W1 = W1 + r x W1 / 2 + r x (r x W1) / 12 + O(5)`. `N` from the
     /// second-order cubic is right to third order; the Lie-algebra cubic of the data shifted by
     /// the triple integral `P` of `N` (`P(1) = int (1 - s)^2 / 2 N`, `P'(1) = int (1 - s) N`,
     /// exact by five-point Gauss-Legendre, `N` being of degree six) then solves to fourth order,
@@ -93,7 +98,8 @@ impl HermiteData {
             (0.769_234_655_052_841_5, 0.239_314_335_249_683_24),
             (0.953_089_922_969_332, 0.118_463_442_528_094_54),
         ];
-        let (a, c, g) = self.second_order();
+        let r = self.chord();
+        let (a, c, g) = self.second_order(r);
         // The second-order cubic: phi = W0 s + a s^2 / 2 + b s^3 / 6.
         let b = c + g;
         let (mut shift, mut slope_shift) = (Vector3::zeros(), Vector3::zeros());
@@ -109,24 +115,25 @@ impl HermiteData {
             shift += n * (weight * (1.0 - s) * (1.0 - s) / 2.0);
             slope_shift += n * (weight * (1.0 - s));
         }
-        let r = self.chord();
-        let w1 = so3::left_jacobian_inverse(&-r) * self.w1;
+        let half_turn = 0.5 * r.cross(&self.w1);
+        let w1 = self.w1 + half_turn + r.cross(&half_turn) / 6.0;
         let (a0, c) = self.cubic(r - shift, w1 - slope_shift);
-        Unknowns::new(a0.x, a0.y, a0.z, c.x, c.y, c.z)
+        unknowns(&a0, &c)
     }
 
     /// The unknowns of the second-order cubic.
     fn second_order_guess(&self) -> Unknowns {
-        let (a0, c, _) = self.second_order();
-        Unknowns::new(a0.x, a0.y, a0.z, c.x, c.y, c.z)
+        let (a0, c, _) = self.second_order(self.chord());
+        unknowns(&a0, &c)
     }
 
     /// `W'(0)` and `W'(1)` of the second-order cubic: `W' = phi'' - phi x phi'' / 2`, with
     /// `phi''(1) = A0 + C + g`.
     pub fn second_order_accelerations(&self) -> (Vector3<f64>, Vector3<f64>) {
-        let (a0, c, g) = self.second_order();
+        let r = self.chord();
+        let (a0, c, g) = self.second_order(r);
         let end = a0 + c + g;
-        (a0, end - 0.5 * self.chord().cross(&end))
+        (a0, end - 0.5 * r.cross(&end))
     }
 
     fn start(&self, p: &Unknowns) -> (State, Vector3<f64>) {
