@@ -57,12 +57,15 @@ pub(crate) const ROUGH: Accuracy = Accuracy {
     max_order: 16,
     max_steps: 500,
 };
-/// [`ROUGH`] for Newton on one Hermite problem when only the solution is kept: the Jacobian of
-/// the rough shot also serves the accurate iterations, whose rate (about 4e-5 per iteration)
-/// is set by the distance of that shot from the solution, so the variations need no more
-/// than 1e-4 (1e-3 costs accurate iterations, measured).
+/// For Newton on one Hermite problem when only the solution is kept. From the fourth-order
+/// first guess (residuals of 1e-5 to 2e-4 on smooth data) one rough shot usually suffices,
+/// and its Jacobian also serves the accurate iterations: a shot to 1e-9 with variations to
+/// 1e-5 lets them finish in two flows more often than the 1e-8 and 1e-4 of [`ROUGH`] and its
+/// variations (measured: 2.08 accurate flows per interval on smooth data, against 2.42).
 pub(crate) const ROUGH_HERMITE: Accuracy = Accuracy {
-    variation_tolerance: 1e-4,
+    tolerance: 1e-9,
+    variation_tolerance: 1e-5,
+    max_order: 18,
     ..ROUGH
 };
 /// For the first Newton iteration of the C2 iteration, from the first guess (residuals of
