@@ -180,19 +180,6 @@ pub(crate) fn flow_with_jacobian<const D: usize>(
     c: &Vector3<f64>,
     accuracy: Accuracy,
 ) -> Option<(State, Variation<D>)> {
-    let last: [usize; D] = std::array::from_fn(|j| 9 - D + j);
-    if D < 9 {
-        // Six parameters (a Hermite Jacobian in W'(0) and C) fit in two registers of four
-        // anyway, and then the symmetries' own arithmetic costs more than it saves (measured).
-        let (end, responses) = integrated::<D>(start, c, accuracy, &last)?;
-        let column = |rows: usize| SMatrix::from_fn(|i, j| responses[j][rows + i]);
-        let variation = Variation {
-            dw: column(0),
-            da: column(3),
-            xi: column(6),
-        };
-        return Some((end, variation));
-    }
     let directions = directions(start, c);
     let mut split = Split::new(&directions);
     // The number of parameters integrated is a constant of the code that integrates them:
