@@ -54,7 +54,7 @@ impl Tally {
         counter.fetch_add(1, Ordering::Relaxed);
         let s = self.solved.load(Ordering::Relaxed);
         let r = self.raised.load(Ordering::Relaxed);
-        if (s + r) % 5_000 == 0 {
+        if (s + r).is_multiple_of(5_000) {
             eprintln!(
                 "{}: {} cases, {s} solved, {r} raised SolverError",
                 self.name,
