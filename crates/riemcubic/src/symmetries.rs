@@ -25,9 +25,9 @@ use crate::taylor::{self, Accuracy, State, Variation};
 /// A direction in the parameters `(W(0), W'(0), C)`, or a response `(dW(1), dW'(1), xi)`.
 type Nine = SVector<f64, 9>;
 
-/// A known direction is used only if at least this fraction of its length lies off the span of
-/// those taken before it: their responses carry the nominal flow's truncation error, which
-/// a nearly dependent set would amplify.
+/// A known direction is used only if, eliminated against those taken before it, its largest
+/// entry is at least this fraction of its largest entry before: their responses carry the
+/// nominal flow's truncation error, which a nearly dependent set would amplify.
 const INDEPENDENCE: f64 = 0.1;
 
 /// The number of symmetry directions: time translation, time scaling, and right translation
