@@ -230,6 +230,18 @@ pub(crate) fn accurate(
     finite(&residual).then_some((residual, end, segments))
 }
 
+/// [`accurate`] without the dense output (an empty list of segments), for a flow that will
+/// probably not be the last: recording its segments costs about a sixth of the flow (measured).
+pub(crate) fn accurate_residual(
+    data: &HermiteData,
+    p: &Unknowns,
+) -> Option<(SVector<f64, 6>, State, Vec<Segment>)> {
+    let (start, c) = data.start(p);
+    let end = taylor::flow(&start, &c, 1.0, ACCURATE, |_, _, _| {})?;
+    let (residual, _) = data.residual(&end);
+    finite(&residual).then_some((residual, end, Vec::new()))
+}
+
 /// Damped Newton with shots of the given accuracy, from `p` until the residual is below
 /// `target`. Returns the last point and shot, and whether the target was reached.
 fn damped_newton<const D: usize>(
@@ -282,15 +294,21 @@ fn newton<const D: usize>(data: &HermiteData, guess: Unknowns) -> Result<Hermite
     };
     let (mut p, rough, reached) =
         damped_newton::<D>(data, guess, rough_accuracy, rough_target * scale)?;
+    // The dense output of the flow at the solution, recorded again if that flow was not.
     let solution = |p: Unknowns,
                     derivatives: Derivatives<D>,
                     (_, end, segments): (SVector<f64, 6>, State, Vec<Segment>)| {
-        HermiteSolution {
+        let segments = if segments.is_empty() {
+            accurate(data, &p).ok_or(f64::INFINITY)?.2
+        } else {
+            segments
+        };
+        Ok(HermiteSolution {
             unknowns: p,
             end_acceleration: end.a,
             derivatives,
             segments,
-        }
+        })
     };
     // The Newton step from the last rough shot comes before any accurate flow: it lands within
     // the rough flow's truncation error (about 1e-9) of the solution, or with the loose target
@@ -299,18 +317,18 @@ fn newton<const D: usize>(data: &HermiteData, guess: Unknowns) -> Result<Hermite
     let blind = lu
         .solve(&-rough.residual)
         .filter(|_| reached)
-        .and_then(|step| Some((step, accurate(data, &(p + step))?)));
+        .and_then(|step| Some((step, accurate_residual(data, &(p + step))?)));
     let mut current = match blind {
         Some((step, next)) => {
             p += step;
             next
         }
-        None => accurate(data, &p).ok_or(f64::INFINITY)?,
+        None => accurate_residual(data, &p).ok_or(f64::INFINITY)?,
     };
     for _ in 0..POLISH_ITERATIONS {
         let norm = current.0.amax();
         if norm <= TARGET * scale {
-            return Ok(solution(p, rough.derivatives, current));
+            return solution(p, rough.derivatives, current);
         }
         let Some(step) = lu.solve(&-current.0) else {
             break;
@@ -324,14 +342,14 @@ fn newton<const D: usize>(data: &HermiteData, guess: Unknowns) -> Result<Hermite
         }
     }
     if current.0.amax() <= ACCEPT * scale {
-        return Ok(solution(p, rough.derivatives, current));
+        return solution(p, rough.derivatives, current);
     }
     // The rough phase did not get close enough: accurate Newton from here.
     let (p, shot, _) = damped_newton::<D>(data, p, ACCURATE, TARGET * scale)?;
     let current = accurate(data, &p).ok_or(f64::INFINITY)?;
     let norm = current.0.amax();
     if norm <= ACCEPT * scale {
-        Ok(solution(p, shot.derivatives, current))
+        solution(p, shot.derivatives, current)
     } else {
         Err(norm)
     }

@@ -419,15 +419,22 @@ impl C2Problem<'_> {
     }
 
     /// Every interval integrated accurately from `unknowns`, with the derivatives of `previous`.
+    /// With `record`, each keeps its dense output.
     fn accurate(
         &self,
         v: &[Vector3<f64>],
         unknowns: &[Unknowns],
         previous: &[Response],
+        record: bool,
     ) -> Option<Vec<Interval>> {
+        let flow = if record {
+            hermite::accurate
+        } else {
+            hermite::accurate_residual
+        };
         map_intervals(self.h.len(), |k| {
             let data = self.data(v, k);
-            let (residual, end, segments) = hermite::accurate(&data, &unknowns[k]).ok_or(())?;
+            let (residual, end, segments) = flow(&data, &unknowns[k]).ok_or(())?;
             Interval::new(
                 unknowns[k],
                 &residual,
@@ -492,9 +499,11 @@ impl C2Problem<'_> {
             .collect();
         v.iter_mut().zip(&step).for_each(|(v, s)| *v += s);
         let responses: Vec<Response> = intervals.iter().map(|i| i.response.clone()).collect();
+        // The first accurate sweep is rarely the last (its residuals are those of the rough
+        // flows, about 1e-8): it keeps no dense output, which is recorded again if it was.
         let mut polished = 0;
         loop {
-            intervals = self.accurate(&v, &unknowns, &responses)?;
+            intervals = self.accurate(&v, &unknowns, &responses, polished > 0)?;
             m = self.measure(&intervals, None);
             if (m.hermite <= hermite::TARGET && m.c2 <= C2_TARGET) || polished == POLISH_ITERATIONS
             {
@@ -507,7 +516,13 @@ impl C2Problem<'_> {
             v.iter_mut().zip(&step).for_each(|(v, s)| *v += s);
             polished += 1;
         }
-        (m.hermite <= hermite::ACCEPT && m.c2 <= C2_ACCEPT).then_some((v, intervals))
+        if !(m.hermite <= hermite::ACCEPT && m.c2 <= C2_ACCEPT) {
+            return None;
+        }
+        if polished == 0 {
+            intervals = self.accurate(&v, &unknowns, &responses, true)?;
+        }
+        Some((v, intervals))
     }
 
     /// Continuation in the data: the chords between consecutive rotations (and the clamped end
