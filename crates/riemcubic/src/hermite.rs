@@ -219,27 +219,25 @@ pub(crate) struct HermiteSolution<const D: usize> {
     pub segments: Vec<Segment>,
 }
 
-/// The accurate flow from `p`: residual, end state and dense output.
+/// The accurate flow from `p`: residual, end state and, with `record`, the dense output (else
+/// an empty list of segments, for a flow that will probably not be the last: recording its
+/// segments costs about a sixth of the flow, measured).
 pub(crate) fn accurate(
     data: &HermiteData,
     p: &Unknowns,
+    record: bool,
 ) -> Option<(SVector<f64, 6>, State, Vec<Segment>)> {
     let (start, c) = data.start(p);
-    let (end, segments) = taylor::record(&start, &c, 1.0, ACCURATE)?;
+    let (end, segments) = if record {
+        taylor::record(&start, &c, 1.0, ACCURATE)?
+    } else {
+        (
+            taylor::flow(&start, &c, 1.0, ACCURATE, |_, _, _| {})?,
+            Vec::new(),
+        )
+    };
     let (residual, _) = data.residual(&end);
     finite(&residual).then_some((residual, end, segments))
-}
-
-/// [`accurate`] without the dense output (an empty list of segments), for a flow that will
-/// probably not be the last: recording its segments costs about a sixth of the flow (measured).
-pub(crate) fn accurate_residual(
-    data: &HermiteData,
-    p: &Unknowns,
-) -> Option<(SVector<f64, 6>, State, Vec<Segment>)> {
-    let (start, c) = data.start(p);
-    let end = taylor::flow(&start, &c, 1.0, ACCURATE, |_, _, _| {})?;
-    let (residual, _) = data.residual(&end);
-    finite(&residual).then_some((residual, end, Vec::new()))
 }
 
 /// Damped Newton with shots of the given accuracy, from `p` until the residual is below
@@ -299,7 +297,7 @@ fn newton<const D: usize>(data: &HermiteData, guess: Unknowns) -> Result<Hermite
                     derivatives: Derivatives<D>,
                     (_, end, segments): (SVector<f64, 6>, State, Vec<Segment>)| {
         let segments = if segments.is_empty() {
-            accurate(data, &p).ok_or(f64::INFINITY)?.2
+            accurate(data, &p, true).ok_or(f64::INFINITY)?.2
         } else {
             segments
         };
@@ -317,13 +315,13 @@ fn newton<const D: usize>(data: &HermiteData, guess: Unknowns) -> Result<Hermite
     let blind = lu
         .solve(&-rough.residual)
         .filter(|_| reached)
-        .and_then(|step| Some((step, accurate_residual(data, &(p + step))?)));
+        .and_then(|step| Some((step, accurate(data, &(p + step), false)?)));
     let mut current = match blind {
         Some((step, next)) => {
             p += step;
             next
         }
-        None => accurate_residual(data, &p).ok_or(f64::INFINITY)?,
+        None => accurate(data, &p, false).ok_or(f64::INFINITY)?,
     };
     for _ in 0..POLISH_ITERATIONS {
         let norm = current.0.amax();
@@ -333,7 +331,7 @@ fn newton<const D: usize>(data: &HermiteData, guess: Unknowns) -> Result<Hermite
         let Some(step) = lu.solve(&-current.0) else {
             break;
         };
-        match accurate(data, &(p + step)) {
+        match accurate(data, &(p + step), true) {
             Some(next) if next.0.amax() < norm => {
                 p += step;
                 current = next;
@@ -346,7 +344,7 @@ fn newton<const D: usize>(data: &HermiteData, guess: Unknowns) -> Result<Hermite
     }
     // The rough phase did not get close enough: accurate Newton from here.
     let (p, shot, _) = damped_newton::<D>(data, p, ACCURATE, TARGET * scale)?;
-    let current = accurate(data, &p).ok_or(f64::INFINITY)?;
+    let current = accurate(data, &p, true).ok_or(f64::INFINITY)?;
     let norm = current.0.amax();
     if norm <= ACCEPT * scale {
         solution(p, shot.derivatives, current)
@@ -441,7 +439,7 @@ mod tests {
             let data = random_data(seed, 3.1, 2.0 * std::f64::consts::PI * 0.999);
             let solution = solve::<6>(&data, None)
                 .unwrap_or_else(|r| panic!("seed {seed}: residual {r:e}, data {data:?}"));
-            let (residual, _, _) = accurate(&data, &solution.unknowns).unwrap();
+            let (residual, _, _) = accurate(&data, &solution.unknowns, false).unwrap();
             assert!(residual.amax() < 1e-12);
         }
     }

@@ -427,14 +427,10 @@ impl C2Problem<'_> {
         previous: &[Response],
         record: bool,
     ) -> Option<Vec<Interval>> {
-        let flow = if record {
-            hermite::accurate
-        } else {
-            hermite::accurate_residual
-        };
         map_intervals(self.h.len(), |k| {
             let data = self.data(v, k);
-            let (residual, end, segments) = flow(&data, &unknowns[k]).ok_or(())?;
+            let (residual, end, segments) =
+                hermite::accurate(&data, &unknowns[k], record).ok_or(())?;
             Interval::new(
                 unknowns[k],
                 &residual,
@@ -670,11 +666,12 @@ impl C2Problem<'_> {
     /// The dense output of every interval of a solution.
     fn pieces(&self, v: &[Vector3<f64>], unknowns: &[Unknowns]) -> Result<Vec<Piece>> {
         map_intervals(unknowns.len(), |k| {
-            let (_, _, segments) =
-                hermite::accurate(&self.data(v, k), &unknowns[k]).ok_or(Error::HermiteFailed {
+            let (_, _, segments) = hermite::accurate(&self.data(v, k), &unknowns[k], true).ok_or(
+                Error::HermiteFailed {
                     interval: k,
                     residual: f64::NAN,
-                })?;
+                },
+            )?;
             Ok(Piece::new(segments))
         })
     }
