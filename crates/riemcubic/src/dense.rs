@@ -135,7 +135,9 @@ impl Polynomials<'_> {
 /// Where one segment's coefficients lie in [`PackedSegments`].
 #[derive(Clone, Copy, Debug)]
 struct Header {
-    /// Start in the interval's scaled time `s`.
+    /// The lower end of the segment's span in the interval's scaled time `s`.
+    lower: f64,
+    /// Where its local variable is 0 (its lower or upper end).
     start: f64,
     inverse_length: f64,
     /// Index of the segment's highest coefficient, and their number.
@@ -154,7 +156,7 @@ pub(crate) struct PackedSegments {
 }
 
 impl PackedSegments {
-    /// Packs the pieces (forward in `s`, as every knot interval's), freeing each once packed.
+    /// Packs the pieces, freeing each once packed.
     pub fn new(pieces: Vec<Piece>) -> Self {
         let segments = pieces.iter().map(|p| p.segments().len()).sum();
         let coefficients = pieces
@@ -171,9 +173,9 @@ impl PackedSegments {
         packed.first.push(0);
         for piece in pieces {
             for segment in piece.segments() {
-                debug_assert!(segment.length > 0.0);
                 let p = segment.polynomials();
                 packed.headers.push(Header {
+                    lower: segment.lower(),
                     start: segment.start,
                     inverse_length: p.inverse_length,
                     offset: packed.w.len(),
@@ -208,7 +210,7 @@ impl PackedSegments {
     #[inline(always)]
     pub fn at(&self, k: usize, s: f64) -> (Polynomials<'_>, f64) {
         let (mut j, end) = (self.first[k], self.first[k + 1]);
-        while j + 1 < end && self.headers[j + 1].start <= s {
+        while j + 1 < end && self.headers[j + 1].lower <= s {
             j += 1;
         }
         let h = &self.headers[j];

@@ -11,18 +11,15 @@ use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
 use crate::continuation::continuation;
 use crate::so3;
 use crate::symmetries;
-use crate::taylor::{self, Accuracy, Segment, State, ACCURATE, ROUGH, ROUGH_HERMITE};
+use crate::taylor::{self, Accuracy, Segment, State, ACCURATE, ROUGH};
 
 /// Residuals below this (times the data's velocity scale) end the iteration.
 pub(crate) const TARGET: f64 = 1e-14;
 /// Residuals below this (times the data's velocity scale) count as converged.
 pub(crate) const ACCEPT: f64 = 1e-12;
-/// Rough iterations stop here and accurate ones take over, when the derivatives are kept (for
-/// the C2 iteration, `D = 9`).
+/// Rough iterations stop here and accurate ones take over: the derivatives the C2 iteration
+/// keeps must be this close to the solution's.
 const ROUGH_TARGET: f64 = 1e-6;
-/// The same when only the solution is kept (`D = 6`): the accurate iterations converge just as
-/// well with a Jacobian this far from the solution, and it saves a rough shot.
-const LOOSE_ROUGH_TARGET: f64 = 1e-3;
 const MAX_ITERATIONS: usize = 40;
 /// Accurate iterations with the rough Jacobian (each gains four to eight digits).
 const POLISH_ITERATIONS: usize = 3;
@@ -123,7 +120,7 @@ impl HermiteData {
     }
 
     /// The unknowns of the second-order cubic.
-    fn second_order_guess(&self) -> Unknowns {
+    pub fn second_order_guess(&self) -> Unknowns {
         let (a0, c, _) = self.second_order(self.chord());
         unknowns(&a0, &c)
     }
@@ -209,14 +206,12 @@ pub(crate) fn shoot<const D: usize>(
     })
 }
 
-/// A converged interval: the unknowns, `W'(1)` and the dense output; the derivatives are those
-/// of a nearby iterate (within about 1e-6 for `D = 9`), accurate enough for the Newton
-/// iterations that use them.
+/// A converged interval: the unknowns and `W'(1)`; the derivatives are those of a nearby
+/// iterate (within about 1e-6), accurate enough for the Newton iterations that use them.
 pub(crate) struct HermiteSolution<const D: usize> {
     pub unknowns: Unknowns,
     pub end_acceleration: Vector3<f64>,
     pub derivatives: Derivatives<D>,
-    pub segments: Vec<Segment>,
 }
 
 /// The accurate flow from `p`: residual, end state and, with `record`, the dense output (else
@@ -279,38 +274,23 @@ fn damped_newton<const D: usize>(
     Ok((p, shot, false))
 }
 
-/// Newton from `guess`: rough iterations to [`ROUGH_TARGET`] (or [`LOOSE_ROUGH_TARGET`], with
-/// [`ROUGH_HERMITE`] variations) and one more step, then accurate residuals with the rough
-/// Jacobian; if that stalls, accurate Newton.
+/// Newton from `guess`: rough iterations to [`ROUGH_TARGET`] and one more step, then accurate
+/// residuals with the rough Jacobian; if that stalls, accurate Newton.
 /// `Err` carries the smallest residual reached.
 fn newton<const D: usize>(data: &HermiteData, guess: Unknowns) -> Result<HermiteSolution<D>, f64> {
     let scale = data.velocity_scale();
-    let (rough_target, rough_accuracy) = if D == 9 {
-        (ROUGH_TARGET, ROUGH)
-    } else {
-        (LOOSE_ROUGH_TARGET, ROUGH_HERMITE)
-    };
-    let (mut p, rough, reached) =
-        damped_newton::<D>(data, guess, rough_accuracy, rough_target * scale)?;
-    // The dense output of the flow at the solution, recorded again if that flow was not.
+    let (mut p, rough, reached) = damped_newton::<D>(data, guess, ROUGH, ROUGH_TARGET * scale)?;
     let solution = |p: Unknowns,
                     derivatives: Derivatives<D>,
-                    (_, end, segments): (SVector<f64, 6>, State, Vec<Segment>)| {
-        let segments = if segments.is_empty() {
-            accurate(data, &p, true).ok_or(f64::INFINITY)?.2
-        } else {
-            segments
-        };
+                    (_, end, _): (SVector<f64, 6>, State, Vec<Segment>)| {
         Ok(HermiteSolution {
             unknowns: p,
             end_acceleration: end.a,
             derivatives,
-            segments,
         })
     };
     // The Newton step from the last rough shot comes before any accurate flow: it lands within
-    // the rough flow's truncation error (about 1e-9) of the solution, or with the loose target
-    // within about 1e-9 by Newton's quadratic convergence.
+    // the rough flow's truncation error (about 1e-8) of the solution.
     let lu = rough.derivatives.unknowns().lu();
     let blind = lu
         .solve(&-rough.residual)
@@ -331,7 +311,7 @@ fn newton<const D: usize>(data: &HermiteData, guess: Unknowns) -> Result<Hermite
         let Some(step) = lu.solve(&-current.0) else {
             break;
         };
-        match accurate(data, &(p + step), true) {
+        match accurate(data, &(p + step), false) {
             Some(next) if next.0.amax() < norm => {
                 p += step;
                 current = next;
@@ -344,7 +324,7 @@ fn newton<const D: usize>(data: &HermiteData, guess: Unknowns) -> Result<Hermite
     }
     // The rough phase did not get close enough: accurate Newton from here.
     let (p, shot, _) = damped_newton::<D>(data, p, ACCURATE, TARGET * scale)?;
-    let current = accurate(data, &p, true).ok_or(f64::INFINITY)?;
+    let current = accurate(data, &p, false).ok_or(f64::INFINITY)?;
     let norm = current.0.amax();
     if norm <= ACCEPT * scale {
         solution(p, shot.derivatives, current)
@@ -405,10 +385,11 @@ pub(crate) fn solve<const D: usize>(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn random_data(seed: u64, max_angle: f64, max_speed: f64) -> HermiteData {
+    /// Random interval data: relative rotations up to `max_angle`, speeds up to `max_speed`.
+    pub(crate) fn random_data(seed: u64, max_angle: f64, max_speed: f64) -> HermiteData {
         let mut state = seed
             .wrapping_mul(6364136223846793005)
             .wrapping_add(1442695040888963407);
@@ -437,7 +418,7 @@ mod tests {
         // Relative rotations up to just below pi and |W| up to 2 pi.
         for seed in 0..200 {
             let data = random_data(seed, 3.1, 2.0 * std::f64::consts::PI * 0.999);
-            let solution = solve::<6>(&data, None)
+            let solution = solve::<9>(&data, None)
                 .unwrap_or_else(|r| panic!("seed {seed}: residual {r:e}, data {data:?}"));
             let (residual, _, _) = accurate(&data, &solution.unknowns, false).unwrap();
             assert!(residual.amax() < 1e-12);
@@ -456,7 +437,7 @@ mod tests {
                     w0: data.w0 * scale,
                     w1: data.w1 * scale,
                 };
-                let solution = solve::<6>(&scaled, None).unwrap();
+                let solution = solve::<9>(&scaled, None).unwrap();
                 (scaled.first_guess() - solution.unknowns).amax()
             };
             let ratio = error(0.1) / error(0.05);
@@ -469,7 +450,7 @@ mod tests {
         let mut data = random_data(7, 1e-4, 1e-4);
         data.x1 = data.x0 * so3::exp(&Vector3::new(1e-4, 0.0, 0.0));
         let guess = data.first_guess();
-        let solution = solve::<6>(&data, None).unwrap();
+        let solution = solve::<9>(&data, None).unwrap();
         assert!((solution.unknowns - guess).amax() < 1e-7);
     }
 }

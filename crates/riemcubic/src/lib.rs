@@ -50,6 +50,7 @@ mod lanes;
 pub mod manifold;
 mod manifold_hermite;
 mod manifold_spline;
+mod midpoint;
 mod piece;
 mod pose;
 mod reduced;

@@ -7,26 +7,20 @@ use crate::taylor::Segment;
 /// The Riemannian cubic on one knot interval, stored as Taylor segments.
 #[derive(Clone, Debug)]
 pub(crate) struct Piece {
+    /// In the order of `s` (of their lower ends: a segment may run either way from its start).
     segments: Vec<Segment>,
-    /// Whether the segments run towards positive `s` (all but backward integrations do).
-    forward: bool,
 }
 
 impl Piece {
-    pub fn new(segments: Vec<Segment>) -> Self {
+    pub fn new(mut segments: Vec<Segment>) -> Self {
         debug_assert!(!segments.is_empty());
-        let forward = segments[0].length > 0.0;
-        Self { segments, forward }
+        segments.sort_by(|a, b| a.lower().total_cmp(&b.lower()));
+        Self { segments }
     }
 
     /// The segment holding `s` and the local variable in it.
     fn segment_at(&self, s: f64) -> (&Segment, f64) {
-        // Segments run from s = 0 in the direction of their (signed) lengths.
-        let i = if self.forward {
-            self.segments.partition_point(|seg| seg.start <= s)
-        } else {
-            self.segments.partition_point(|seg| seg.start >= s)
-        };
+        let i = self.segments.partition_point(|seg| seg.lower() <= s);
         let seg = &self.segments[i.saturating_sub(1)];
         (seg, (s - seg.start) * seg.inverse_length)
     }

@@ -10,6 +10,7 @@ use crate::continuation::continuation;
 use crate::dense::{PackedSegments, Polynomials};
 use crate::error::{Error, Result};
 use crate::hermite::{self, Derivatives, HermiteData, Unknowns};
+use crate::midpoint;
 use crate::piece::Piece;
 use crate::so3;
 use crate::taylor::Segment;
@@ -809,8 +810,8 @@ impl RotationSpline {
         validate::vectors("angular_velocities", angular_velocities, times.len())?;
         let pieces = map_intervals(times.len() - 1, |k| {
             let data = interval_data(times, rotations, angular_velocities, k);
-            let solution = hermite::solve::<6>(&data, None).map_err(hermite_failure(k))?;
-            Ok(Piece::new(solution.segments))
+            let segments = midpoint::solve(&data).map_err(hermite_failure(k))?;
+            Ok(Piece::new(segments))
         })?;
         Ok(Self::assemble(times, angular_velocities.to_vec(), pieces))
     }

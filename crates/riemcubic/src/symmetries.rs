@@ -18,7 +18,7 @@
 //! one vector register instead of nine. Row elimination on the known directions chooses which
 //! (see [`Split`]), and `J K = Y_K` gives the responses to the others.
 
-use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
+use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3, LU, U5};
 
 use crate::taylor::{self, Accuracy, State, Variation};
 
@@ -55,8 +55,14 @@ fn directions(start: &State, c: &Vector3<f64>) -> [Nine; SYMMETRIES] {
     ]
 }
 
-/// Their responses at the end of the flow, in the order of [`directions`].
-fn responses_of_symmetries(start: &State, end: &State, c: &Vector3<f64>) -> [Nine; SYMMETRIES] {
+/// Their responses at the end of a flow over the scaled time `span`, in the order of
+/// [`directions`].
+fn responses_of_symmetries(
+    start: &State,
+    end: &State,
+    c: &Vector3<f64>,
+    span: f64,
+) -> [Nine; SYMMETRIES] {
     let (w, a) = (end.w, end.a);
     let jerk = a.cross(&w) + c;
     // r^-1 v with r = x(0)^-1 x(1).
@@ -71,7 +77,7 @@ fn responses_of_symmetries(start: &State, end: &State, c: &Vector3<f64>) -> [Nin
     };
     [
         stack(&a, &jerk, &(w - relative * start.w)),
-        stack(&(w + a), &(2.0 * a + jerk), &w),
+        stack(&(w + span * a), &(2.0 * a + span * jerk), &(span * w)),
         turn(Vector3::x()),
         turn(Vector3::y()),
         turn(Vector3::z()),
@@ -146,14 +152,9 @@ impl Split {
     }
 }
 
-/// The flow, and the responses to the unit directions of the parameters `free` (of
-/// `(W(0), W'(0), C)`), integrated as a variation.
-fn integrated<const F: usize>(
-    start: &State,
-    c: &Vector3<f64>,
-    accuracy: Accuracy,
-    free: &[usize],
-) -> Option<(State, [Nine; F])> {
+/// The unit directions of the parameters `free` (of `(W(0), W'(0), C)`) as a variation, and
+/// the derivative of `C` along them.
+fn unit_variation<const F: usize>(free: &[usize]) -> (Variation<F>, SMatrix<f64, 3, F>) {
     let unit = |offset: usize| -> SMatrix<f64, 3, F> {
         SMatrix::from_fn(|i, j| f64::from(free[j] == offset + i))
     };
@@ -162,15 +163,103 @@ fn integrated<const F: usize>(
         da: unit(3),
         xi: SMatrix::zeros(),
     };
-    let (end, v) = taylor::flow_with_variation(start, c, 1.0, accuracy, variation, &unit(6))?;
-    let responses = std::array::from_fn(|j| {
-        stack(
+    (variation, unit(6))
+}
+
+/// The columns of a variation as responses.
+fn responses<const F: usize>(v: &Variation<F>) -> [Nine; 9] {
+    let mut all = [Nine::zeros(); 9];
+    for (j, response) in all.iter_mut().take(F).enumerate() {
+        *response = stack(
             &v.dw.column(j).into(),
             &v.da.column(j).into(),
             &v.xi.column(j).into(),
-        )
-    });
-    Some((end, responses))
+        );
+    }
+    all
+}
+
+/// The flow over `s` in `[0, 1]`, and the responses to the unit directions of `free`.
+fn integrated<const F: usize>(
+    start: &State,
+    c: &Vector3<f64>,
+    accuracy: Accuracy,
+    free: &[usize],
+) -> Option<(State, [Nine; 9])> {
+    let (variation, dc) = unit_variation::<F>(free);
+    let (end, v) = taylor::flow_with_variation(start, c, 1.0, accuracy, variation, &dc)?;
+    Some((end, responses(&v)))
+}
+
+/// The flow both ways over `s` in `[-1/2, 1/2]`, and the responses at either end to the unit
+/// directions of `free`.
+#[allow(clippy::type_complexity)]
+fn integrated_both_ways<const F: usize>(
+    mid: &State,
+    c: &Vector3<f64>,
+    accuracy: Accuracy,
+    free: &[usize],
+) -> Option<([State; 2], [[Nine; 9]; 2])> {
+    let (variation, dc) = unit_variation::<F>(free);
+    let (back, forward, v_back, v_forward) =
+        taylor::flow_both_ways_with_variation(mid, c, 0.5, accuracy, variation, &dc)?;
+    Some(([back, forward], [responses(&v_back), responses(&v_forward)]))
+}
+
+/// The pivot rows `K_p` of the known directions (padded to five with the identity), factored:
+/// the same for the responses at every end of a flow from the same start.
+fn pivot_rows(split: &Split, directions: &[Nine; SYMMETRIES]) -> LU<f64, U5, U5> {
+    let mut pivot_rows = SMatrix::<f64, SYMMETRIES, SYMMETRIES>::identity();
+    for j in 0..split.known {
+        let d = &directions[split.columns[j]];
+        for (k, &p) in split.pivots[..split.known].iter().enumerate() {
+            pivot_rows[(k, j)] = d[p];
+        }
+    }
+    // J_p K_p = Z is solved as K_p^T J_p^T = Z^T.
+    pivot_rows.transpose().lu()
+}
+
+/// The Jacobian of the response with respect to `(W(0), W'(0), C)` from the responses to the
+/// integrated parameters of `split` and those of the symmetries, `known`, with the factored
+/// [`pivot_rows`].
+fn jacobian(
+    split: &Split,
+    directions: &[Nine; SYMMETRIES],
+    pivot_rows: &LU<f64, U5, U5>,
+    integrated: &[Nine; 9],
+    known: &[Nine; SYMMETRIES],
+) -> Option<SMatrix<f64, 9, 9>> {
+    let mut jacobian = SMatrix::<f64, 9, 9>::zeros();
+    for (&r, response) in split.free[..split.integrated].iter().zip(integrated) {
+        jacobian.set_column(r, response);
+    }
+    if split.known > 0 {
+        // J K = Y_K: with K split into its pivot rows K_p and the rest, the columns of J at the
+        // pivots are (Y_K - J_free K_free) K_p^-1.
+        let mut z = SMatrix::<f64, 9, SYMMETRIES>::zeros();
+        for j in 0..split.known {
+            let (d, mut y) = (&directions[split.columns[j]], known[split.columns[j]]);
+            for &r in &split.free[..split.integrated] {
+                y.axpy(-d[r], &jacobian.column(r), 1.0);
+            }
+            z.set_column(j, &y);
+        }
+        let solved = pivot_rows.solve(&z.transpose())?;
+        for (k, &p) in split.pivots[..split.known].iter().enumerate() {
+            jacobian.set_column(p, &solved.row(k).transpose());
+        }
+    }
+    Some(jacobian)
+}
+
+/// The last `D` columns of a Jacobian as a variation.
+fn variation<const D: usize>(jacobian: &SMatrix<f64, 9, 9>) -> Variation<D> {
+    Variation {
+        dw: jacobian.fixed_view::<3, D>(0, 9 - D).into(),
+        da: jacobian.fixed_view::<3, D>(3, 9 - D).into(),
+        xi: jacobian.fixed_view::<3, D>(6, 9 - D).into(),
+    }
 }
 
 /// The flow from `start` with constant `c` over `s` in `[0, 1]`, and its Jacobian with respect
@@ -185,53 +274,60 @@ pub(crate) fn flow_with_jacobian<const D: usize>(
     // The number of parameters integrated is a constant of the code that integrates them:
     // four (the general case) or five (a rotation about a fixed axis), else all nine.
     let free = &split.free[..split.integrated];
-    fn padded<const F: usize>((end, r): (State, [Nine; F])) -> (State, [Nine; 9]) {
-        let mut all = [Nine::zeros(); 9];
-        all[..F].copy_from_slice(&r);
-        (end, all)
-    }
-    let (end, responses) = match split.integrated {
-        4 => padded(integrated::<4>(start, c, accuracy, free)?),
-        5 => padded(integrated::<5>(start, c, accuracy, free)?),
+    let (end, integrated) = match split.integrated {
+        4 => integrated::<4>(start, c, accuracy, free)?,
+        5 => integrated::<5>(start, c, accuracy, free)?,
         _ => {
             split = Split::none();
             integrated::<9>(start, c, accuracy, &split.free)?
         }
     };
-    let mut jacobian = SMatrix::<f64, 9, 9>::zeros();
-    for (&r, response) in split.free[..split.integrated].iter().zip(&responses) {
-        jacobian.set_column(r, response);
-    }
-    if split.known > 0 {
-        // J K = Y_K: with K split into its pivot rows K_p and the rest, the columns of J at the
-        // pivots are (Y_K - J_free K_free) K_p^-1. Padded to five with the identity.
-        let known = responses_of_symmetries(start, &end, c);
-        let mut z = SMatrix::<f64, 9, SYMMETRIES>::zeros();
-        let mut pivot_rows = SMatrix::<f64, SYMMETRIES, SYMMETRIES>::identity();
-        for j in 0..split.known {
-            let (d, mut y) = (&directions[split.columns[j]], known[split.columns[j]]);
-            for &r in &split.free[..split.integrated] {
-                y.axpy(-d[r], &jacobian.column(r), 1.0);
-            }
-            z.set_column(j, &y);
-            for (k, &p) in split.pivots[..split.known].iter().enumerate() {
-                pivot_rows[(k, j)] = d[p];
-            }
+    let known = responses_of_symmetries(start, &end, c, 1.0);
+    let pivot_rows = pivot_rows(&split, &directions);
+    let jacobian = jacobian(&split, &directions, &pivot_rows, &integrated, &known)?;
+    Some((end, variation::<D>(&jacobian)))
+}
+
+/// The flow from `mid` both ways over `s` in `[-1/2, 1/2]` (see
+/// [`taylor::flow_both_ways`]), and the Jacobians of the states at `-1/2` and `1/2` with
+/// respect to the parameters `(W, W', C)` at `mid` (`xi` with the rotation at `mid` fixed).
+pub(crate) fn flow_both_ways_with_jacobian(
+    mid: &State,
+    c: &Vector3<f64>,
+    accuracy: Accuracy,
+) -> Option<([State; 2], [Variation<9>; 2])> {
+    let directions = directions(mid, c);
+    let mut split = Split::new(&directions);
+    let free = &split.free[..split.integrated];
+    let (ends, integrated) = match split.integrated {
+        4 => integrated_both_ways::<4>(mid, c, accuracy, free)?,
+        5 => integrated_both_ways::<5>(mid, c, accuracy, free)?,
+        _ => {
+            split = Split::none();
+            integrated_both_ways::<9>(mid, c, accuracy, &split.free)?
         }
-        // J_p K_p = Z, so K_p^T J_p^T = Z^T.
-        let solved = pivot_rows.transpose().lu().solve(&z.transpose())?;
-        for (k, &p) in split.pivots[..split.known].iter().enumerate() {
-            jacobian.set_column(p, &solved.row(k).transpose());
-        }
+    };
+    let pivot_rows = pivot_rows(&split, &directions);
+    let mut variations = [Variation {
+        dw: SMatrix::zeros(),
+        da: SMatrix::zeros(),
+        xi: SMatrix::zeros(),
+    }; 2];
+    for ((end, integrated), (out, span)) in ends
+        .iter()
+        .zip(&integrated)
+        .zip(variations.iter_mut().zip([-0.5, 0.5]))
+    {
+        let known = responses_of_symmetries(mid, end, c, span);
+        *out = variation::<9>(&jacobian(
+            &split,
+            &directions,
+            &pivot_rows,
+            integrated,
+            &known,
+        )?);
     }
-    Some((
-        end,
-        Variation {
-            dw: jacobian.fixed_view::<3, D>(0, 9 - D).into(),
-            da: jacobian.fixed_view::<3, D>(3, 9 - D).into(),
-            xi: jacobian.fixed_view::<3, D>(6, 9 - D).into(),
-        },
-    ))
+    Some((ends, variations))
 }
 
 #[cfg(test)]
@@ -291,6 +387,44 @@ mod tests {
     }
 
     #[test]
+    fn jacobians_both_ways_match_the_integrated_variations() {
+        // From the midpoint: the closed-form columns against all nine integrated, at each end.
+        let all: [usize; 9] = std::array::from_fn(|j| j);
+        for (mid, c) in [
+            (
+                state([0.8, 0.1, -0.5, 0.3], [0.5, -0.3, 1.2], [2.0, 1.0, -1.0]),
+                Vector3::new(3.0, -2.0, 0.5),
+            ),
+            (
+                state([1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.7], [0.0, 0.0, -0.4]),
+                Vector3::new(0.0, 0.0, 0.9),
+            ),
+            // Large enough that one expansion does not cover the span.
+            (
+                state([1.0, 0.0, 0.0, 0.0], [4.0, -3.0, 5.0], [20.0, 10.0, -30.0]),
+                Vector3::new(-25.0, 35.0, 20.0),
+            ),
+        ] {
+            let (ends, fast) = flow_both_ways_with_jacobian(&mid, &c, ACCURATE).unwrap();
+            let (full_ends, full) = integrated_both_ways::<9>(&mid, &c, ACCURATE, &all).unwrap();
+            for end in 0..2 {
+                assert_eq!(ends[end], full_ends[end]);
+                for (j, column) in full[end].iter().enumerate() {
+                    let fast = stack(
+                        &fast[end].dw.column(j).into(),
+                        &fast[end].da.column(j).into(),
+                        &fast[end].xi.column(j).into(),
+                    );
+                    assert!(
+                        (fast - column).amax() < 1e-9 * column.amax().max(1.0),
+                        "end {end}, column {j}: {fast} against {column}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
     fn known_responses_are_variations() {
         // Each symmetry direction integrated as a variation (from the start rotation moved as
         // its generator says) ends at its closed-form response.
@@ -303,7 +437,7 @@ mod tests {
             1 => full.da[(i % 3, k)],
             _ => full.xi[(i % 3, k)],
         });
-        let known = responses_of_symmetries(&start, &end, &c);
+        let known = responses_of_symmetries(&start, &end, &c, 1.0);
         for (d, r) in directions(&start, &c).iter().zip(known) {
             assert!(
                 (j * d - r).amax() < 1e-6 * r.amax().max(1.0),

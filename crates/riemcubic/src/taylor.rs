@@ -396,12 +396,14 @@ pub(crate) struct Variation<const D: usize> {
 }
 
 /// One step of a variation: the expansion `e` of the step, its length `h`, the derivative
-/// `dc` of the constant `C` with respect to the parameters, and the truncation tolerance.
+/// `dc` of the constant `C` with respect to the parameters, the truncation tolerance, and
+/// whether the same expansion also takes a step of `-h` (from an interval's midpoint).
 struct Step<'a, const D: usize> {
     e: &'a Expansion,
     h: f64,
     dc: &'a SMatrix<f64, 3, D>,
     tolerance: f64,
+    both_ways: bool,
 }
 
 impl<const D: usize> Variation<D> {
@@ -411,8 +413,9 @@ impl<const D: usize> Variation<D> {
     /// their series stops once two successive terms fall below the variation tolerance.
     ///
     /// On x86-64 CPUs with AVX in chunks of four parameters, else of two: the same arithmetic
-    /// on each parameter either way, so the same results.
-    fn advance(&self, step: &Step<D>, work: &mut VariationWork) -> Self {
+    /// on each parameter either way, so the same results. With [`Step::both_ways`] the series
+    /// is also summed at `-h`, the second result.
+    fn advance(&self, step: &Step<D>, work: &mut VariationWork) -> (Self, Option<Self>) {
         #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
         if std::is_x86_feature_detected!("avx") {
             // SAFETY: the CPU has AVX.
@@ -427,18 +430,23 @@ impl<const D: usize> Variation<D> {
     /// The CPU must have AVX.
     #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
     #[target_feature(enable = "avx")]
-    unsafe fn advance_avx(&self, step: &Step<D>, work: &mut VariationWork) -> Self {
+    unsafe fn advance_avx(&self, step: &Step<D>, work: &mut VariationWork) -> (Self, Option<Self>) {
         self.advance_in::<F64x4>(step, work)
     }
 
     /// [`Self::advance`] in chunks of `V`.
     #[inline(always)]
-    fn advance_in<V: Lanes>(&self, step: &Step<D>, work: &mut VariationWork) -> Self {
+    fn advance_in<V: Lanes>(
+        &self,
+        step: &Step<D>,
+        work: &mut VariationWork,
+    ) -> (Self, Option<Self>) {
         let Step {
             e,
             h,
             dc,
             tolerance,
+            both_ways,
         } = *step;
         // Chunks of parameters handled (the parameters past D stay zero).
         let chunks = D.div_ceil(PARAMETER_LANES * V::PAIRS);
@@ -522,7 +530,29 @@ impl<const D: usize> Variation<D> {
                 break;
             }
         }
-        // Horner's rule for dW, dW' and xi at h.
+        // Horner's rule for dW, dW' and xi at h (and -h).
+        let orders = (order_w, order_xi);
+        let forward = Self::sum::<V>(work, chunks, orders, h);
+        let back = if both_ways {
+            Some(Self::sum::<V>(work, chunks, orders, -h))
+        } else {
+            None
+        };
+        (forward, back)
+    }
+
+    /// The series in `work` (of `dW` and of `xi` to the given orders) summed at `h`.
+    ///
+    /// A function, not a closure: a closure the compiler leaves out of line would not be
+    /// compiled with AVX.
+    #[inline(always)]
+    fn sum<V: Lanes>(
+        work: &VariationWork,
+        chunks: usize,
+        (order_w, order_xi): (usize, usize),
+        h: f64,
+    ) -> Self {
+        let VariationWork { dw, xi, .. } = work;
         let mut out_w = dw[order_w];
         let mut out_a = dw[order_w];
         let step = V::splat(h);
@@ -625,6 +655,19 @@ impl Segment {
         }
     }
 
+    /// The lower end of the span in `s` that the segment covers (its start, or its end if it
+    /// runs backwards).
+    pub fn lower(&self) -> f64 {
+        self.start.min(self.start + self.length)
+    }
+
+    /// Left-multiplies the rotation by `g`: `x(s) -> g x(s)`.
+    fn rotate(&mut self, g: &Quaternion<f64>) {
+        for c in &mut self.q[..=self.order] {
+            *c = (g * Quaternion::from(*c)).coords;
+        }
+    }
+
     /// The segment's polynomials.
     pub fn polynomials(&self) -> Polynomials<'_> {
         Polynomials {
@@ -686,6 +729,40 @@ pub(crate) fn flow(
     None
 }
 
+/// Integrates from `mid` over `[-half, half]` (`half > 0`): the solution's expansion at `mid`
+/// serves both directions, which halves the work when one step covers the span (as on every
+/// sensible knot interval from its midpoint). `each_step` gets the expansion, start (relative
+/// to `mid`) and signed length of every step, and whether that expansion also steps by minus
+/// that length. Returns the states at `-half` and `half`.
+pub(crate) fn flow_both_ways(
+    mid: &State,
+    c: &Vector3<f64>,
+    half: f64,
+    accuracy: Accuracy,
+    mut each_step: impl FnMut(&Expansion, f64, f64, bool),
+) -> Option<(State, State)> {
+    let velocity_scale = 1.0_f64.max(mid.w.amax()).max(mid.a.amax()).max(c.amax());
+    let mut e = Expansion::empty();
+    let step = e.expand(mid, c, half, velocity_scale, accuracy);
+    if !(step.is_finite() && step > 0.0) {
+        return None;
+    }
+    let h = step.min(half);
+    each_step(&e, 0.0, h, true);
+    let (back, forward) = (e.state_at(-h), e.state_at(h));
+    if h >= half {
+        return Some((back, forward));
+    }
+    let rest = half - h;
+    let forward = flow(&forward, c, rest, accuracy, |e, s, l| {
+        each_step(e, h + s, l, false)
+    })?;
+    let back = flow(&back, c, -rest, accuracy, |e, s, l| {
+        each_step(e, s - h, l, false)
+    })?;
+    Some((back, forward))
+}
+
 /// [`flow`] carrying a variation along.
 pub(crate) fn flow_with_variation<const D: usize>(
     start: &State,
@@ -703,11 +780,76 @@ pub(crate) fn flow_with_variation<const D: usize>(
                 h,
                 dc,
                 tolerance: accuracy.variation_tolerance,
+                both_ways: false,
             };
-            variation = variation.advance(&step, work);
+            variation = variation.advance(&step, work).0;
         })
     })?;
     Some((end, variation))
+}
+
+/// [`flow_both_ways`] carrying a variation along each way: the states and variations at
+/// `-half` and `half`.
+pub(crate) fn flow_both_ways_with_variation<const D: usize>(
+    mid: &State,
+    c: &Vector3<f64>,
+    half: f64,
+    accuracy: Accuracy,
+    variation: Variation<D>,
+    dc: &SMatrix<f64, 3, D>,
+) -> Option<(State, State, Variation<D>, Variation<D>)> {
+    let (mut back_variation, mut forward_variation) = (variation, variation);
+    let (back, forward) = VARIATION_WORK.with_borrow_mut(|work| {
+        flow_both_ways(mid, c, half, accuracy, |e, _, h, both_ways| {
+            let step = Step {
+                e,
+                h,
+                dc,
+                tolerance: accuracy.variation_tolerance,
+                both_ways,
+            };
+            if both_ways {
+                let (forward, back) = variation.advance(&step, work);
+                forward_variation = forward;
+                back_variation = back.expect("a step both ways sums both ways");
+            } else if h > 0.0 {
+                forward_variation = forward_variation.advance(&step, work).0;
+            } else {
+                back_variation = back_variation.advance(&step, work).0;
+            }
+        })
+    })?;
+    Some((back, forward, back_variation, forward_variation))
+}
+
+/// [`flow_both_ways`] from `mid` at `s = 1/2` over a knot interval's scaled time `[0, 1]`,
+/// with its dense output, the rotation left-multiplied by `g(x(0))` (the rotation at `s = 0`
+/// as integrated, normalised): the states at 0 and 1 and the segments in the order of `s`.
+pub(crate) fn record_both_ways(
+    mid: &State,
+    c: &Vector3<f64>,
+    accuracy: Accuracy,
+    g: impl FnOnce(&State) -> Quaternion<f64>,
+) -> Option<(State, State, Vec<Segment>)> {
+    let (mut back, mut forward) = (Vec::with_capacity(1), Vec::with_capacity(1));
+    let (start, end) = flow_both_ways(mid, c, 0.5, accuracy, |e, s, h, both_ways| {
+        if both_ways {
+            back.push(Segment::new(e, 0.5 + s, -h));
+        }
+        let segments = if h > 0.0 { &mut forward } else { &mut back };
+        segments.push(Segment::new(e, 0.5 + s, h));
+    })?;
+    let g = g(&start);
+    back.reverse();
+    back.append(&mut forward);
+    for segment in &mut back {
+        segment.rotate(&g);
+    }
+    let rotated = |state: State| State {
+        q: g * state.q,
+        ..state
+    };
+    Some((rotated(start), rotated(end), back))
 }
 
 /// The flow from `start` over `span` with its dense output.
@@ -896,11 +1038,19 @@ mod tests {
                         h,
                         dc: &dc,
                         tolerance: accuracy.variation_tolerance,
+                        both_ways: true,
                     };
-                    let x = v.advance_in::<F64x2>(&step, &mut sse2);
+                    let (x, x_back) = v.advance_in::<F64x2>(&step, &mut sse2);
                     // SAFETY: the CPU has AVX (checked above).
-                    let y = unsafe { v.advance_avx(&step, &mut avx) };
-                    for (a, b) in [(x.dw, y.dw), (x.da, y.da), (x.xi, y.xi)] {
+                    let (y, y_back) = unsafe { v.advance_avx(&step, &mut avx) };
+                    let (x_back, y_back) = (x_back.unwrap(), y_back.unwrap());
+                    for (a, b) in [
+                        (x.dw, y.dw),
+                        (x.da, y.da),
+                        (x.xi, y.xi),
+                        (x_back.dw, y_back.dw),
+                        (x_back.xi, y_back.xi),
+                    ] {
                         assert!(a
                             .iter()
                             .zip(b.iter())
@@ -916,6 +1066,71 @@ mod tests {
             check::<6>(seed);
             check::<9>(seed);
             check::<3>(seed);
+        }
+    }
+
+    #[test]
+    fn both_ways_variations_match_finite_differences() {
+        // From the midpoint, for a span one expansion covers and one it does not.
+        for scale in [0.2, 3.0] {
+            let mid = start(
+                [0.5, -0.3, 1.2].map(|x| x * scale),
+                [2.0, 1.0, -1.0].map(|x| x * scale),
+            );
+            let c = Vector3::new(3.0, -2.0, 0.5) * scale;
+            let v = Variation::<9> {
+                dw: SMatrix::from_fn(|i, j| f64::from(i == j)),
+                da: SMatrix::from_fn(|i, j| f64::from(i + 3 == j)),
+                xi: SMatrix::zeros(),
+            };
+            let dc = SMatrix::<f64, 3, 9>::from_fn(|i, j| f64::from(i + 6 == j));
+            let mut steps = 0;
+            let (back, forward) =
+                flow_both_ways(&mid, &c, 0.5, ACCURATE, |_, _, _, _| steps += 1).unwrap();
+            assert!(
+                if scale > 1.0 { steps > 1 } else { steps == 1 },
+                "{steps} steps"
+            );
+            let (b, f, vb, vf) =
+                flow_both_ways_with_variation(&mid, &c, 0.5, ACCURATE, v, &dc).unwrap();
+            assert_eq!((b, f), (back, forward));
+            let eps = 1e-6;
+            for col in 0..9 {
+                let shifted = |sign: f64| {
+                    let (mut p, mut cc) = (mid, c);
+                    match col / 3 {
+                        0 => p.w[col % 3] += sign * eps,
+                        1 => p.a[col % 3] += sign * eps,
+                        _ => cc[col % 3] += sign * eps,
+                    }
+                    flow_both_ways(&p, &cc, 0.5, ACCURATE, |_, _, _, _| {}).unwrap()
+                };
+                let (plus, minus) = (shifted(1.0), shifted(-1.0));
+                for (end, plus, minus, var) in [
+                    (&back, plus.0, minus.0, &vb),
+                    (&forward, plus.1, minus.1, &vf),
+                ] {
+                    let x = nalgebra::UnitQuaternion::new_normalize(end.q);
+                    let log = |y: &State| {
+                        crate::so3::log(
+                            &(x.inverse() * nalgebra::UnitQuaternion::new_normalize(y.q)),
+                        )
+                    };
+                    let tolerance = 1e-7 * scale * scale;
+                    let xi = (log(&plus) - log(&minus)) / (2.0 * eps);
+                    assert!(
+                        ((plus.w - minus.w) / (2.0 * eps) - var.dw.column(col)).norm() < tolerance
+                    );
+                    assert!(
+                        ((plus.a - minus.a) / (2.0 * eps) - var.da.column(col)).norm() < tolerance
+                    );
+                    assert!(
+                        (xi - var.xi.column(col)).norm() < tolerance,
+                        "{xi} {}",
+                        var.xi.column(col)
+                    );
+                }
+            }
         }
     }
 

@@ -1,0 +1,334 @@
+//! The two-point Hermite problem on one knot interval, shot from its midpoint.
+//!
+//! The unknowns are the state `(W, W', C)` at `s = 1/2`, with the rotation there taken as the
+//! identity; the flow both ways to `s = 0` and `s = 1` must meet `W(0) = W0`, `W(1) = W1` and
+//! the relative rotation `x(0)^-1 x(1) = x0^-1 x1`, and the curve is then left-multiplied onto
+//! `x0`. One expansion at the midpoint covers the whole interval where an expansion at its
+//! start covers half of it, so a flow costs about half as much (measured: one expansion of
+//! order 16 against two of orders 20 and 10 on a typical interval), at the price of nine
+//! unknowns instead of six. Newton as in [`crate::hermite`]: rough shots from the
+//! fourth-order guess moved to the midpoint, then accurate flows with the rough Jacobian.
+
+use nalgebra::{Quaternion, SMatrix, SVector, UnitQuaternion, Vector3};
+
+use crate::continuation::continuation;
+use crate::hermite::{self, HermiteData, ACCEPT, TARGET};
+use crate::so3;
+use crate::symmetries;
+use crate::taylor::{self, Accuracy, Segment, State, ACCURATE, COARSE, ROUGH_HERMITE};
+
+/// `(W, W', C)` at `s = 1/2`.
+pub(crate) type Unknowns = SVector<f64, 9>;
+/// `[W(0) - W0, W(1) - W1, log(x(1)^-1 x(0) x0^-1 x1)]`.
+type Residual = SVector<f64, 9>;
+type Jacobian = SMatrix<f64, 9, 9>;
+
+/// Rough iterations stop here and accurate ones take over (relative to the velocity scale):
+/// the accurate ones converge just as well with a Jacobian this far from the solution.
+const ROUGH_TARGET: f64 = 1e-3;
+const MAX_ITERATIONS: usize = 40;
+/// Accurate iterations with the rough Jacobian (each gains four to eight digits).
+const POLISH_ITERATIONS: usize = 3;
+const MIN_DAMPING: f64 = 1.0 / 1024.0;
+const MIN_CONTINUATION_STEP: f64 = 1e-3;
+
+fn midpoint(p: &Unknowns) -> (State, Vector3<f64>) {
+    let state = State {
+        q: Quaternion::identity(),
+        w: p.fixed_rows::<3>(0).into(),
+        a: p.fixed_rows::<3>(3).into(),
+    };
+    (state, p.fixed_rows::<3>(6).into())
+}
+
+/// The unknowns of the solution through the start state `(x0, W0, A0)` with constant `C`, the
+/// unknowns of [`crate::hermite`]: the state at `s = 1/2` integrated coarsely, which is
+/// plenty for a first guess (its own error is 1e-5 or more).
+fn moved_to_midpoint(data: &HermiteData, p: &hermite::Unknowns) -> Option<Unknowns> {
+    let start = State {
+        q: Quaternion::identity(),
+        w: data.w0,
+        a: p.fixed_rows::<3>(0).into(),
+    };
+    let c: Vector3<f64> = p.fixed_rows::<3>(3).into();
+    let mid = taylor::flow(&start, &c, 0.5, COARSE, |_, _, _| {})?;
+    let mut q = Unknowns::zeros();
+    q.fixed_rows_mut::<3>(0).copy_from(&mid.w);
+    q.fixed_rows_mut::<3>(3).copy_from(&mid.a);
+    q.fixed_rows_mut::<3>(6).copy_from(&c);
+    Some(q)
+}
+
+/// The residual at the end states `back` (`s = 0`) and `forward` (`s = 1`), its rotation
+/// error `e`, and `x(1)^-1 x(0)`.
+fn residual(
+    data: &HermiteData,
+    back: &State,
+    forward: &State,
+) -> (Residual, Vector3<f64>, UnitQuaternion<f64>) {
+    let relative =
+        UnitQuaternion::new_normalize(forward.q).inverse() * UnitQuaternion::new_normalize(back.q);
+    let e = so3::log(&(relative * data.x0.inverse() * data.x1));
+    let mut r = Residual::zeros();
+    r.fixed_rows_mut::<3>(0).copy_from(&(back.w - data.w0));
+    r.fixed_rows_mut::<3>(3).copy_from(&(forward.w - data.w1));
+    r.fixed_rows_mut::<3>(6).copy_from(&e);
+    (r, e, relative)
+}
+
+fn finite<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> bool {
+    m.iter().all(|v| v.is_finite())
+}
+
+/// A shot with the Jacobian: the residual and its derivative with respect to the unknowns.
+struct Shot {
+    residual: Residual,
+    jacobian: Jacobian,
+}
+
+fn shoot(data: &HermiteData, p: &Unknowns, accuracy: Accuracy) -> Option<Shot> {
+    let (mid, c) = midpoint(p);
+    let ([back, forward], [v_back, v_forward]) =
+        symmetries::flow_both_ways_with_jacobian(&mid, &c, accuracy)?;
+    let (residual, e, relative) = self::residual(data, &back, &forward);
+    // x(0) -> x(0) exp(xi_0) and x(1) -> x(1) exp(xi_1) move y = x(1)^-1 x(0) x0^-1 x1 to
+    // exp(R xi_0 - xi_1) y, R the rotation `relative`, and e = log(y) by J_l^-1(e) times that.
+    let mut jacobian = Jacobian::zeros();
+    jacobian.fixed_rows_mut::<3>(0).copy_from(&v_back.dw);
+    jacobian.fixed_rows_mut::<3>(3).copy_from(&v_forward.dw);
+    jacobian.fixed_rows_mut::<3>(6).copy_from(
+        &(so3::left_jacobian_inverse(&e)
+            * (relative.to_rotation_matrix() * v_back.xi - v_forward.xi)),
+    );
+    (finite(&residual) && finite(&jacobian)).then_some(Shot { residual, jacobian })
+}
+
+/// The accurate flow from `p`: its residual and, with `record`, the dense output, moved onto
+/// `x(0) = x0` (else no segments, for a flow that will probably not be the last).
+fn accurate(data: &HermiteData, p: &Unknowns, record: bool) -> Option<(Residual, Vec<Segment>)> {
+    let (mid, c) = midpoint(p);
+    let (back, forward, segments) = if record {
+        taylor::record_both_ways(&mid, &c, ACCURATE, |start| {
+            data.x0.quaternion() * start.q.conjugate()
+        })?
+    } else {
+        let (back, forward) = taylor::flow_both_ways(&mid, &c, 0.5, ACCURATE, |_, _, _, _| {})?;
+        (back, forward, Vec::new())
+    };
+    let (residual, _, _) = self::residual(data, &back, &forward);
+    finite(&residual).then_some((residual, segments))
+}
+
+/// Damped Newton with shots of the given accuracy, from `p` until the residual is below
+/// `target`. Returns the last point and shot, and whether the target was reached.
+fn damped_newton(
+    data: &HermiteData,
+    mut p: Unknowns,
+    accuracy: Accuracy,
+    target: f64,
+) -> Result<(Unknowns, Shot, bool), f64> {
+    let mut shot = shoot(data, &p, accuracy).ok_or(f64::INFINITY)?;
+    for _ in 0..MAX_ITERATIONS {
+        let norm = shot.residual.amax();
+        if norm <= target {
+            return Ok((p, shot, true));
+        }
+        let step = shot.jacobian.lu().solve(&-shot.residual).ok_or(norm)?;
+        let mut damping = 1.0;
+        loop {
+            let trial = p + step * damping;
+            if let Some(next) = shoot(data, &trial, accuracy) {
+                if next.residual.amax() < norm {
+                    p = trial;
+                    shot = next;
+                    break;
+                }
+            }
+            damping *= 0.5;
+            if damping < MIN_DAMPING {
+                return Ok((p, shot, false));
+            }
+        }
+    }
+    Ok((p, shot, false))
+}
+
+/// Newton from `guess`: rough iterations to [`ROUGH_TARGET`] and one more step, then accurate
+/// residuals with the rough Jacobian; if that stalls, accurate Newton. Returns the unknowns
+/// and the dense output; `Err` carries the smallest residual reached.
+fn newton(data: &HermiteData, guess: Unknowns) -> Result<(Unknowns, Vec<Segment>), f64> {
+    let scale = data.velocity_scale();
+    let (mut p, rough, reached) = damped_newton(data, guess, ROUGH_HERMITE, ROUGH_TARGET * scale)?;
+    // The dense output of the flow at the solution, recorded again if that flow was not.
+    let solution = |p: Unknowns, segments: Vec<Segment>| {
+        let segments = if segments.is_empty() {
+            accurate(data, &p, true).ok_or(f64::INFINITY)?.1
+        } else {
+            segments
+        };
+        Ok((p, segments))
+    };
+    // The Newton step from the last rough shot lands within about 1e-9 of the solution.
+    let lu = rough.jacobian.lu();
+    let blind = lu
+        .solve(&-rough.residual)
+        .filter(|_| reached)
+        .and_then(|step| Some((step, accurate(data, &(p + step), false)?)));
+    let mut current = match blind {
+        Some((step, next)) => {
+            p += step;
+            next
+        }
+        None => accurate(data, &p, false).ok_or(f64::INFINITY)?,
+    };
+    for _ in 0..POLISH_ITERATIONS {
+        let norm = current.0.amax();
+        if norm <= TARGET * scale {
+            return solution(p, current.1);
+        }
+        let Some(step) = lu.solve(&-current.0) else {
+            break;
+        };
+        match accurate(data, &(p + step), true) {
+            Some(next) if next.0.amax() < norm => {
+                p += step;
+                current = next;
+            }
+            _ => break,
+        }
+    }
+    if current.0.amax() <= ACCEPT * scale {
+        return solution(p, current.1);
+    }
+    // The rough phase did not get close enough: accurate Newton from here.
+    let (p, _, _) = damped_newton(data, p, ACCURATE, TARGET * scale)?;
+    let current = accurate(data, &p, true).ok_or(f64::INFINITY)?;
+    let norm = current.0.amax();
+    if norm <= ACCEPT * scale {
+        Ok((p, current.1))
+    } else {
+        Err(norm)
+    }
+}
+
+/// Newton from the guess `p` of [`crate::hermite`]'s unknowns, moved to the midpoint.
+fn newton_from(data: &HermiteData, p: &hermite::Unknowns) -> Result<(Unknowns, Vec<Segment>), f64> {
+    newton(data, moved_to_midpoint(data, p).ok_or(f64::INFINITY)?)
+}
+
+/// Continuation in the data: from the trivial problem (`lambda = 0`: rest at `x0`) to the
+/// given one (`lambda = 1`), each solve started from the extrapolated previous solutions.
+fn continued(data: &HermiteData) -> Result<Vec<Segment>, f64> {
+    let chord = data.chord();
+    let scaled = |lambda: f64| HermiteData {
+        x0: data.x0,
+        x1: data.x0 * so3::exp(&(chord * lambda)),
+        w0: data.w0 * lambda,
+        w1: data.w1 * lambda,
+    };
+    let mut previous = (0.0, Unknowns::zeros());
+    let mut best = f64::INFINITY;
+    let mut solved: Option<(Unknowns, Vec<Segment>)> = None;
+    let reached = continuation(0.125, 0.5, MIN_CONTINUATION_STEP, |lambda, next| {
+        let current = solved.as_ref().map_or(Unknowns::zeros(), |s| s.0);
+        let attempt = if lambda > 0.0 {
+            newton(
+                &scaled(next),
+                current + (current - previous.1) * ((next - lambda) / (lambda - previous.0)),
+            )
+        } else {
+            newton_from(&scaled(next), &scaled(next).second_order_guess())
+        };
+        match attempt {
+            Ok(solution) => {
+                previous = (lambda, current);
+                solved = Some(solution);
+                true
+            }
+            Err(residual) => {
+                best = best.min(residual);
+                false
+            }
+        }
+    });
+    solved.filter(|_| reached).map(|s| s.1).ok_or(best)
+}
+
+/// Solves the Hermite problem from the fourth-order guess, or where Newton fails from it
+/// (large data, beyond the reach of the series), from the second-order cubic, or else by
+/// continuation. Returns the dense output over `s` in `[0, 1]`; `Err` carries the smallest
+/// residual reached.
+pub(crate) fn solve(data: &HermiteData) -> Result<Vec<Segment>, f64> {
+    newton_from(data, &data.first_guess())
+        .or_else(|first| {
+            newton_from(data, &data.second_order_guess()).map_err(|second| first.min(second))
+        })
+        .map(|(_, segments)| segments)
+        .or_else(|first| continued(data).map_err(|second| first.min(second)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::hermite::tests::random_data;
+    use crate::piece::Piece;
+
+    /// The largest error of the dense output against the data at both ends (rotation angle,
+    /// velocity relative to the velocity scale), and the largest change of `C = W'' - W' x W`
+    /// along the interval (the reduced Euler-Lagrange equation).
+    fn errors(data: &HermiteData, piece: &Piece) -> (f64, f64) {
+        let angle = |x: UnitQuaternion<f64>, y: &UnitQuaternion<f64>| x.angle_to(y);
+        let scale = data.velocity_scale();
+        let ends = [
+            angle(piece.rotation(0.0), &data.x0),
+            angle(piece.rotation(1.0), &data.x1),
+            (piece.velocity_derivative(0.0, 0) - data.w0).amax() / scale,
+            (piece.velocity_derivative(1.0, 0) - data.w1).amax() / scale,
+        ];
+        let c = |s: f64| {
+            let (w, a) = (
+                piece.velocity_derivative(s, 0),
+                piece.velocity_derivative(s, 1),
+            );
+            piece.velocity_derivative(s, 2) - a.cross(&w)
+        };
+        let c0 = c(0.0);
+        let drift = [0.2, 0.45, 0.5, 0.55, 0.8, 1.0]
+            .iter()
+            .map(|&s| (c(s) - c0).amax() / c0.amax().max(scale))
+            .fold(0.0, f64::max);
+        (ends.into_iter().fold(0.0, f64::max), drift)
+    }
+
+    #[test]
+    fn meets_the_data_on_hard_intervals() {
+        // Relative rotations up to just below pi and |W| up to 2 pi.
+        for seed in 0..200 {
+            let data = random_data(seed, 3.1, 2.0 * std::f64::consts::PI * 0.999);
+            let segments =
+                solve(&data).unwrap_or_else(|r| panic!("seed {seed}: residual {r:e}, {data:?}"));
+            let (ends, drift) = errors(&data, &Piece::new(segments));
+            assert!(ends < 1e-12, "seed {seed}: error at the ends {ends:e}");
+            assert!(drift < 1e-10, "seed {seed}: C drifts by {drift:e}");
+        }
+    }
+
+    #[test]
+    fn agrees_with_the_solution_shot_from_the_start() {
+        // W'(0) and C of the dense output against the unknowns of crate::hermite, on data of
+        // every size: the two formulations share no code beyond the integrator.
+        for (seed, angle, speed) in [(1, 0.5, 0.4), (2, 1.5, 1.0), (3, 3.0, 5.0), (4, 0.01, 0.02)] {
+            let data = random_data(seed, angle, speed);
+            let piece = Piece::new(solve(&data).unwrap());
+            let start = hermite::solve::<9>(&data, None).unwrap().unknowns;
+            let a0 = piece.velocity_derivative(0.0, 1);
+            let w = piece.velocity_derivative(0.0, 0);
+            let c = piece.velocity_derivative(0.0, 2) - a0.cross(&w);
+            let scale = data.velocity_scale();
+            let error = (a0 - start.fixed_rows::<3>(0))
+                .amax()
+                .max((c - start.fixed_rows::<3>(3)).amax());
+            assert!(error < 1e-10 * scale * scale, "seed {seed}: {error:e}");
+        }
+    }
+}
