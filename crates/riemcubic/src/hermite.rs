@@ -9,6 +9,7 @@
 use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
 
 use crate::continuation::continuation;
+use crate::newton;
 use crate::so3;
 use crate::symmetries;
 use crate::taylor::{self, Accuracy, Segment, State, ACCURATE, ROUGH};
@@ -20,10 +21,6 @@ pub(crate) const ACCEPT: f64 = 1e-12;
 /// Rough iterations stop here and accurate ones take over: the derivatives the C2 iteration
 /// keeps must be this close to the solution's.
 const ROUGH_TARGET: f64 = 1e-6;
-const MAX_ITERATIONS: usize = 40;
-/// Accurate iterations with the rough Jacobian (each gains four to eight digits).
-const POLISH_ITERATIONS: usize = 3;
-const MIN_DAMPING: f64 = 1.0 / 1024.0;
 const MIN_CONTINUATION_STEP: f64 = 1e-3;
 
 /// The data of one interval, in scaled time.
@@ -239,39 +236,17 @@ pub(crate) fn accurate(
 /// `target`. Returns the last point and shot, and whether the target was reached.
 fn damped_newton<const D: usize>(
     data: &HermiteData,
-    mut p: Unknowns,
+    p: Unknowns,
     accuracy: Accuracy,
     target: f64,
 ) -> Result<(Unknowns, Shot<D>, bool), f64> {
-    let mut shot = shoot::<D>(data, &p, accuracy).ok_or(f64::INFINITY)?;
-    for _ in 0..MAX_ITERATIONS {
-        let norm = shot.residual.amax();
-        if norm <= target {
-            return Ok((p, shot, true));
-        }
-        let step = shot
-            .derivatives
-            .unknowns()
-            .lu()
-            .solve(&-shot.residual)
-            .ok_or(norm)?;
-        let mut damping = 1.0;
-        loop {
-            let trial = p + step * damping;
-            if let Some(next) = shoot::<D>(data, &trial, accuracy) {
-                if next.residual.amax() < norm {
-                    p = trial;
-                    shot = next;
-                    break;
-                }
-            }
-            damping *= 0.5;
-            if damping < MIN_DAMPING {
-                return Ok((p, shot, false));
-            }
-        }
-    }
-    Ok((p, shot, false))
+    newton::damped(
+        p,
+        target,
+        |p| shoot::<D>(data, p, accuracy),
+        |shot| shot.residual.amax(),
+        |shot| shot.derivatives.unknowns().lu().solve(&-shot.residual),
+    )
 }
 
 /// Newton from `guess`: rough iterations to [`ROUGH_TARGET`] and one more step, then accurate
@@ -279,57 +254,37 @@ fn damped_newton<const D: usize>(
 /// `Err` carries the smallest residual reached.
 fn newton<const D: usize>(data: &HermiteData, guess: Unknowns) -> Result<HermiteSolution<D>, f64> {
     let scale = data.velocity_scale();
-    let (mut p, rough, reached) = damped_newton::<D>(data, guess, ROUGH, ROUGH_TARGET * scale)?;
-    let solution = |p: Unknowns,
-                    derivatives: Derivatives<D>,
-                    (_, end, _): (SVector<f64, 6>, State, Vec<Segment>)| {
-        Ok(HermiteSolution {
-            unknowns: p,
-            end_acceleration: end.a,
-            derivatives,
-        })
-    };
+    let (p, rough, reached) = damped_newton::<D>(data, guess, ROUGH, ROUGH_TARGET * scale)?;
     // The Newton step from the last rough shot comes before any accurate flow: it lands within
     // the rough flow's truncation error (about 1e-8) of the solution.
     let lu = rough.derivatives.unknowns().lu();
-    let blind = lu
-        .solve(&-rough.residual)
-        .filter(|_| reached)
-        .and_then(|step| Some((step, accurate(data, &(p + step), false)?)));
-    let mut current = match blind {
-        Some((step, next)) => {
-            p += step;
-            next
-        }
-        None => accurate(data, &p, false).ok_or(f64::INFINITY)?,
-    };
-    for _ in 0..POLISH_ITERATIONS {
-        let norm = current.0.amax();
-        if norm <= TARGET * scale {
-            return solution(p, rough.derivatives, current);
-        }
-        let Some(step) = lu.solve(&-current.0) else {
-            break;
-        };
-        match accurate(data, &(p + step), false) {
-            Some(next) if next.0.amax() < norm => {
-                p += step;
-                current = next;
-            }
-            _ => break,
-        }
-    }
-    if current.0.amax() <= ACCEPT * scale {
-        return solution(p, rough.derivatives, current);
+    let blind = lu.solve(&-rough.residual).filter(|_| reached);
+    let (p, (residual, end, _)) = newton::polish(
+        p,
+        blind,
+        TARGET * scale,
+        |p, _| accurate(data, p, false),
+        |flow| flow.0.amax(),
+        |flow| lu.solve(&-flow.0),
+    )?;
+    if residual.amax() <= ACCEPT * scale {
+        return Ok(HermiteSolution {
+            unknowns: p,
+            end_acceleration: end.a,
+            derivatives: rough.derivatives,
+        });
     }
     // The rough phase did not get close enough: accurate Newton from here.
     let (p, shot, _) = damped_newton::<D>(data, p, ACCURATE, TARGET * scale)?;
-    let current = accurate(data, &p, false).ok_or(f64::INFINITY)?;
-    let norm = current.0.amax();
-    if norm <= ACCEPT * scale {
-        solution(p, shot.derivatives, current)
+    let (residual, end, _) = accurate(data, &p, false).ok_or(f64::INFINITY)?;
+    if residual.amax() <= ACCEPT * scale {
+        Ok(HermiteSolution {
+            unknowns: p,
+            end_acceleration: end.a,
+            derivatives: shot.derivatives,
+        })
     } else {
-        Err(norm)
+        Err(residual.amax())
     }
 }
 

@@ -51,6 +51,7 @@ pub mod manifold;
 mod manifold_hermite;
 mod manifold_spline;
 mod midpoint;
+mod newton;
 mod piece;
 mod pose;
 mod reduced;

@@ -13,6 +13,7 @@ use nalgebra::{Quaternion, SMatrix, SVector, UnitQuaternion, Vector3};
 
 use crate::continuation::continuation;
 use crate::hermite::{self, HermiteData, ACCEPT, TARGET};
+use crate::newton;
 use crate::so3;
 use crate::symmetries;
 use crate::taylor::{self, Accuracy, Segment, State, ACCURATE, COARSE, ROUGH_HERMITE};
@@ -26,10 +27,6 @@ type Jacobian = SMatrix<f64, 9, 9>;
 /// Rough iterations stop here and accurate ones take over (relative to the velocity scale):
 /// the accurate ones converge just as well with a Jacobian this far from the solution.
 const ROUGH_TARGET: f64 = 1e-3;
-const MAX_ITERATIONS: usize = 40;
-/// Accurate iterations with the rough Jacobian (each gains four to eight digits).
-const POLISH_ITERATIONS: usize = 3;
-const MIN_DAMPING: f64 = 1.0 / 1024.0;
 const MIN_CONTINUATION_STEP: f64 = 1e-3;
 
 fn midpoint(p: &Unknowns) -> (State, Vector3<f64>) {
@@ -123,34 +120,17 @@ fn accurate(data: &HermiteData, p: &Unknowns, record: bool) -> Option<(Residual,
 /// `target`. Returns the last point and shot, and whether the target was reached.
 fn damped_newton(
     data: &HermiteData,
-    mut p: Unknowns,
+    p: Unknowns,
     accuracy: Accuracy,
     target: f64,
 ) -> Result<(Unknowns, Shot, bool), f64> {
-    let mut shot = shoot(data, &p, accuracy).ok_or(f64::INFINITY)?;
-    for _ in 0..MAX_ITERATIONS {
-        let norm = shot.residual.amax();
-        if norm <= target {
-            return Ok((p, shot, true));
-        }
-        let step = shot.jacobian.lu().solve(&-shot.residual).ok_or(norm)?;
-        let mut damping = 1.0;
-        loop {
-            let trial = p + step * damping;
-            if let Some(next) = shoot(data, &trial, accuracy) {
-                if next.residual.amax() < norm {
-                    p = trial;
-                    shot = next;
-                    break;
-                }
-            }
-            damping *= 0.5;
-            if damping < MIN_DAMPING {
-                return Ok((p, shot, false));
-            }
-        }
-    }
-    Ok((p, shot, false))
+    newton::damped(
+        p,
+        target,
+        |p| shoot(data, p, accuracy),
+        |shot| shot.residual.amax(),
+        |shot| shot.jacobian.lu().solve(&-shot.residual),
+    )
 }
 
 /// Newton from `guess`: rough iterations to [`ROUGH_TARGET`] and one more step, then accurate
@@ -158,57 +138,34 @@ fn damped_newton(
 /// and the dense output; `Err` carries the smallest residual reached.
 fn newton(data: &HermiteData, guess: Unknowns) -> Result<(Unknowns, Vec<Segment>), f64> {
     let scale = data.velocity_scale();
-    let (mut p, rough, reached) = damped_newton(data, guess, ROUGH_HERMITE, ROUGH_TARGET * scale)?;
-    // The dense output of the flow at the solution, recorded again if that flow was not.
-    let solution = |p: Unknowns, segments: Vec<Segment>| {
-        let segments = if segments.is_empty() {
-            accurate(data, &p, true).ok_or(f64::INFINITY)?.1
-        } else {
-            segments
-        };
-        Ok((p, segments))
-    };
+    let (p, rough, reached) = damped_newton(data, guess, ROUGH_HERMITE, ROUGH_TARGET * scale)?;
     // The Newton step from the last rough shot lands within about 1e-9 of the solution.
     let lu = rough.jacobian.lu();
-    let blind = lu
-        .solve(&-rough.residual)
-        .filter(|_| reached)
-        .and_then(|step| Some((step, accurate(data, &(p + step), false)?)));
-    let mut current = match blind {
-        Some((step, next)) => {
-            p += step;
-            next
-        }
-        None => accurate(data, &p, false).ok_or(f64::INFINITY)?,
-    };
-    for _ in 0..POLISH_ITERATIONS {
-        let norm = current.0.amax();
-        if norm <= TARGET * scale {
-            return solution(p, current.1);
-        }
-        let Some(step) = lu.solve(&-current.0) else {
-            break;
-        };
-        match accurate(data, &(p + step), true) {
-            Some(next) if next.0.amax() < norm => {
-                p += step;
-                current = next;
-            }
-            _ => break,
-        }
-    }
-    if current.0.amax() <= ACCEPT * scale {
-        return solution(p, current.1);
-    }
-    // The rough phase did not get close enough: accurate Newton from here.
-    let (p, _, _) = damped_newton(data, p, ACCURATE, TARGET * scale)?;
-    let current = accurate(data, &p, true).ok_or(f64::INFINITY)?;
-    let norm = current.0.amax();
-    if norm <= ACCEPT * scale {
-        Ok((p, current.1))
+    let blind = lu.solve(&-rough.residual).filter(|_| reached);
+    let (p, (residual, segments)) = newton::polish(
+        p,
+        blind,
+        TARGET * scale,
+        |p, last| accurate(data, p, last),
+        |flow| flow.0.amax(),
+        |flow| lu.solve(&-flow.0),
+    )?;
+    let (p, segments) = if residual.amax() <= ACCEPT * scale {
+        (p, segments)
     } else {
-        Err(norm)
+        // The rough phase did not get close enough: accurate Newton from here.
+        let (p, _, _) = damped_newton(data, p, ACCURATE, TARGET * scale)?;
+        let (residual, segments) = accurate(data, &p, true).ok_or(f64::INFINITY)?;
+        if residual.amax() > ACCEPT * scale {
+            return Err(residual.amax());
+        }
+        (p, segments)
+    };
+    // The dense output of the flow at the solution, recorded again if that flow was not.
+    if segments.is_empty() {
+        return Ok((p, accurate(data, &p, true).ok_or(f64::INFINITY)?.1));
     }
+    Ok((p, segments))
 }
 
 /// Newton from the guess `p` of [`crate::hermite`]'s unknowns, moved to the midpoint.
