@@ -44,6 +44,18 @@ impl HermiteData {
         1.0_f64.max(self.w0.amax()).max(self.w1.amax())
     }
 
+    /// The data scaled by `lambda` from the trivial problem (rest at `x0`), for continuation:
+    /// velocities times `lambda`, and `x1` moved to `x0 exp(lambda chord)`, with `chord` this
+    /// data's [`chord`](Self::chord).
+    pub fn scaled(&self, chord: &Vector3<f64>, lambda: f64) -> Self {
+        Self {
+            x0: self.x0,
+            x1: self.x0 * so3::exp(&(chord * lambda)),
+            w0: self.w0 * lambda,
+            w1: self.w1 * lambda,
+        }
+    }
+
     /// The relative rotation `log(x0^-1 x1)` in the body frame of `x0`.
     pub fn chord(&self) -> Vector3<f64> {
         so3::log(&(self.x0.inverse() * self.x1))
@@ -292,12 +304,7 @@ fn newton<const D: usize>(data: &HermiteData, guess: Unknowns) -> Result<Hermite
 /// given one (`lambda = 1`), each solve started from the extrapolated previous solutions.
 fn continued<const D: usize>(data: &HermiteData) -> Result<HermiteSolution<D>, f64> {
     let chord = data.chord();
-    let scaled = |lambda: f64| HermiteData {
-        x0: data.x0,
-        x1: data.x0 * so3::exp(&(chord * lambda)),
-        w0: data.w0 * lambda,
-        w1: data.w1 * lambda,
-    };
+    let scaled = |lambda: f64| data.scaled(&chord, lambda);
     let mut previous = (0.0, Unknowns::zeros());
     let mut best = f64::INFINITY;
     let mut solved: Option<HermiteSolution<D>> = None;

@@ -177,12 +177,7 @@ fn newton_from(data: &HermiteData, p: &hermite::Unknowns) -> Result<(Unknowns, V
 /// given one (`lambda = 1`), each solve started from the extrapolated previous solutions.
 fn continued(data: &HermiteData) -> Result<Vec<Segment>, f64> {
     let chord = data.chord();
-    let scaled = |lambda: f64| HermiteData {
-        x0: data.x0,
-        x1: data.x0 * so3::exp(&(chord * lambda)),
-        w0: data.w0 * lambda,
-        w1: data.w1 * lambda,
-    };
+    let scaled = |lambda: f64| data.scaled(&chord, lambda);
     let mut previous = (0.0, Unknowns::zeros());
     let mut best = f64::INFINITY;
     let mut solved: Option<(Unknowns, Vec<Segment>)> = None;
