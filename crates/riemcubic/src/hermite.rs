@@ -8,7 +8,7 @@
 
 use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
 
-use crate::continuation::continuation;
+use crate::continuation;
 use crate::newton;
 use crate::so3;
 use crate::symmetries;
@@ -21,7 +21,6 @@ pub(crate) const ACCEPT: f64 = 1e-12;
 /// Rough iterations stop here and accurate ones take over: the derivatives the C2 iteration
 /// keeps must be this close to the solution's.
 const ROUGH_TARGET: f64 = 1e-6;
-const MIN_CONTINUATION_STEP: f64 = 1e-3;
 
 /// The data of one interval, in scaled time.
 #[derive(Clone, Copy, Debug)]
@@ -186,7 +185,8 @@ pub(crate) struct Shot<const D: usize> {
     pub derivatives: Derivatives<D>,
 }
 
-fn finite<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> bool {
+/// Whether every entry of `m` is finite.
+pub(crate) fn finite<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> bool {
     m.iter().all(|v| v.is_finite())
 }
 
@@ -279,55 +279,39 @@ fn newton<const D: usize>(data: &HermiteData, guess: Unknowns) -> Result<Hermite
         |flow| flow.0.amax(),
         |flow| lu.solve(&-flow.0),
     )?;
-    if residual.amax() <= ACCEPT * scale {
-        return Ok(HermiteSolution {
-            unknowns: p,
-            end_acceleration: end.a,
-            derivatives: rough.derivatives,
-        });
-    }
-    // The rough phase did not get close enough: accurate Newton from here.
-    let (p, shot, _) = damped_newton::<D>(data, p, ACCURATE, TARGET * scale)?;
-    let (residual, end, _) = accurate(data, &p, false).ok_or(f64::INFINITY)?;
-    if residual.amax() <= ACCEPT * scale {
-        Ok(HermiteSolution {
-            unknowns: p,
-            end_acceleration: end.a,
-            derivatives: shot.derivatives,
-        })
+    let (p, end, derivatives) = if residual.amax() <= ACCEPT * scale {
+        (p, end, rough.derivatives)
     } else {
-        Err(residual.amax())
-    }
+        // The rough phase did not get close enough: accurate Newton from here.
+        let (p, shot, _) = damped_newton::<D>(data, p, ACCURATE, TARGET * scale)?;
+        let (residual, end, _) = accurate(data, &p, false).ok_or(f64::INFINITY)?;
+        if residual.amax() > ACCEPT * scale {
+            return Err(residual.amax());
+        }
+        (p, end, shot.derivatives)
+    };
+    Ok(HermiteSolution {
+        unknowns: p,
+        end_acceleration: end.a,
+        derivatives,
+    })
 }
 
-/// Continuation in the data: from the trivial problem (`lambda = 0`: rest at `x0`) to the
-/// given one (`lambda = 1`), each solve started from the extrapolated previous solutions.
+/// Continuation in the data from the trivial problem (rest at `x0`), each solve from the
+/// extrapolated previous solutions, the first from the second-order guess.
 fn continued<const D: usize>(data: &HermiteData) -> Result<HermiteSolution<D>, f64> {
     let chord = data.chord();
-    let scaled = |lambda: f64| data.scaled(&chord, lambda);
-    let mut previous = (0.0, Unknowns::zeros());
-    let mut best = f64::INFINITY;
-    let mut solved: Option<HermiteSolution<D>> = None;
-    let reached = continuation(0.125, 0.5, MIN_CONTINUATION_STEP, |lambda, next| {
-        let current = solved.as_ref().map_or(Unknowns::zeros(), |s| s.unknowns);
-        let guess = if lambda > 0.0 {
-            current + (current - previous.1) * ((next - lambda) / (lambda - previous.0))
-        } else {
-            scaled(next).second_order_guess()
-        };
-        match newton::<D>(&scaled(next), guess) {
-            Ok(solution) => {
-                previous = (lambda, current);
-                solved = Some(solution);
-                true
-            }
-            Err(residual) => {
-                best = best.min(residual);
-                false
-            }
-        }
-    });
-    solved.filter(|_| reached).ok_or(best)
+    continuation::from_rest(
+        Unknowns::zeros(),
+        |s: &HermiteSolution<D>| &s.unknowns,
+        |lambda, guess| {
+            let scaled = data.scaled(&chord, lambda);
+            newton::<D>(
+                &scaled,
+                guess.unwrap_or_else(|| scaled.second_order_guess()),
+            )
+        },
+    )
 }
 
 /// Solves the Hermite problem from `guess`; if `None`, from the fourth-order guess, or where

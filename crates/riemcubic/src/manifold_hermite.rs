@@ -12,7 +12,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use crate::ambient::{self, State, Trajectory, Variation};
-use crate::continuation::continuation;
+use crate::continuation;
 use crate::manifold::Manifold;
 
 /// Residuals below this (times the data's scale) end the iteration.
@@ -21,7 +21,6 @@ const TARGET: f64 = 1e-14;
 const ACCEPT: f64 = 1e-12;
 const MAX_ITERATIONS: usize = 40;
 const MIN_DAMPING: f64 = 1.0 / 1024.0;
-const MIN_CONTINUATION_STEP: f64 = 1e-3;
 /// The residual reads `x(1) - x1` in the tangent basis at `x1`, a chart near `x1` only: a
 /// solution must also have `x(1)` this close to `x1` in ambient coordinates (times the scale).
 /// Loose, since input points may be off the manifold by up to the membership tolerance, which
@@ -238,40 +237,22 @@ fn continued<M: Manifold>(
         let w1 = m.project_tangent(&x1, &data.w1) * lambda;
         (Knot::new(m, x1), data.w0.clone() * lambda, w1)
     };
-    let mut previous = (0.0, DVector::zeros(2 * data.d()));
-    let mut best = f64::INFINITY;
-    let mut solved: Option<HermiteSolution> = None;
-    let reached = continuation(0.125, 0.5, MIN_CONTINUATION_STEP, |lambda, next| {
-        let (end, w0, w1) = problem(next);
-        let scaled = HermiteData {
-            manifold: m,
-            start: data.start,
-            end: if next >= 1.0 { data.end } else { &end },
-            w0,
-            w1,
-        };
-        let current = solved
-            .as_ref()
-            .map_or_else(|| previous.1.clone(), |s| s.unknowns.clone());
-        let guess = if lambda > 0.0 {
-            let slope = (&current - &previous.1) / (lambda - previous.0);
-            &current + slope * (next - lambda)
-        } else {
-            scaled.first_guess()
-        };
-        match newton(&scaled, guess, with_velocity) {
-            Ok(solution) => {
-                previous = (lambda, current);
-                solved = Some(solution);
-                true
-            }
-            Err(residual) => {
-                best = best.min(residual);
-                false
-            }
-        }
-    });
-    solved.filter(|_| reached).ok_or(best)
+    continuation::from_rest(
+        DVector::zeros(2 * data.d()),
+        |s: &HermiteSolution| &s.unknowns,
+        |next, guess| {
+            let (end, w0, w1) = problem(next);
+            let scaled = HermiteData {
+                manifold: m,
+                start: data.start,
+                end: if next >= 1.0 { data.end } else { &end },
+                w0,
+                w1,
+            };
+            let guess = guess.unwrap_or_else(|| scaled.first_guess());
+            newton(&scaled, guess, with_velocity)
+        },
+    )
 }
 
 /// Solves the Hermite problem from `guess` (the Euclidean cubic in exp/log coordinates if

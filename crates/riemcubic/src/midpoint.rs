@@ -3,16 +3,16 @@
 //! The unknowns are the state `(W, W', C)` at `s = 1/2`, with the rotation there taken as the
 //! identity; the flow both ways to `s = 0` and `s = 1` must meet `W(0) = W0`, `W(1) = W1` and
 //! the relative rotation `x(0)^-1 x(1) = x0^-1 x1`, and the curve is then left-multiplied onto
-//! `x0`. One expansion at the midpoint covers the whole interval where an expansion at its
-//! start covers half of it, so a flow costs about half as much (measured: one expansion of
-//! order 16 against two of orders 20 and 10 on a typical interval), at the price of nine
+//! `x0`. One expansion at the midpoint serves both halves, at a lower order than an expansion
+//! at the start needs for the whole interval (on the benchmark's intervals about 15-16 against
+//! 19; an accurate flow fell from about 12.8k to 9.8k instructions), at the price of nine
 //! unknowns instead of six. Newton as in [`crate::hermite`]: rough shots from the
 //! fourth-order guess moved to the midpoint, then accurate flows with the rough Jacobian.
 
 use nalgebra::{Quaternion, SMatrix, SVector, UnitQuaternion, Vector3};
 
-use crate::continuation::continuation;
-use crate::hermite::{self, HermiteData, ACCEPT, TARGET};
+use crate::continuation;
+use crate::hermite::{self, finite, HermiteData, ACCEPT, TARGET};
 use crate::newton;
 use crate::so3;
 use crate::symmetries;
@@ -27,7 +27,6 @@ type Jacobian = SMatrix<f64, 9, 9>;
 /// Rough iterations stop here and accurate ones take over (relative to the velocity scale):
 /// the accurate ones converge just as well with a Jacobian this far from the solution.
 const ROUGH_TARGET: f64 = 1e-3;
-const MIN_CONTINUATION_STEP: f64 = 1e-3;
 
 fn midpoint(p: &Unknowns) -> (State, Vector3<f64>) {
     let state = State {
@@ -71,10 +70,6 @@ fn residual(
     r.fixed_rows_mut::<3>(3).copy_from(&(forward.w - data.w1));
     r.fixed_rows_mut::<3>(6).copy_from(&e);
     (r, e, relative)
-}
-
-fn finite<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> bool {
-    m.iter().all(|v| v.is_finite())
 }
 
 /// A shot with the Jacobian: the residual and its derivative with respect to the unknowns.
@@ -173,37 +168,22 @@ fn newton_from(data: &HermiteData, p: &hermite::Unknowns) -> Result<(Unknowns, V
     newton(data, moved_to_midpoint(data, p).ok_or(f64::INFINITY)?)
 }
 
-/// Continuation in the data: from the trivial problem (`lambda = 0`: rest at `x0`) to the
-/// given one (`lambda = 1`), each solve started from the extrapolated previous solutions.
+/// Continuation in the data from the trivial problem (rest at `x0`), each solve from the
+/// extrapolated previous solutions, the first from the second-order guess.
 fn continued(data: &HermiteData) -> Result<Vec<Segment>, f64> {
     let chord = data.chord();
-    let scaled = |lambda: f64| data.scaled(&chord, lambda);
-    let mut previous = (0.0, Unknowns::zeros());
-    let mut best = f64::INFINITY;
-    let mut solved: Option<(Unknowns, Vec<Segment>)> = None;
-    let reached = continuation(0.125, 0.5, MIN_CONTINUATION_STEP, |lambda, next| {
-        let current = solved.as_ref().map_or(Unknowns::zeros(), |s| s.0);
-        let attempt = if lambda > 0.0 {
-            newton(
-                &scaled(next),
-                current + (current - previous.1) * ((next - lambda) / (lambda - previous.0)),
-            )
-        } else {
-            newton_from(&scaled(next), &scaled(next).second_order_guess())
-        };
-        match attempt {
-            Ok(solution) => {
-                previous = (lambda, current);
-                solved = Some(solution);
-                true
+    continuation::from_rest(
+        Unknowns::zeros(),
+        |s: &(Unknowns, Vec<Segment>)| &s.0,
+        |lambda, guess| {
+            let scaled = data.scaled(&chord, lambda);
+            match guess {
+                Some(guess) => newton(&scaled, guess),
+                None => newton_from(&scaled, &scaled.second_order_guess()),
             }
-            Err(residual) => {
-                best = best.min(residual);
-                false
-            }
-        }
-    });
-    solved.filter(|_| reached).map(|s| s.1).ok_or(best)
+        },
+    )
+    .map(|(_, segments)| segments)
 }
 
 /// Solves the Hermite problem from the fourth-order guess, or where Newton fails from it

@@ -693,6 +693,15 @@ impl Segment {
     }
 }
 
+/// The scale of the velocities of a flow from `state`, relative to which [`Expansion::expand`]
+/// measures `W` against its tolerance.
+fn velocity_scale(state: &State, c: &Vector3<f64>) -> f64 {
+    1.0_f64
+        .max(state.w.amax())
+        .max(state.a.amax())
+        .max(c.amax())
+}
+
 /// Integrates from `start` over a scaled time `span` (either sign), calling `each_step` with the
 /// expansion, start and length of every step. `None` if the solution needs an absurd number of
 /// steps (data or iterates far outside any sensible range) or stops being finite.
@@ -703,10 +712,7 @@ pub(crate) fn flow(
     accuracy: Accuracy,
     mut each_step: impl FnMut(&Expansion, f64, f64),
 ) -> Option<State> {
-    let velocity_scale = 1.0_f64
-        .max(start.w.amax())
-        .max(start.a.amax())
-        .max(c.amax());
+    let velocity_scale = velocity_scale(start, c);
     let direction = span.signum();
     let mut state = *start;
     let mut e = Expansion::empty();
@@ -730,8 +736,8 @@ pub(crate) fn flow(
 }
 
 /// Integrates from `mid` over `[-half, half]` (`half > 0`): the solution's expansion at `mid`
-/// serves both directions, which halves the work when one step covers the span (as on every
-/// sensible knot interval from its midpoint). `each_step` gets the expansion, start (relative
+/// serves both directions (and on sensible knot intervals covers the whole span in one step).
+/// `each_step` gets the expansion, start (relative
 /// to `mid`) and signed length of every step, and whether that expansion also steps by minus
 /// that length. Returns the states at `-half` and `half`.
 pub(crate) fn flow_both_ways(
@@ -741,9 +747,8 @@ pub(crate) fn flow_both_ways(
     accuracy: Accuracy,
     mut each_step: impl FnMut(&Expansion, f64, f64, bool),
 ) -> Option<(State, State)> {
-    let velocity_scale = 1.0_f64.max(mid.w.amax()).max(mid.a.amax()).max(c.amax());
     let mut e = Expansion::empty();
-    let step = e.expand(mid, c, half, velocity_scale, accuracy);
+    let step = e.expand(mid, c, half, velocity_scale(mid, c), accuracy);
     if !(step.is_finite() && step > 0.0) {
         return None;
     }
