@@ -18,7 +18,7 @@
 //! one vector register instead of nine. Row elimination on the known directions chooses which
 //! (see [`Split`]), and `J K = Y_K` gives the responses to the others.
 
-use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3, LU, U5};
+use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
 
 use crate::taylor::{self, Accuracy, State, Variation};
 
@@ -88,12 +88,21 @@ fn responses_of_symmetries(
 /// partial pivoting on the known directions `K` picks one pivot parameter per independent
 /// direction; the other parameters are integrated as unit directions, and the responses to the
 /// pivot parameters follow from `K`.
+///
+/// The elimination factors the independent directions as `K = E U`: `E` the eliminated
+/// directions (each 1 at its pivot and 0 at the pivots before it, so unit lower triangular in
+/// the pivot rows, its entries at most 1 in size by the pivoting) and `U` upper triangular
+/// (the multipliers, and the pivots on the diagonal). [`jacobian`] solves with both factors.
 struct Split {
     /// The independent known directions (the first `known`), in the order of `directions`.
     columns: [usize; SYMMETRIES],
     /// Their pivot parameters.
     pivots: [usize; SYMMETRIES],
     known: usize,
+    /// `E`, one column per independent direction.
+    eliminated: [Nine; SYMMETRIES],
+    /// `U`.
+    upper: SMatrix<f64, SYMMETRIES, SYMMETRIES>,
     /// The parameters integrated (the first `integrated`), in increasing order.
     free: [usize; 9],
     integrated: usize,
@@ -101,41 +110,39 @@ struct Split {
 
 impl Split {
     fn new(directions: &[Nine; SYMMETRIES]) -> Self {
-        let mut split = Self {
-            columns: [0; SYMMETRIES],
-            pivots: [0; SYMMETRIES],
-            known: 0,
-            free: [0; 9],
-            integrated: 0,
-        };
-        // The eliminated directions, each 1 at its pivot and 0 at the pivots before it.
-        let mut eliminated = [Nine::zeros(); SYMMETRIES];
+        let mut split = Self::none();
+        split.integrated = 0;
+        let mut pivot = [false; 9];
         for (i, d) in directions.iter().enumerate() {
             let size = d.amax();
             if !(size > 0.0 && size.is_finite()) {
                 continue;
             }
+            let j = split.known;
             let mut v = *d;
-            for (l, &p) in eliminated.iter().zip(&split.pivots).take(split.known) {
-                v.axpy(-v[p], l, 1.0);
+            for l in 0..j {
+                let multiplier = v[split.pivots[l]];
+                v.axpy(-multiplier, &split.eliminated[l], 1.0);
+                split.upper[(l, j)] = multiplier;
             }
-            let pivots = &split.pivots[..split.known];
-            let (p, largest) = (0..9)
-                .filter(|r| !pivots.contains(r))
-                .map(|r| (r, v[r].abs()))
-                .fold((0, -1.0), |best, x| if x.1 > best.1 { x } else { best });
+            let (mut p, mut largest) = (0, -1.0);
+            for (r, x) in v.iter().enumerate() {
+                if !pivot[r] && x.abs() > largest {
+                    (p, largest) = (r, x.abs());
+                }
+            }
             if largest >= INDEPENDENCE * size {
-                eliminated[split.known] = v / v[p];
-                split.columns[split.known] = i;
-                split.pivots[split.known] = p;
+                split.upper[(j, j)] = v[p];
+                split.eliminated[j] = v / v[p];
+                split.columns[j] = i;
+                split.pivots[j] = p;
+                pivot[p] = true;
                 split.known += 1;
             }
         }
-        for r in 0..9 {
-            if !split.pivots[..split.known].contains(&r) {
-                split.free[split.integrated] = r;
-                split.integrated += 1;
-            }
+        for (r, _) in pivot.iter().enumerate().filter(|(_, &is_pivot)| !is_pivot) {
+            split.free[split.integrated] = r;
+            split.integrated += 1;
         }
         split
     }
@@ -146,6 +153,8 @@ impl Split {
             columns: [0; SYMMETRIES],
             pivots: [0; SYMMETRIES],
             known: 0,
+            eliminated: [Nine::zeros(); SYMMETRIES],
+            upper: SMatrix::zeros(),
             free: std::array::from_fn(|j| j),
             integrated: 9,
         }
@@ -206,51 +215,46 @@ fn integrated_both_ways<const F: usize>(
     Some(([back, forward], [responses(&v_back), responses(&v_forward)]))
 }
 
-/// The pivot rows `K_p` of the known directions (padded to five with the identity), factored:
-/// the same for the responses at every end of a flow from the same start.
-fn pivot_rows(split: &Split, directions: &[Nine; SYMMETRIES]) -> LU<f64, U5, U5> {
-    let mut pivot_rows = SMatrix::<f64, SYMMETRIES, SYMMETRIES>::identity();
-    for j in 0..split.known {
-        let d = &directions[split.columns[j]];
-        for (k, &p) in split.pivots[..split.known].iter().enumerate() {
-            pivot_rows[(k, j)] = d[p];
-        }
-    }
-    // J_p K_p = Z is solved as K_p^T J_p^T = Z^T.
-    pivot_rows.transpose().lu()
-}
-
 /// The Jacobian of the response with respect to `(W(0), W'(0), C)` from the responses to the
-/// integrated parameters of `split` and those of the symmetries, `known`, with the factored
-/// [`pivot_rows`].
+/// integrated parameters of `split` and those of the symmetries, `known`.
 fn jacobian(
     split: &Split,
-    directions: &[Nine; SYMMETRIES],
-    pivot_rows: &LU<f64, U5, U5>,
     integrated: &[Nine; 9],
     known: &[Nine; SYMMETRIES],
-) -> Option<SMatrix<f64, 9, 9>> {
+) -> SMatrix<f64, 9, 9> {
     let mut jacobian = SMatrix::<f64, 9, 9>::zeros();
     for (&r, response) in split.free[..split.integrated].iter().zip(integrated) {
         jacobian.set_column(r, response);
     }
-    if split.known > 0 {
-        // J K = Y_K: with K split into its pivot rows K_p and the rest, the columns of J at the
-        // pivots are (Y_K - J_free K_free) K_p^-1.
-        let mut z = SMatrix::<f64, 9, SYMMETRIES>::zeros();
-        for j in 0..split.known {
-            let (d, mut y) = (&directions[split.columns[j]], known[split.columns[j]]);
-            for &r in &split.free[..split.integrated] {
-                y.axpy(-d[r], &jacobian.column(r), 1.0);
-            }
-            z.set_column(j, &y);
+    // J K = Y_K with K = E U: the responses to the eliminated directions are J E = Y_K U^-1,
+    // and J E = J_free E_free + J_p E_p, with E_p (the pivot rows) unit lower triangular.
+    let m = split.known;
+    let mut z = [Nine::zeros(); SYMMETRIES];
+    for j in 0..m {
+        let mut y = known[split.columns[j]];
+        for (l, zl) in z.iter().enumerate().take(j) {
+            y.axpy(-split.upper[(l, j)], zl, 1.0);
         }
-        let solved = pivot_rows.solve(&z.transpose())?;
-        for (k, &p) in split.pivots[..split.known].iter().enumerate() {
-            jacobian.set_column(p, &solved.row(k).transpose());
+        z[j] = y / split.upper[(j, j)];
+    }
+    for (zj, e) in z.iter_mut().zip(&split.eliminated).take(m) {
+        for &r in &split.free[..split.integrated] {
+            zj.axpy(-e[r], &jacobian.column(r), 1.0);
         }
     }
-    Some(jacobian)
+    // J_p E_p = Z, E_p[k][j] = e_j[p_k]: zero above the diagonal, one on it.
+    for j in (0..m).rev() {
+        let mut column = z[j];
+        for k in j + 1..m {
+            column.axpy(
+                -split.eliminated[j][split.pivots[k]],
+                &jacobian.column(split.pivots[k]),
+                1.0,
+            );
+        }
+        jacobian.set_column(split.pivots[j], &column);
+    }
+    jacobian
 }
 
 /// The last `D` columns of a Jacobian as a variation.
@@ -283,8 +287,7 @@ pub(crate) fn flow_with_jacobian<const D: usize>(
         }
     };
     let known = responses_of_symmetries(start, &end, c, 1.0);
-    let pivot_rows = pivot_rows(&split, &directions);
-    let jacobian = jacobian(&split, &directions, &pivot_rows, &integrated, &known)?;
+    let jacobian = jacobian(&split, &integrated, &known);
     Some((end, variation::<D>(&jacobian)))
 }
 
@@ -307,26 +310,10 @@ pub(crate) fn flow_both_ways_with_jacobian(
             integrated_both_ways::<9>(mid, c, accuracy, &split.free)?
         }
     };
-    let pivot_rows = pivot_rows(&split, &directions);
-    let mut variations = [Variation {
-        dw: SMatrix::zeros(),
-        da: SMatrix::zeros(),
-        xi: SMatrix::zeros(),
-    }; 2];
-    for ((end, integrated), (out, span)) in ends
-        .iter()
-        .zip(&integrated)
-        .zip(variations.iter_mut().zip([-0.5, 0.5]))
-    {
-        let known = responses_of_symmetries(mid, end, c, span);
-        *out = variation::<9>(&jacobian(
-            &split,
-            &directions,
-            &pivot_rows,
-            integrated,
-            &known,
-        )?);
-    }
+    let variations = [0, 1].map(|end| {
+        let known = responses_of_symmetries(mid, &ends[end], c, [-0.5, 0.5][end]);
+        variation::<9>(&jacobian(&split, &integrated[end], &known))
+    });
     Some((ends, variations))
 }
 
