@@ -76,6 +76,8 @@ pub(crate) struct Polynomials<'a> {
     pub w: &'a [Vector3<f64>],
     /// `du/ds`.
     pub inverse_length: f64,
+    /// Whether `u` runs over `[-1, 1]` (an expansion that steps both ways), not `[0, 1]`.
+    pub both_ways: bool,
 }
 
 impl Polynomials<'_> {
@@ -108,6 +110,7 @@ impl Polynomials<'_> {
         // W'(s) = sum_k d_k u^(k-1) / length with d_k = k w_k, and ds = length du, so the
         // integral is sum_(k,l) d_k.d_l / (k + l - 1) / length: summed along the anti-diagonals
         // k + l = m + 1, each pair once, it divides 2 order - 1 times rather than order^2.
+        // Over u in [-1, 1] the integral of u^(m-1) is 2 / m for odd m and 0 for even m.
         let n = self.w.len() - 1;
         let mut d = [Vector3::zeros(); ORDER + 1];
         for (k, dk) in d.iter_mut().enumerate().take(n + 1).skip(1) {
@@ -126,7 +129,11 @@ impl Polynomials<'_> {
             if k == l {
                 diagonal += d[k].norm_squared();
             }
-            total += diagonal / m as f64;
+            total += match (self.both_ways, m % 2) {
+                (false, _) => diagonal / m as f64,
+                (true, 1) => 2.0 * diagonal / m as f64,
+                (true, _) => 0.0,
+            };
         }
         total * self.inverse_length.abs()
     }
@@ -137,9 +144,10 @@ impl Polynomials<'_> {
 struct Header {
     /// The lower end of the segment's span in the interval's scaled time `s`.
     lower: f64,
-    /// Where its local variable is 0 (its lower or upper end).
+    /// Where its local variable is 0 (its lower or upper end, or its middle).
     start: f64,
     inverse_length: f64,
+    both_ways: bool,
     /// Index of the segment's highest coefficient, and their number.
     offset: usize,
     len: usize,
@@ -178,6 +186,7 @@ impl PackedSegments {
                     lower: segment.lower(),
                     start: segment.start,
                     inverse_length: p.inverse_length,
+                    both_ways: p.both_ways,
                     offset: packed.w.len(),
                     len: p.w.len(),
                 });
@@ -202,6 +211,7 @@ impl PackedSegments {
             q: &self.q[range.clone()],
             w: &self.w[range],
             inverse_length: h.inverse_length,
+            both_ways: h.both_ways,
         }
     }
 
@@ -221,7 +231,7 @@ impl PackedSegments {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::taylor::{record, State, ACCURATE};
+    use crate::taylor::{record, record_both_ways, State, ACCURATE};
 
     /// Coefficients of every degree up to `ORDER` from a fixed sequence of well-spread values.
     fn coefficients(len: usize) -> Vec<Vector3<f64>> {
@@ -244,6 +254,7 @@ mod tests {
                 q: &[],
                 w: &c,
                 inverse_length: 1.0,
+                both_ways: false,
             };
             for u in [0.0_f64, 0.3, 0.77, 1.0] {
                 let falling = |k: usize, n: usize| (0..n).map(|i| (k - i) as f64).product::<f64>();
@@ -273,25 +284,43 @@ mod tests {
 
     #[test]
     fn acceleration_energy_matches_quadrature_of_the_samples() {
-        // Composite Simpson on |W'|^2 from the dense output's own derivative, 2000 panels.
+        // Composite Simpson on |W'|^2 from the dense output's own derivative, 2000 panels, for
+        // the segments of a flow from the start and of one both ways from the midpoint.
         let s = State {
             q: nalgebra::Quaternion::identity(),
             w: Vector3::new(0.5, -0.3, 1.2),
             a: Vector3::new(2.0, 1.0, -1.0),
         };
         let c = Vector3::new(3.0, -2.0, 0.5);
-        let (_, segments) = record(&s, &c, 1.0, ACCURATE).unwrap();
-        assert!(segments.len() >= 2);
-        for seg in &segments {
+        let (_, forward) = record(&s, &c, 1.0, ACCURATE).unwrap();
+        assert!(forward.len() >= 2);
+        let small = State {
+            w: s.w * 0.3,
+            a: s.a * 0.3,
+            ..s
+        };
+        let (_, _, both_ways) =
+            record_both_ways(&small, &(c * 0.3), ACCURATE, |_| Quaternion::identity()).unwrap();
+        // One segment both ways, and (at this size) one step further each way.
+        assert_eq!(both_ways.len(), 3);
+        assert!(both_ways[1].polynomials().both_ways);
+        for seg in forward.iter().chain(&both_ways) {
+            let lowest = if seg.polynomials().both_ways {
+                -1.0
+            } else {
+                0.0
+            };
             let panels = 2000;
+            let width = (1.0 - lowest) / panels as f64;
             let f = |i: usize| {
-                seg.velocity_derivative(i as f64 / panels as f64, 1)
+                seg.velocity_derivative(lowest + i as f64 * width, 1)
                     .norm_squared()
             };
             let simpson: f64 = (0..panels / 2)
                 .map(|j| f(2 * j) + 4.0 * f(2 * j + 1) + f(2 * j + 2))
                 .sum::<f64>()
-                / (3.0 * panels as f64);
+                * width
+                / 3.0;
             // velocity_derivative is d/ds; the energy is integral ds = length du.
             let expected = simpson * seg.length.abs();
             let energy = seg.polynomials().acceleration_energy();

@@ -621,13 +621,16 @@ thread_local! {
 }
 
 /// One step of the dense output: the Taylor coefficients scaled to the local variable
-/// `u = (s - start) / length` in `[0, 1]`, highest power first.
+/// `u = (s - start) / length` in `[0, 1]` (in `[-1, 1]` for an expansion that steps both
+/// ways), highest power first.
 #[derive(Clone, Debug)]
 pub(crate) struct Segment {
     pub start: f64,
     pub length: f64,
     /// `1 / length`: evaluation multiplies rather than divides.
     pub inverse_length: f64,
+    /// Whether the segment also covers the span of `-length` before its start.
+    both_ways: bool,
     order: usize,
     /// The rotation quaternion's coefficients, as `(x, y, z, w)` (the first `order + 1`).
     q: [Vector4<f64>; ORDER + 1],
@@ -649,16 +652,29 @@ impl Segment {
             start,
             length,
             inverse_length: 1.0 / length,
+            both_ways: false,
             order: n,
             q,
             w,
         }
     }
 
+    /// The segment of an expansion that steps from `start` by both `length` and `-length`.
+    fn both_ways(e: &Expansion, start: f64, length: f64) -> Self {
+        Self {
+            both_ways: true,
+            ..Self::new(e, start, length)
+        }
+    }
+
     /// The lower end of the span in `s` that the segment covers (its start, or its end if it
-    /// runs backwards).
+    /// runs backwards or both ways).
     pub fn lower(&self) -> f64 {
-        self.start.min(self.start + self.length)
+        if self.both_ways {
+            self.start - self.length.abs()
+        } else {
+            self.start.min(self.start + self.length)
+        }
     }
 
     /// Left-multiplies the rotation by `g`: `x(s) -> g x(s)`.
@@ -674,6 +690,7 @@ impl Segment {
             q: &self.q[..=self.order],
             w: &self.w[..=self.order],
             inverse_length: self.inverse_length,
+            both_ways: self.both_ways,
         }
     }
 
@@ -836,25 +853,25 @@ pub(crate) fn record_both_ways(
     accuracy: Accuracy,
     g: impl FnOnce(&State) -> Quaternion<f64>,
 ) -> Option<(State, State, Vec<Segment>)> {
-    let (mut back, mut forward) = (Vec::with_capacity(1), Vec::with_capacity(1));
+    // Usually the one segment of the expansion at the midpoint.
+    let mut segments = Vec::with_capacity(1);
     let (start, end) = flow_both_ways(mid, c, 0.5, accuracy, |e, s, h, both_ways| {
-        if both_ways {
-            back.push(Segment::new(e, 0.5 + s, -h));
-        }
-        let segments = if h > 0.0 { &mut forward } else { &mut back };
-        segments.push(Segment::new(e, 0.5 + s, h));
+        segments.push(if both_ways {
+            Segment::both_ways(e, 0.5 + s, h)
+        } else {
+            Segment::new(e, 0.5 + s, h)
+        });
     })?;
     let g = g(&start);
-    back.reverse();
-    back.append(&mut forward);
-    for segment in &mut back {
+    for segment in &mut segments {
         segment.rotate(&g);
     }
+    segments.sort_by(|a, b| a.lower().total_cmp(&b.lower()));
     let rotated = |state: State| State {
         q: g * state.q,
         ..state
     };
-    Some((rotated(start), rotated(end), back))
+    Some((rotated(start), rotated(end), segments))
 }
 
 /// The flow from `start` over `span` with its dense output.
