@@ -161,6 +161,42 @@ impl Response {
     }
 }
 
+/// The intervals of one sweep of the C2 iteration, in storage that the next sweep into it
+/// reuses: on a long spline, an array of them (about 2 kB each) allocated afresh for every
+/// sweep is mapped and page-faulted in every time (measured at N = 1e5: 315k page faults and
+/// 0.5 s of system time per natural spline).
+struct Sweep(Vec<Option<Interval>>);
+
+impl Sweep {
+    fn new() -> Self {
+        Self(Vec::new())
+    }
+
+    /// Fills the sweep with `f` over the intervals `0..n` on the current rayon thread pool.
+    /// False if any fails; the sweep then holds nothing to read.
+    fn fill(&mut self, n: usize, f: impl Fn(usize) -> Option<Interval> + Sync + Send) -> bool {
+        (0..n).into_par_iter().map(f).collect_into_vec(&mut self.0);
+        self.0.iter().all(Option::is_some)
+    }
+
+    /// The intervals of a filled sweep.
+    fn iter(&self) -> impl Iterator<Item = &Interval> {
+        self.0.iter().map(|i| i.as_ref().expect("a filled sweep"))
+    }
+
+    fn into_intervals(self) -> impl Iterator<Item = Interval> {
+        self.0.into_iter().map(|i| i.expect("a filled sweep"))
+    }
+}
+
+impl std::ops::Index<usize> for Sweep {
+    type Output = Interval;
+
+    fn index(&self, k: usize) -> &Interval {
+        self.0[k].as_ref().expect("a filled sweep")
+    }
+}
+
 /// One interval of the C2 iteration, linearised at its current unknowns and knot velocities.
 struct Interval {
     unknowns: Unknowns,
@@ -359,7 +395,7 @@ impl C2Problem<'_> {
 
     /// The residuals at `intervals`; `scales` fixes the weights of the merit (by default
     /// those of this iterate).
-    fn measure(&self, intervals: &[Interval], scales: Option<&[f64]>) -> Measure {
+    fn measure(&self, intervals: &Sweep, scales: Option<&[f64]>) -> Measure {
         let corrected: Vec<&Linearisation> = intervals.iter().map(|i| &i.corrected).collect();
         let current: Vec<&Linearisation> = intervals.iter().map(|i| &i.current).collect();
         let (residuals, system, _) = self.layout.assemble(&corrected);
@@ -395,43 +431,43 @@ impl C2Problem<'_> {
         self.layout.step(&m.system, &m.residuals)
     }
 
-    /// Every interval shot roughly (with derivatives) from `unknowns`.
+    /// Every interval shot roughly (with derivatives) from `unknowns`, into `sweep`; false if
+    /// any shot fails.
     fn rough(
         &self,
         v: &[Vector3<f64>],
         unknowns: &[Unknowns],
         accuracy: Accuracy,
-    ) -> Option<Vec<Interval>> {
-        map_intervals(self.h.len(), |k| {
+        sweep: &mut Sweep,
+    ) -> bool {
+        sweep.fill(self.h.len(), |k| {
             let data = self.data(v, k);
-            let shot = hermite::shoot::<9>(&data, &unknowns[k], accuracy).ok_or(())?;
+            let shot = hermite::shoot::<9>(&data, &unknowns[k], accuracy)?;
             Interval::new(
                 unknowns[k],
                 &shot.residual,
                 &shot.end_acceleration,
-                Response::new(&shot.derivatives, self.h[k]).ok_or(())?,
+                Response::new(&shot.derivatives, self.h[k])?,
                 Vec::new(),
                 &data,
                 self.h[k],
             )
-            .ok_or(())
         })
-        .ok()
     }
 
-    /// Every interval integrated accurately from `unknowns`, with the derivatives of `previous`.
-    /// With `record`, each keeps its dense output.
+    /// Every interval integrated accurately from `unknowns`, with the derivatives of `previous`,
+    /// into `sweep`; false if any flow fails. With `record`, each keeps its dense output.
     fn accurate(
         &self,
         v: &[Vector3<f64>],
         unknowns: &[Unknowns],
         previous: &[Response],
         record: bool,
-    ) -> Option<Vec<Interval>> {
-        map_intervals(self.h.len(), |k| {
+        sweep: &mut Sweep,
+    ) -> bool {
+        sweep.fill(self.h.len(), |k| {
             let data = self.data(v, k);
-            let (residual, end, segments) =
-                hermite::accurate(&data, &unknowns[k], record).ok_or(())?;
+            let (residual, end, segments) = hermite::accurate(&data, &unknowns[k], record)?;
             Interval::new(
                 unknowns[k],
                 &residual,
@@ -441,9 +477,7 @@ impl C2Problem<'_> {
                 &data,
                 self.h[k],
             )
-            .ok_or(())
         })
-        .ok()
     }
 
     /// Newton on the knot velocities and every interval's unknowns at once: each iteration one
@@ -455,11 +489,14 @@ impl C2Problem<'_> {
         &self,
         (mut v, unknowns): (Vec<Vector3<f64>>, Option<Vec<Unknowns>>),
         min_damping: f64,
-    ) -> Option<(Vec<Vector3<f64>>, Vec<Interval>)> {
+    ) -> Option<(Vec<Vector3<f64>>, Sweep)> {
         let n = self.h.len();
         let guesses =
             unknowns.unwrap_or_else(|| (0..n).map(|k| self.data(&v, k).first_guess()).collect());
-        let mut intervals = self.rough(&v, &guesses, COARSE)?;
+        let (mut intervals, mut trial) = (Sweep::new(), Sweep::new());
+        if !self.rough(&v, &guesses, COARSE, &mut intervals) {
+            return None;
+        }
         let mut m = self.measure(&intervals, None);
         let mut iterations = 0;
         while m.hermite > ROUGH_C2_TARGET || m.c2 > ROUGH_C2_TARGET {
@@ -475,12 +512,13 @@ impl C2Problem<'_> {
                 let trial_unknowns: Vec<Unknowns> = (0..n)
                     .map(|k| intervals[k].stepped(&step[k], &step[k + 1], self.h[k], damping))
                     .collect();
-                if let Some(next) = self.rough(&trial_v, &trial_unknowns, ROUGH) {
-                    if self.measure(&next, Some(&m.scales)).merit < m.merit {
-                        (v, intervals) = (trial_v, next);
-                        m = self.measure(&intervals, None);
-                        break;
-                    }
+                if self.rough(&trial_v, &trial_unknowns, ROUGH, &mut trial)
+                    && self.measure(&trial, Some(&m.scales)).merit < m.merit
+                {
+                    v = trial_v;
+                    std::mem::swap(&mut intervals, &mut trial);
+                    m = self.measure(&intervals, None);
+                    break;
                 }
                 damping *= 0.5;
                 if damping < min_damping {
@@ -500,7 +538,9 @@ impl C2Problem<'_> {
         // flows, about 1e-8): it keeps no dense output, which is recorded again if it was.
         let mut polished = 0;
         loop {
-            intervals = self.accurate(&v, &unknowns, &responses, polished > 0)?;
+            if !self.accurate(&v, &unknowns, &responses, polished > 0, &mut intervals) {
+                return None;
+            }
             m = self.measure(&intervals, None);
             if (m.hermite <= hermite::TARGET && m.c2 <= C2_TARGET) || polished == POLISH_ITERATIONS
             {
@@ -516,8 +556,8 @@ impl C2Problem<'_> {
         if !(m.hermite <= hermite::ACCEPT && m.c2 <= C2_ACCEPT) {
             return None;
         }
-        if polished == 0 {
-            intervals = self.accurate(&v, &unknowns, &responses, true)?;
+        if polished == 0 && !self.accurate(&v, &unknowns, &responses, true, &mut intervals) {
+            return None;
         }
         Some((v, intervals))
     }
@@ -527,10 +567,7 @@ impl C2Problem<'_> {
     /// each step solved by [`Self::joint`] from the solution of the step before scaled to the
     /// new `lambda`. Periodic data stay closed: the gap the scaling opens between the last and
     /// the first rotation is shared out along the keyframes.
-    fn continued(
-        &self,
-        first_guess: &[Vector3<f64>],
-    ) -> Option<(Vec<Vector3<f64>>, Vec<Interval>)> {
+    fn continued(&self, first_guess: &[Vector3<f64>]) -> Option<(Vec<Vector3<f64>>, Sweep)> {
         let n = self.h.len();
         let chords: Vec<Vector3<f64>> = (0..n)
             .map(|k| so3::log(&(self.rotations[k].inverse() * self.rotations[k + 1])))
@@ -551,7 +588,7 @@ impl C2Problem<'_> {
             }
             rotations
         };
-        let mut solved: Option<(Vec<Vector3<f64>>, Vec<Interval>)> = None;
+        let mut solved: Option<(Vec<Vector3<f64>>, Sweep)> = None;
         let reached = continuation(0.25, 0.5, MIN_CONTINUATION_STEP, |lambda, next| {
             let rotations = if next < 1.0 {
                 scaled(next)
@@ -866,7 +903,7 @@ impl RotationSpline {
             Some((velocities, intervals)) => (
                 velocities,
                 intervals
-                    .into_iter()
+                    .into_intervals()
                     .map(|i| Piece::new(i.segments))
                     .collect(),
             ),
