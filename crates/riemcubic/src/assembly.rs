@@ -181,8 +181,79 @@ impl Layout {
         }
     }
 
-    /// The C2 residuals at the unknown knots, their block tridiagonal Jacobian, and the scale of
-    /// each residual; `d` is the tangent dimension.
+    /// The intervals ending and starting at knot `k` (cyclically if periodic).
+    fn neighbours(&self, k: usize) -> (Option<usize>, Option<usize>) {
+        let before = match (k, self.ends) {
+            (0, Ends::Periodic) => Some(self.intervals - 1),
+            (0, _) => None,
+            _ => Some(k - 1),
+        };
+        (before, (k < self.intervals).then_some(k))
+    }
+
+    /// The C2 residuals at the unknown knots and the scale of each; `d` is the tangent
+    /// dimension.
+    pub fn residuals<D: Dim>(
+        &self,
+        lin: &[&Linearisation<D>],
+        d: D,
+    ) -> (Vec<OVector<f64, D>>, Vec<f64>)
+    where
+        DefaultAllocator: Allocator<D, D> + Allocator<D>,
+    {
+        let knots = self.unknown_knots();
+        let mut residuals = Vec::with_capacity(knots.len());
+        let mut scales = Vec::with_capacity(knots.len());
+        for k in knots {
+            let (before, after) = self.neighbours(k);
+            let mut residual = OVector::<f64, D>::zeros_generic(d, nalgebra::U1);
+            let mut scale: f64 = 0.0;
+            if let Some(b) = before {
+                residual += &lin[b].end;
+                scale = scale.max(lin[b].scale).max(lin[b].end.amax());
+            }
+            if let Some(a) = after {
+                residual -= &lin[a].start;
+                scale = scale.max(lin[a].scale).max(lin[a].start.amax());
+            }
+            residuals.push(residual);
+            scales.push(scale);
+        }
+        (residuals, scales)
+    }
+
+    /// The block tridiagonal Jacobian of the [`residuals`](Self::residuals) with respect to the
+    /// unknown knot velocities.
+    pub fn system<D: DimMin<D, Output = D>>(
+        &self,
+        lin: &[&Linearisation<D>],
+        d: D,
+    ) -> BlockTridiagonal<D>
+    where
+        DefaultAllocator: Allocator<D, D> + Allocator<D>,
+    {
+        let knots = self.unknown_knots();
+        let mut system = BlockTridiagonal::with_capacity(knots.len());
+        for k in knots {
+            let (before, after) = self.neighbours(k);
+            let zeros = || OMatrix::<f64, D, D>::zeros_generic(d, d);
+            let (mut lower, mut diag, mut upper) = (zeros(), zeros(), zeros());
+            if let Some(b) = before {
+                lower += &lin[b].end_first;
+                diag += &lin[b].end_second;
+            }
+            if let Some(a) = after {
+                diag -= &lin[a].start_first;
+                upper -= &lin[a].start_second;
+            }
+            system.lower.push(lower);
+            system.diag.push(diag);
+            system.upper.push(upper);
+        }
+        system
+    }
+
+    /// The [`residuals`](Self::residuals) with their scales, and the [`system`](Self::system).
     pub fn assemble<D: DimMin<D, Output = D>>(
         &self,
         lin: &[&Linearisation<D>],
@@ -191,42 +262,8 @@ impl Layout {
     where
         DefaultAllocator: Allocator<D, D> + Allocator<D>,
     {
-        let n = self.intervals;
-        let knots = self.unknown_knots();
-        let mut residuals = Vec::with_capacity(knots.len());
-        let mut scales = Vec::with_capacity(knots.len());
-        let mut system = BlockTridiagonal::with_capacity(knots.len());
-        for k in knots {
-            // The interval ending at knot k and the one starting there (cyclically if periodic).
-            let before = match (k, self.ends) {
-                (0, Ends::Periodic) => Some(n - 1),
-                (0, _) => None,
-                _ => Some(k - 1),
-            };
-            let after = (k < n).then_some(k);
-            let zeros = || OMatrix::<f64, D, D>::zeros_generic(d, d);
-            let (mut lower, mut diag, mut upper) = (zeros(), zeros(), zeros());
-            let mut residual = OVector::<f64, D>::zeros_generic(d, nalgebra::U1);
-            let mut scale: f64 = 0.0;
-            if let Some(b) = before {
-                residual += &lin[b].end;
-                lower += &lin[b].end_first;
-                diag += &lin[b].end_second;
-                scale = scale.max(lin[b].scale).max(lin[b].end.amax());
-            }
-            if let Some(a) = after {
-                residual -= &lin[a].start;
-                diag -= &lin[a].start_first;
-                upper -= &lin[a].start_second;
-                scale = scale.max(lin[a].scale).max(lin[a].start.amax());
-            }
-            residuals.push(residual);
-            scales.push(scale);
-            system.lower.push(lower);
-            system.diag.push(diag);
-            system.upper.push(upper);
-        }
-        (residuals, system, scales)
+        let (residuals, scales) = self.residuals(lin, d);
+        (residuals, self.system(lin, d), scales)
     }
 
     pub fn solve<D: DimMin<D, Output = D>>(

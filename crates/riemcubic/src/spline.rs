@@ -398,8 +398,10 @@ impl C2Problem<'_> {
     fn measure(&self, intervals: &Sweep, scales: Option<&[f64]>) -> Measure {
         let corrected: Vec<&Linearisation> = intervals.iter().map(|i| &i.corrected).collect();
         let current: Vec<&Linearisation> = intervals.iter().map(|i| &i.current).collect();
-        let (residuals, system, _) = self.layout.assemble(&corrected);
-        let (actual, _, own_scales) = self.layout.assemble(&current);
+        // The corrected and the current linearisations share their derivatives.
+        let (residuals, _) = self.layout.shared.residuals(&corrected, U3);
+        let system = self.layout.shared.system(&current, U3);
+        let (actual, own_scales) = self.layout.shared.residuals(&current, U3);
         let scales = scales.map_or(own_scales, <[f64]>::to_vec);
         let relative: Vec<f64> = actual
             .iter()
@@ -526,6 +528,7 @@ impl C2Problem<'_> {
                 }
             }
         }
+        drop(trial);
         // The Newton step from the last rough shots, before any accurate flow: it lands within
         // the rough flows' truncation error (about 1e-9) of the solution.
         let step = self.newton_step(&m)?;
