@@ -528,7 +528,6 @@ impl C2Problem<'_> {
                 }
             }
         }
-        drop(trial);
         // The Newton step from the last rough shots, before any accurate flow: it lands within
         // the rough flows' truncation error (about 1e-9) of the solution.
         let step = self.newton_step(&m)?;
