@@ -187,7 +187,10 @@ pub(crate) struct Shot<const D: usize> {
 
 /// Whether every entry of `m` is finite.
 pub(crate) fn finite<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> bool {
-    m.iter().all(|v| v.is_finite())
+    // `x * 0` is 0 for finite `x` and NaN otherwise: a sum without branches, which the
+    // compiler vectorises (nalgebra's element iterator with an early exit cost about 1k
+    // instructions per Jacobian).
+    m.as_slice().iter().fold(0.0, |sum, x| sum + x * 0.0) == 0.0
 }
 
 /// Integrates from the unknowns `p` with the variational equations.
@@ -388,6 +391,18 @@ pub(crate) mod tests {
             };
             let ratio = error(0.1) / error(0.05);
             assert!(ratio > 13.0, "seed {seed}: error ratio {ratio}");
+        }
+    }
+
+    #[test]
+    fn finite_tells_non_finite_entries_apart() {
+        let mut m = SMatrix::<f64, 3, 4>::from_fn(|i, j| (i as f64 - 1.5) * 1e300 * j as f64);
+        m[(0, 0)] = -0.0;
+        assert!(finite(&m));
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let mut n = m;
+            n[(2, 3)] = bad;
+            assert!(!finite(&n));
         }
     }
 
