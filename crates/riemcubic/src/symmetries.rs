@@ -216,15 +216,14 @@ fn integrated_both_ways<const F: usize>(
 }
 
 /// The Jacobian of the response with respect to `(W(0), W'(0), C)` from the responses to the
-/// integrated parameters of `split` and those of the symmetries, `known`.
-fn jacobian(
-    split: &Split,
-    integrated: &[Nine; 9],
-    known: &[Nine; SYMMETRIES],
-) -> SMatrix<f64, 9, 9> {
-    let mut jacobian = SMatrix::<f64, 9, 9>::zeros();
-    for (&r, response) in split.free[..split.integrated].iter().zip(integrated) {
-        jacobian.set_column(r, response);
+/// integrated parameters of `split` and those of the symmetries, `known`, by columns.
+fn jacobian(split: &Split, integrated: &[Nine; 9], known: &[Nine; SYMMETRIES]) -> [Nine; 9] {
+    // Columns as owned vectors: nalgebra's column views and `axpy` on them cost several times
+    // the arithmetic here.
+    let mut columns = [Nine::zeros(); 9];
+    let free = &split.free[..split.integrated];
+    for (&r, response) in free.iter().zip(integrated) {
+        columns[r] = *response;
     }
     // J K = Y_K with K = E U: the responses to the eliminated directions are J E = Y_K U^-1,
     // and J E = J_free E_free + J_p E_p, with E_p (the pivot rows) unit lower triangular.
@@ -233,36 +232,33 @@ fn jacobian(
     for j in 0..m {
         let mut y = known[split.columns[j]];
         for (l, zl) in z.iter().enumerate().take(j) {
-            y.axpy(-split.upper[(l, j)], zl, 1.0);
+            y -= zl * split.upper[(l, j)];
         }
         z[j] = y / split.upper[(j, j)];
     }
     for (zj, e) in z.iter_mut().zip(&split.eliminated).take(m) {
-        for &r in &split.free[..split.integrated] {
-            zj.axpy(-e[r], &jacobian.column(r), 1.0);
+        for (&r, response) in free.iter().zip(integrated) {
+            *zj -= response * e[r];
         }
     }
     // J_p E_p = Z, E_p[k][j] = e_j[p_k]: zero above the diagonal, one on it.
     for j in (0..m).rev() {
         let mut column = z[j];
         for k in j + 1..m {
-            column.axpy(
-                -split.eliminated[j][split.pivots[k]],
-                &jacobian.column(split.pivots[k]),
-                1.0,
-            );
+            column -= columns[split.pivots[k]] * split.eliminated[j][split.pivots[k]];
         }
-        jacobian.set_column(split.pivots[j], &column);
+        columns[split.pivots[j]] = column;
     }
-    jacobian
+    columns
 }
 
 /// The last `D` columns of a Jacobian as a variation.
-fn variation<const D: usize>(jacobian: &SMatrix<f64, 9, 9>) -> Variation<D> {
+fn variation<const D: usize>(columns: &[Nine; 9]) -> Variation<D> {
+    let rows = |offset: usize| SMatrix::from_fn(|i, j| columns[j + 9 - D][offset + i]);
     Variation {
-        dw: jacobian.fixed_view::<3, D>(0, 9 - D).into(),
-        da: jacobian.fixed_view::<3, D>(3, 9 - D).into(),
-        xi: jacobian.fixed_view::<3, D>(6, 9 - D).into(),
+        dw: rows(0),
+        da: rows(3),
+        xi: rows(6),
     }
 }
 
