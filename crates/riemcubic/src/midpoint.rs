@@ -9,7 +9,7 @@
 //! unknowns instead of six. Newton as in [`crate::hermite`]: rough shots from the
 //! fourth-order guess moved to the midpoint, then accurate flows with the rough Jacobian.
 
-use nalgebra::{Quaternion, SMatrix, SVector, UnitQuaternion, Vector3};
+use nalgebra::{Quaternion, SMatrix, SVector, UnitQuaternion, Vector3, LU, U9};
 
 use crate::continuation;
 use crate::hermite::{self, finite, HermiteData, ACCEPT, TARGET};
@@ -22,7 +22,6 @@ use crate::taylor::{self, Accuracy, Segment, State, ACCURATE, COARSE, ROUGH_HERM
 pub(crate) type Unknowns = SVector<f64, 9>;
 /// `[W(0) - W0, W(1) - W1, log(x(1)^-1 x(0) x0^-1 x1)]`.
 type Residual = SVector<f64, 9>;
-type Jacobian = SMatrix<f64, 9, 9>;
 
 /// Rough iterations stop here and accurate ones take over (relative to the velocity scale):
 /// the accurate ones converge just as well with a Jacobian this far from the solution.
@@ -72,27 +71,46 @@ fn residual(
     (r, e, relative)
 }
 
-/// A shot with the Jacobian: the residual and its derivative with respect to the unknowns.
+/// A shot with its derivatives: the residual, and its derivative `Z = J B` along the
+/// directions `B` of a [`symmetries::Basis`] (`J` the Jacobian, never formed).
 struct Shot {
     residual: Residual,
-    jacobian: Jacobian,
+    along_basis: SMatrix<f64, 9, 9>,
+    basis: symmetries::Basis,
+}
+
+/// The Newton step `-J^-1 r = -B Z^-1 r`, with `Z` factored as `lu`.
+fn newton_step(lu: &LU<f64, U9, U9>, basis: &symmetries::Basis, r: &Residual) -> Option<Unknowns> {
+    lu.solve(&-r).map(|c| basis.apply(&c))
 }
 
 fn shoot(data: &HermiteData, p: &Unknowns, accuracy: Accuracy) -> Option<Shot> {
     let (mid, c) = midpoint(p);
-    let ([back, forward], [v_back, v_forward]) =
-        symmetries::flow_both_ways_with_jacobian(&mid, &c, accuracy)?;
+    let ([back, forward], basis, [y_back, y_forward]) =
+        symmetries::flow_both_ways_with_responses(&mid, &c, accuracy)?;
     let (residual, e, relative) = self::residual(data, &back, &forward);
     // x(0) -> x(0) exp(xi_0) and x(1) -> x(1) exp(xi_1) move y = x(1)^-1 x(0) x0^-1 x1 to
     // exp(R xi_0 - xi_1) y, R the rotation `relative`, and e = log(y) by J_l^-1(e) times that.
-    let mut jacobian = Jacobian::zeros();
-    jacobian.fixed_rows_mut::<3>(0).copy_from(&v_back.dw);
-    jacobian.fixed_rows_mut::<3>(3).copy_from(&v_forward.dw);
-    jacobian.fixed_rows_mut::<3>(6).copy_from(
-        &(so3::left_jacobian_inverse(&e)
-            * (relative.to_rotation_matrix() * v_back.xi - v_forward.xi)),
-    );
-    (finite(&residual) && finite(&jacobian)).then_some(Shot { residual, jacobian })
+    let turn = so3::left_jacobian_inverse(&e) * relative.to_rotation_matrix();
+    let inverse = so3::left_jacobian_inverse(&e);
+    let mut along_basis = SMatrix::<f64, 9, 9>::zeros();
+    for (j, (b, f)) in y_back.iter().zip(&y_forward).enumerate() {
+        let mut column = along_basis.column_mut(j);
+        column
+            .fixed_rows_mut::<3>(0)
+            .copy_from(&b.fixed_rows::<3>(0));
+        column
+            .fixed_rows_mut::<3>(3)
+            .copy_from(&f.fixed_rows::<3>(0));
+        column
+            .fixed_rows_mut::<3>(6)
+            .copy_from(&(turn * b.fixed_rows::<3>(6) - inverse * f.fixed_rows::<3>(6)));
+    }
+    (finite(&residual) && finite(&along_basis)).then_some(Shot {
+        residual,
+        along_basis,
+        basis,
+    })
 }
 
 /// The accurate flow from `p`: its residual and, with `record`, the dense output, moved onto
@@ -124,7 +142,7 @@ fn damped_newton(
         target,
         |p| shoot(data, p, accuracy),
         |shot| shot.residual.amax(),
-        |shot| shot.jacobian.lu().solve(&-shot.residual),
+        |shot| newton_step(&shot.along_basis.lu(), &shot.basis, &shot.residual),
     )
 }
 
@@ -135,15 +153,15 @@ fn newton(data: &HermiteData, guess: Unknowns) -> Result<(Unknowns, Vec<Segment>
     let scale = data.velocity_scale();
     let (p, rough, reached) = damped_newton(data, guess, ROUGH_HERMITE, ROUGH_TARGET * scale)?;
     // The Newton step from the last rough shot lands within about 1e-9 of the solution.
-    let lu = rough.jacobian.lu();
-    let blind = lu.solve(&-rough.residual).filter(|_| reached);
+    let lu = rough.along_basis.lu();
+    let blind = newton_step(&lu, &rough.basis, &rough.residual).filter(|_| reached);
     let (p, (residual, segments)) = newton::polish(
         p,
         blind,
         TARGET * scale,
         |p, last| accurate(data, p, last),
         |flow| flow.0.amax(),
-        |flow| lu.solve(&-flow.0),
+        |flow| newton_step(&lu, &rough.basis, &flow.0),
     )?;
     let (p, segments) = if residual.amax() <= ACCEPT * scale {
         (p, segments)

@@ -287,18 +287,49 @@ pub(crate) fn flow_with_jacobian<const D: usize>(
     Some((end, variation::<D>(&jacobian)))
 }
 
-/// The flow from `mid` both ways over `s` in `[-1/2, 1/2]` (see
-/// [`taylor::flow_both_ways`]), and the Jacobians of the states at `-1/2` and `1/2` with
-/// respect to the parameters `(W, W', C)` at `mid` (`xi` with the rotation at `mid` fixed).
-pub(crate) fn flow_both_ways_with_jacobian(
+/// Nine directions in the parameters `(W, W', C)` at an interval's midpoint, the columns of a
+/// matrix `B`: the integrated unit directions, then the independent symmetry directions. A
+/// Newton step solves with the residual's derivative along `B` (formed from the responses to
+/// them like a Jacobian) and maps back by `B`, so the Jacobian itself is never formed.
+#[derive(Clone, Copy)]
+pub(crate) struct Basis {
+    /// The parameters of the unit directions (the first `integrated`).
+    free: [usize; 9],
+    integrated: usize,
+    /// The symmetry directions, after them.
+    known: [Nine; SYMMETRIES],
+}
+
+impl Basis {
+    /// `B c`: the change of the parameters with coordinates `c` in this basis.
+    pub fn apply(&self, c: &Nine) -> Nine {
+        let mut p = Nine::zeros();
+        for (j, &r) in self.free[..self.integrated].iter().enumerate() {
+            p[r] = c[j];
+        }
+        for (d, &x) in self.known[..9 - self.integrated]
+            .iter()
+            .zip(&c.as_slice()[self.integrated..])
+        {
+            p += d * x;
+        }
+        p
+    }
+}
+
+/// The flow from `mid` both ways over `s` in `[-1/2, 1/2]` (see [`taylor::flow_both_ways`]),
+/// the directions of a [`Basis`], and the responses of the states at `-1/2` and `1/2` to each
+/// (`xi` with the rotation at `mid` fixed), by columns.
+#[allow(clippy::type_complexity)]
+pub(crate) fn flow_both_ways_with_responses(
     mid: &State,
     c: &Vector3<f64>,
     accuracy: Accuracy,
-) -> Option<([State; 2], [Variation<9>; 2])> {
+) -> Option<([State; 2], Basis, [[Nine; 9]; 2])> {
     let directions = directions(mid, c);
     let mut split = Split::new(&directions);
     let free = &split.free[..split.integrated];
-    let (ends, integrated) = match split.integrated {
+    let (ends, mut responses) = match split.integrated {
         4 => integrated_both_ways::<4>(mid, c, accuracy, free)?,
         5 => integrated_both_ways::<5>(mid, c, accuracy, free)?,
         _ => {
@@ -306,11 +337,21 @@ pub(crate) fn flow_both_ways_with_jacobian(
             integrated_both_ways::<9>(mid, c, accuracy, &split.free)?
         }
     };
-    let variations = [0, 1].map(|end| {
-        let known = responses_of_symmetries(mid, &ends[end], c, [-0.5, 0.5][end]);
-        variation::<9>(&jacobian(&split, &integrated[end], &known))
-    });
-    Some((ends, variations))
+    let mut basis = Basis {
+        free: split.free,
+        integrated: split.integrated,
+        known: [Nine::zeros(); SYMMETRIES],
+    };
+    for (end, span) in [(0, -0.5), (1, 0.5)] {
+        let known = responses_of_symmetries(mid, &ends[end], c, span);
+        for (j, &column) in split.columns[..split.known].iter().enumerate() {
+            responses[end][split.integrated + j] = known[column];
+        }
+    }
+    for (j, &column) in split.columns[..split.known].iter().enumerate() {
+        basis.known[j] = directions[column];
+    }
+    Some((ends, basis, responses))
 }
 
 #[cfg(test)]
@@ -388,19 +429,20 @@ mod tests {
                 Vector3::new(-25.0, 35.0, 20.0),
             ),
         ] {
-            let (ends, fast) = flow_both_ways_with_jacobian(&mid, &c, ACCURATE).unwrap();
+            let (ends, basis, fast) = flow_both_ways_with_responses(&mid, &c, ACCURATE).unwrap();
             let (full_ends, full) = integrated_both_ways::<9>(&mid, &c, ACCURATE, &all).unwrap();
+            let b = SMatrix::<f64, 9, 9>::from_fn(|i, j| basis.apply(&Nine::ith(j, 1.0))[i]);
+            let inverse = b.try_inverse().unwrap();
             for end in 0..2 {
                 assert_eq!(ends[end], full_ends[end]);
+                // The Jacobian Y B^-1 against the nine integrated columns.
+                let y = SMatrix::<f64, 9, 9>::from_columns(&fast[end]);
+                let jacobian = y * inverse;
                 for (j, column) in full[end].iter().enumerate() {
-                    let fast = stack(
-                        &fast[end].dw.column(j).into(),
-                        &fast[end].da.column(j).into(),
-                        &fast[end].xi.column(j).into(),
-                    );
                     assert!(
-                        (fast - column).amax() < 1e-9 * column.amax().max(1.0),
-                        "end {end}, column {j}: {fast} against {column}"
+                        (jacobian.column(j) - column).amax() < 1e-9 * column.amax().max(1.0),
+                        "end {end}, column {j}: {} against {column}",
+                        jacobian.column(j)
                     );
                 }
             }
