@@ -114,7 +114,10 @@ impl Split {
         split.integrated = 0;
         let mut pivot = [false; 9];
         for (i, d) in directions.iter().enumerate() {
-            let size = d.amax();
+            // Plain comparisons: nalgebra's `amax` costs several times more on nine entries.
+            let size = d
+                .iter()
+                .fold(0.0, |m: f64, x| if x.abs() > m { x.abs() } else { m });
             if !(size > 0.0 && size.is_finite()) {
                 continue;
             }
@@ -122,7 +125,7 @@ impl Split {
             let mut v = *d;
             for l in 0..j {
                 let multiplier = v[split.pivots[l]];
-                v.axpy(-multiplier, &split.eliminated[l], 1.0);
+                v -= split.eliminated[l] * multiplier;
                 split.upper[(l, j)] = multiplier;
             }
             let (mut p, mut largest) = (0, -1.0);
