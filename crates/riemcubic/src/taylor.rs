@@ -365,6 +365,44 @@ impl Expansion {
         unreachable!("the loop returns at the highest order")
     }
 
+    /// The states at `-h` and `h` (the quaternions renormalised), from the even and odd
+    /// parts of the series by Horner's rule in `h^2`: each coefficient used once for both.
+    fn states_both_ways(&self, h: f64) -> (State, State) {
+        let h2 = h * h;
+        let zero = Vector3::zeros();
+        let (mut q_even, mut q_odd) = (
+            Quaternion::new(0.0, 0.0, 0.0, 0.0),
+            Quaternion::new(0.0, 0.0, 0.0, 0.0),
+        );
+        let (mut w_even, mut w_odd) = (zero, zero);
+        // W' = sum of k w_k s^(k-1): odd k give the even powers of s.
+        let (mut a_even, mut a_odd) = (zero, zero);
+        for k in (0..=self.order).rev() {
+            let (q, w) = (self.q[k], self.w[k]);
+            if k % 2 == 0 {
+                q_even = q_even * h2 + q;
+                w_even = w_even * h2 + w;
+                if k > 0 {
+                    a_odd = a_odd * h2 + w * k as f64;
+                }
+            } else {
+                q_odd = q_odd * h2 + q;
+                w_odd = w_odd * h2 + w;
+                a_even = a_even * h2 + w * k as f64;
+            }
+        }
+        let (q_odd, w_odd, a_odd) = (q_odd * h, w_odd * h, a_odd * h);
+        let state = |q: Quaternion<f64>, w, a| State {
+            q: q / q.norm(),
+            w,
+            a,
+        };
+        (
+            state(q_even - q_odd, w_even - w_odd, a_even - a_odd),
+            state(q_even + q_odd, w_even + w_odd, a_even + a_odd),
+        )
+    }
+
     /// The state after a time `h` (the quaternion renormalised).
     fn state_at(&self, h: f64) -> State {
         let n = self.order;
@@ -771,7 +809,7 @@ pub(crate) fn flow_both_ways(
     }
     let h = step.min(half);
     each_step(&e, 0.0, h, true);
-    let (back, forward) = (e.state_at(-h), e.state_at(h));
+    let (back, forward) = e.states_both_ways(h);
     if h >= half {
         return Some((back, forward));
     }
@@ -1088,6 +1126,22 @@ mod tests {
             check::<6>(seed);
             check::<9>(seed);
             check::<3>(seed);
+        }
+    }
+
+    #[test]
+    fn states_both_ways_are_the_series_summed_at_each_end() {
+        let mid = State {
+            q: Quaternion::new(0.8, 0.1, -0.5, 0.3).normalize(),
+            ..start([0.5, -0.3, 1.2], [2.0, 1.0, -1.0])
+        };
+        let mut e = Expansion::empty();
+        let h = e.expand(&mid, &Vector3::new(3.0, -2.0, 0.5), 0.5, 1.2, ACCURATE);
+        let (back, forward) = e.states_both_ways(h);
+        for (both_ways, single) in [(back, e.state_at(-h)), (forward, e.state_at(h))] {
+            assert!((both_ways.q.coords - single.q.coords).amax() < 1e-15);
+            assert!((both_ways.w - single.w).amax() < 1e-14);
+            assert!((both_ways.a - single.a).amax() < 1e-14);
         }
     }
 
