@@ -179,10 +179,9 @@ impl<const D: usize> Derivatives<D> {
 }
 
 /// A rough shot: the residual and its derivatives.
-pub(crate) struct Shot<const D: usize> {
-    pub residual: SVector<f64, 6>,
-    pub end_acceleration: Vector3<f64>,
-    pub derivatives: Derivatives<D>,
+struct Shot<const D: usize> {
+    residual: SVector<f64, 6>,
+    derivatives: Derivatives<D>,
 }
 
 /// Whether every entry of `m` is finite.
@@ -194,11 +193,7 @@ pub(crate) fn finite<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> 
 }
 
 /// Integrates from the unknowns `p` with the variational equations.
-pub(crate) fn shoot<const D: usize>(
-    data: &HermiteData,
-    p: &Unknowns,
-    accuracy: Accuracy,
-) -> Option<Shot<D>> {
+fn shoot<const D: usize>(data: &HermiteData, p: &Unknowns, accuracy: Accuracy) -> Option<Shot<D>> {
     let (start, c) = data.start(p);
     let (end, var) = symmetries::flow_with_jacobian::<D>(&start, &c, accuracy)?;
     // Moving x(1) to x(1) exp(xi) changes e = log(x(1)^-1 x1) by -J_l^-1(e) xi.
@@ -210,7 +205,6 @@ pub(crate) fn shoot<const D: usize>(
         .copy_from(&(-so3::left_jacobian_inverse(&e) * var.xi));
     (finite(&residual) && finite(&jacobian)).then_some(Shot {
         residual,
-        end_acceleration: end.a,
         derivatives: Derivatives {
             residual: jacobian,
             end_acceleration: var.da,

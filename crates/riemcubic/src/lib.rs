@@ -55,6 +55,7 @@ mod newton;
 mod piece;
 mod pose;
 mod reduced;
+mod right_division;
 pub mod so3;
 mod spline;
 mod symmetries;

@@ -4,10 +4,12 @@
 //! identity; the flow both ways to `s = 0` and `s = 1` must meet `W(0) = W0`, `W(1) = W1` and
 //! the relative rotation `x(0)^-1 x(1) = x0^-1 x1`, and the curve is then left-multiplied onto
 //! `x0`. One expansion at the midpoint serves both halves, at a lower order than an expansion
-//! at the start needs for the whole interval (on the benchmark's intervals about 15-16 against
-//! 19; an accurate flow fell from about 12.8k to 9.8k instructions), at the price of nine
-//! unknowns instead of six. Newton as in [`crate::hermite`]: rough shots from the
-//! fourth-order guess moved to the midpoint, then accurate flows with the rough Jacobian.
+//! at the start needs for the whole interval (on the benchmark's intervals mostly 17-18 in one
+//! step, where from the start an expansion of the highest order, 20, usually falls short and
+//! a second step follows), at the price of nine unknowns instead of six. Newton as in [`crate::hermite`]: rough shots from the
+//! fourth-order guess moved to the midpoint, then accurate flows with the rough Jacobian. The
+//! C2 iteration ([`crate::spline`]) takes the same shots and accurate flows, with the end
+//! accelerations and their derivatives ([`Accelerations`]).
 
 use nalgebra::{Quaternion, SMatrix, SVector, UnitQuaternion, Vector3, LU, U9};
 
@@ -39,7 +41,7 @@ fn midpoint(p: &Unknowns) -> (State, Vector3<f64>) {
 /// The unknowns of the solution through the start state `(x0, W0, A0)` with constant `C`, the
 /// unknowns of [`crate::hermite`]: the state at `s = 1/2` integrated coarsely, which is
 /// plenty for a first guess (its own error is 1e-5 or more).
-fn moved_to_midpoint(data: &HermiteData, p: &hermite::Unknowns) -> Option<Unknowns> {
+pub(crate) fn moved_to_midpoint(data: &HermiteData, p: &hermite::Unknowns) -> Option<Unknowns> {
     let start = State {
         q: Quaternion::identity(),
         w: data.w0,
@@ -71,12 +73,19 @@ fn residual(
     (r, e, relative)
 }
 
-/// A shot with its derivatives: the residual, and its derivative `Z = J B` along the
-/// directions `B` of a [`symmetries::Basis`] (`J` the Jacobian, never formed).
-struct Shot {
-    residual: Residual,
-    along_basis: SMatrix<f64, 9, 9>,
-    basis: symmetries::Basis,
+/// A shot with the derivative of its residual along the directions `B` of a
+/// [`symmetries::Basis`]: `Z = J B` (`J` the Jacobian, never formed).
+pub(crate) struct Shot {
+    pub residual: Residual,
+    pub along_basis: SMatrix<f64, 9, 9>,
+    pub basis: symmetries::Basis,
+}
+
+/// `W'(0)` and `W'(1)` of a shot, and their derivatives along its basis (stacked): what the C2
+/// iteration needs beside the [`Shot`].
+pub(crate) struct Accelerations {
+    pub values: [Vector3<f64>; 2],
+    pub along_basis: SMatrix<f64, 6, 9>,
 }
 
 /// The Newton step `-J^-1 r = -B Z^-1 r`, with `Z` factored as `lu`.
@@ -84,17 +93,32 @@ fn newton_step(lu: &LU<f64, U9, U9>, basis: &symmetries::Basis, r: &Residual) ->
     lu.solve(&-r).map(|c| basis.apply(&c))
 }
 
-fn shoot(data: &HermiteData, p: &Unknowns, accuracy: Accuracy) -> Option<Shot> {
+/// The flow from `p` with the responses of both ends along its basis.
+#[allow(clippy::type_complexity)]
+#[inline(always)]
+fn flow_with_responses(
+    p: &Unknowns,
+    accuracy: Accuracy,
+) -> Option<([State; 2], symmetries::Basis, [[SVector<f64, 9>; 9]; 2])> {
     let (mid, c) = midpoint(p);
-    let ([back, forward], basis, [y_back, y_forward]) =
-        symmetries::flow_both_ways_with_responses(&mid, &c, accuracy)?;
-    let (residual, e, relative) = self::residual(data, &back, &forward);
+    symmetries::flow_both_ways_with_responses(&mid, &c, accuracy)
+}
+
+/// The shot with the ends `[back, forward]` and their responses `y` along `basis`.
+#[inline(always)]
+fn shot(
+    data: &HermiteData,
+    [back, forward]: &[State; 2],
+    basis: symmetries::Basis,
+    [y_back, y_forward]: &[[SVector<f64, 9>; 9]; 2],
+) -> Option<Shot> {
+    let (residual, e, relative) = self::residual(data, back, forward);
     // x(0) -> x(0) exp(xi_0) and x(1) -> x(1) exp(xi_1) move y = x(1)^-1 x(0) x0^-1 x1 to
     // exp(R xi_0 - xi_1) y, R the rotation `relative`, and e = log(y) by J_l^-1(e) times that.
     let turn = so3::left_jacobian_inverse(&e) * relative.to_rotation_matrix();
     let inverse = so3::left_jacobian_inverse(&e);
     let mut along_basis = SMatrix::<f64, 9, 9>::zeros();
-    for (j, (b, f)) in y_back.iter().zip(&y_forward).enumerate() {
+    for (j, (b, f)) in y_back.iter().zip(y_forward).enumerate() {
         let mut column = along_basis.column_mut(j);
         column
             .fixed_rows_mut::<3>(0)
@@ -113,9 +137,36 @@ fn shoot(data: &HermiteData, p: &Unknowns, accuracy: Accuracy) -> Option<Shot> {
     })
 }
 
-/// The accurate flow from `p`: its residual and, with `record`, the dense output, moved onto
-/// `x(0) = x0` (else no segments, for a flow that will probably not be the last).
-fn accurate(data: &HermiteData, p: &Unknowns, record: bool) -> Option<(Residual, Vec<Segment>)> {
+fn shoot(data: &HermiteData, p: &Unknowns, accuracy: Accuracy) -> Option<Shot> {
+    let (ends, basis, y) = flow_with_responses(p, accuracy)?;
+    shot(data, &ends, basis, &y)
+}
+
+/// [`shoot`] with the [`Accelerations`] at the ends.
+pub(crate) fn shoot_with_accelerations(
+    data: &HermiteData,
+    p: &Unknowns,
+    accuracy: Accuracy,
+) -> Option<(Shot, Accelerations)> {
+    let (ends, basis, y) = flow_with_responses(p, accuracy)?;
+    // Rows 3..6 of each response are those of W'.
+    let along_basis = SMatrix::<f64, 6, 9>::from_fn(|i, j| y[i / 3][j][3 + i % 3]);
+    let accelerations = Accelerations {
+        values: [ends[0].a, ends[1].a],
+        along_basis,
+    };
+    Some((shot(data, &ends, basis, &y)?, accelerations))
+}
+
+/// The accurate flow from `p`: its residual, `W'(0)` and `W'(1)`, and, with `record`, the
+/// dense output, moved onto `x(0) = x0` (else no segments, for a flow that will probably not
+/// be the last).
+#[allow(clippy::type_complexity)]
+pub(crate) fn accurate(
+    data: &HermiteData,
+    p: &Unknowns,
+    record: bool,
+) -> Option<(Residual, [Vector3<f64>; 2], Vec<Segment>)> {
     let (mid, c) = midpoint(p);
     let (back, forward, segments) = if record {
         taylor::record_both_ways(&mid, &c, ACCURATE, |start| {
@@ -126,7 +177,12 @@ fn accurate(data: &HermiteData, p: &Unknowns, record: bool) -> Option<(Residual,
         (back, forward, Vec::new())
     };
     let (residual, _, _) = self::residual(data, &back, &forward);
-    finite(&residual).then_some((residual, segments))
+    finite(&residual).then_some((residual, [back.a, forward.a], segments))
+}
+
+/// The first guess of the unknowns: [`HermiteData::first_guess`] moved to the midpoint.
+pub(crate) fn first_guess(data: &HermiteData) -> Option<Unknowns> {
+    moved_to_midpoint(data, &data.first_guess())
 }
 
 /// Damped Newton with shots of the given accuracy, from `p` until the residual is below
@@ -155,7 +211,7 @@ fn newton(data: &HermiteData, guess: Unknowns) -> Result<(Unknowns, Vec<Segment>
     // The Newton step from the last rough shot lands within about 1e-9 of the solution.
     let lu = rough.along_basis.lu();
     let blind = newton_step(&lu, &rough.basis, &rough.residual).filter(|_| reached);
-    let (p, (residual, segments)) = newton::polish(
+    let (p, (residual, _, segments)) = newton::polish(
         p,
         blind,
         TARGET * scale,
@@ -168,7 +224,7 @@ fn newton(data: &HermiteData, guess: Unknowns) -> Result<(Unknowns, Vec<Segment>
     } else {
         // The rough phase did not get close enough: accurate Newton from here.
         let (p, _, _) = damped_newton(data, p, ACCURATE, TARGET * scale)?;
-        let (residual, segments) = accurate(data, &p, true).ok_or(f64::INFINITY)?;
+        let (residual, _, segments) = accurate(data, &p, true).ok_or(f64::INFINITY)?;
         if residual.amax() > ACCEPT * scale {
             return Err(residual.amax());
         }
@@ -176,7 +232,7 @@ fn newton(data: &HermiteData, guess: Unknowns) -> Result<(Unknowns, Vec<Segment>
     };
     // The dense output of the flow at the solution, recorded again if that flow was not.
     if segments.is_empty() {
-        return Ok((p, accurate(data, &p, true).ok_or(f64::INFINITY)?.1));
+        return Ok((p, accurate(data, &p, true).ok_or(f64::INFINITY)?.2));
     }
     Ok((p, segments))
 }

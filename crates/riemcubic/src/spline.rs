@@ -1,7 +1,7 @@
 //! Riemannian cubic splines on SO(3): Hermite (C1, velocities given) and C2 interpolation.
 
 use nalgebra::{
-    DMatrix, DVector, Matrix3, Quaternion, SMatrix, SVector, UnitQuaternion, Vector3, LU, U3, U6,
+    DMatrix, DVector, Matrix3, Quaternion, SMatrix, SVector, UnitQuaternion, Vector3, U3,
 };
 
 use crate::assembly::{self, Ends, Intervals, Sensitivity};
@@ -9,9 +9,10 @@ use crate::block_tridiagonal::BlockTridiagonal;
 use crate::continuation::continuation;
 use crate::dense::{PackedSegments, Polynomials};
 use crate::error::{Error, Result};
-use crate::hermite::{self, Derivatives, HermiteData, Unknowns};
-use crate::midpoint;
+use crate::hermite::{self, HermiteData};
+use crate::midpoint::{self, Unknowns};
 use crate::piece::Piece;
+use crate::right_division::right_divide;
 use crate::so3;
 use crate::taylor::Segment;
 use crate::taylor::{Accuracy, COARSE, ROUGH};
@@ -118,46 +119,39 @@ pub struct RotationSpline {
 /// start and end and their derivatives with respect to the velocities at its two knots.
 type Linearisation = assembly::Linearisation<U3>;
 
-/// An interval's derivatives solved by the implicit function theorem: the same for every
-/// accurate residual that the polish takes with them, so worked out once per rough shot.
+/// An interval's derivatives solved by the implicit function theorem, from one rough shot
+/// from its midpoint: the same for every accurate residual that the polish takes with them.
+///
+/// With `F` the Hermite residual (`[W(0) - W0, W(1) - W1, log(...)]`), `J = F_p` its Jacobian
+/// and `Z = J B` its derivative along the shot's basis `B`, the unknowns move by `-J^-1 F`
+/// at fixed knot velocities and by `J^-1 [dW0; dW1; 0]` at zero residual, and `J^-1 = B Z^-1`.
 #[derive(Clone)]
 struct Response {
-    /// The derivative `F_p` of the Hermite residual `F` with respect to the unknowns, factored.
-    lu: LU<f64, U6, U6>,
-    /// Derivatives of the unknowns with respect to the scaled knot velocities.
-    unknowns_first: SMatrix<f64, 6, 3>,
-    unknowns_second: SMatrix<f64, 6, 3>,
-    /// Derivative of the scaled `W'(1)` with respect to the unknowns.
-    end_unknowns: SMatrix<f64, 3, 6>,
-    /// Derivatives of `w'` at the ends with respect to the knot velocities (unscaled).
-    start_first: Matrix3<f64>,
-    start_second: Matrix3<f64>,
-    end_first: Matrix3<f64>,
-    end_second: Matrix3<f64>,
+    /// `J^-1`: the unknowns per unit of residual.
+    unknowns: SMatrix<f64, 9, 9>,
+    /// The scaled `W'(0)` and `W'(1)` (stacked) per unit of residual: their derivatives along
+    /// `B` times `Z^-1`.
+    accelerations: SMatrix<f64, 6, 9>,
 }
 
 impl Response {
-    fn new(derivatives: &Derivatives<9>, h: f64) -> Option<Self> {
-        let lu = derivatives.residual.fixed_columns::<6>(3).into_owned().lu();
-        let residual_first: SMatrix<f64, 6, 3> = derivatives.residual.fixed_columns::<3>(0).into();
-        let mut residual_second = SMatrix::<f64, 6, 3>::zeros();
-        residual_second
-            .fixed_rows_mut::<3>(0)
-            .copy_from(&-Matrix3::identity());
-        let unknowns_first = -lu.solve(&residual_first)?;
-        let unknowns_second = -lu.solve(&residual_second)?;
-        let end_jac = &derivatives.end_acceleration;
-        let end_unknowns: SMatrix<f64, 3, 6> = end_jac.fixed_columns::<6>(3).into();
+    fn new(shot: &midpoint::Shot, accelerations: &midpoint::Accelerations) -> Option<Self> {
+        // [B; Y] Z^-1, with Y the derivatives of the accelerations along B.
+        let b = shot.basis.matrix();
+        let y = &accelerations.along_basis;
+        let m =
+            SMatrix::<f64, 15, 9>::from_fn(|i, j| if i < 9 { b[(i, j)] } else { y[(i - 9, j)] });
+        let x = right_divide(&m, &shot.along_basis)?;
         Some(Self {
-            start_first: unknowns_first.fixed_rows::<3>(0) / h,
-            start_second: unknowns_second.fixed_rows::<3>(0) / h,
-            end_first: (end_jac.fixed_columns::<3>(0) + end_unknowns * unknowns_first) / h,
-            end_second: (end_unknowns * unknowns_second) / h,
-            lu,
-            unknowns_first,
-            unknowns_second,
-            end_unknowns,
+            unknowns: x.fixed_rows::<9>(0).into(),
+            accelerations: x.fixed_rows::<6>(9).into(),
         })
+    }
+
+    /// The derivative of `w'` at the start (`end = 0`) or end (`1`) with respect to the knot
+    /// velocity at the start (`knot = 0`) or end (`1`), in unscaled units.
+    fn acceleration_derivative(&self, end: usize, knot: usize, h: f64) -> Matrix3<f64> {
+        self.accelerations.fixed_view::<3, 3>(3 * end, 3 * knot) / h
     }
 }
 
@@ -214,34 +208,34 @@ struct Interval {
 }
 
 impl Interval {
-    /// The linearisation at `unknowns` from the residual `F` there and the `response` of a
-    /// nearby shot.
+    /// The linearisation at `unknowns` from the residual `F` and the scaled `W'` at the ends
+    /// there, and the `response` of a nearby shot.
     fn new(
         unknowns: Unknowns,
-        residual: &SVector<f64, 6>,
-        end_acceleration: &Vector3<f64>,
+        residual: &SVector<f64, 9>,
+        accelerations: &[Vector3<f64>; 2],
         response: Response,
         segments: Vec<Segment>,
         data: &HermiteData,
         h: f64,
     ) -> Option<Self> {
-        let correction = -response.lu.solve(residual)?;
-        let a0: Vector3<f64> = unknowns.fixed_rows::<3>(0).into();
+        let correction = -(response.unknowns * residual);
+        let shift = -(response.accelerations * residual);
         let current = Linearisation {
-            start: a0 / (h * h),
-            end: end_acceleration / (h * h),
-            start_first: response.start_first,
-            start_second: response.start_second,
-            end_first: response.end_first,
-            end_second: response.end_second,
+            start: accelerations[0] / (h * h),
+            end: accelerations[1] / (h * h),
+            start_first: response.acceleration_derivative(0, 0, h),
+            start_second: response.acceleration_derivative(0, 1, h),
+            end_first: response.acceleration_derivative(1, 0, h),
+            end_second: response.acceleration_derivative(1, 1, h),
             scale: assembly::acceleration_scale(data.velocity_scale(), h),
         };
         let corrected = Linearisation {
-            start: current.start + correction.fixed_rows::<3>(0) / (h * h),
-            end: current.end + response.end_unknowns * correction / (h * h),
+            start: current.start + shift.fixed_rows::<3>(0) / (h * h),
+            end: current.end + shift.fixed_rows::<3>(3) / (h * h),
             ..current.clone()
         };
-        Some(Self {
+        (hermite::finite(&correction) && hermite::finite(&shift)).then_some(Self {
             unknowns,
             correction,
             response,
@@ -254,9 +248,11 @@ impl Interval {
 
     /// The unknowns after a Newton step of `damping` times `(dv0, dv1)` in the knot velocities.
     fn stepped(&self, dv0: &Vector3<f64>, dv1: &Vector3<f64>, h: f64, damping: f64) -> Unknowns {
-        let r = &self.response;
+        let p = &self.response.unknowns;
         self.unknowns
-            + (self.correction + r.unknowns_first * (dv0 * h) + r.unknowns_second * (dv1 * h))
+            + (self.correction
+                + p.fixed_columns::<3>(0) * (dv0 * h)
+                + p.fixed_columns::<3>(3) * (dv1 * h))
                 * damping
     }
 }
@@ -393,6 +389,15 @@ impl C2Problem<'_> {
         interval_data(self.times, self.rotations, v, k)
     }
 
+    /// The first guess of every interval's unknowns at the knot velocities `v`, in parallel
+    /// (each takes a coarse flow); `None` if any fails.
+    fn first_guesses(&self, v: &[Vector3<f64>]) -> Option<Vec<Unknowns>> {
+        map_intervals(self.h.len(), |k| {
+            midpoint::first_guess(&self.data(v, k)).ok_or(())
+        })
+        .ok()
+    }
+
     /// The residuals at `intervals`; `scales` fixes the weights of the merit (by default
     /// those of this iterate).
     fn measure(&self, intervals: &Sweep, scales: Option<&[f64]>) -> Measure {
@@ -444,12 +449,13 @@ impl C2Problem<'_> {
     ) -> bool {
         sweep.fill(self.h.len(), |k| {
             let data = self.data(v, k);
-            let shot = hermite::shoot::<9>(&data, &unknowns[k], accuracy)?;
+            let (shot, accelerations) =
+                midpoint::shoot_with_accelerations(&data, &unknowns[k], accuracy)?;
             Interval::new(
                 unknowns[k],
                 &shot.residual,
-                &shot.end_acceleration,
-                Response::new(&shot.derivatives, self.h[k])?,
+                &accelerations.values,
+                Response::new(&shot, &accelerations)?,
                 Vec::new(),
                 &data,
                 self.h[k],
@@ -469,11 +475,12 @@ impl C2Problem<'_> {
     ) -> bool {
         sweep.fill(self.h.len(), |k| {
             let data = self.data(v, k);
-            let (residual, end, segments) = hermite::accurate(&data, &unknowns[k], record)?;
+            let (residual, accelerations, segments) =
+                midpoint::accurate(&data, &unknowns[k], record)?;
             Interval::new(
                 unknowns[k],
                 &residual,
-                &end.a,
+                &accelerations,
                 previous[k].clone(),
                 segments,
                 &data,
@@ -493,8 +500,10 @@ impl C2Problem<'_> {
         min_damping: f64,
     ) -> Option<(Vec<Vector3<f64>>, Sweep)> {
         let n = self.h.len();
-        let guesses =
-            unknowns.unwrap_or_else(|| (0..n).map(|k| self.data(&v, k).first_guess()).collect());
+        let guesses = match unknowns {
+            Some(unknowns) => unknowns,
+            None => self.first_guesses(&v)?,
+        };
         let (mut intervals, mut trial) = (Sweep::new(), Sweep::new());
         if !self.rough(&v, &guesses, COARSE, &mut intervals) {
             return None;
@@ -678,15 +687,16 @@ impl C2Problem<'_> {
             EndConditions::Natural => {}
         }
         let unknowns = (0..n)
-            .map(|k| unknowns[k].unwrap_or_else(|| self.data(&v, k).first_guess()))
+            .map(|k| unknowns[k].or_else(|| midpoint::first_guess(&self.data(&v, k))))
             .collect();
-        (v, Some(unknowns))
+        (v, unknowns)
     }
 
     /// Newton on the knot velocities with every Hermite problem solved to convergence inside
     /// (with its own damping and continuation), by the assembly shared with every space:
-    /// slower, but it holds on harder data.
-    fn nested(&self, v: &[Vector3<f64>]) -> Result<(Vec<Vector3<f64>>, Vec<Unknowns>)> {
+    /// slower, but it holds on harder data. The unknowns are those of [`crate::hermite`],
+    /// shot from each interval's start.
+    fn nested(&self, v: &[Vector3<f64>]) -> Result<(Vec<Vector3<f64>>, Vec<hermite::Unknowns>)> {
         let intervals = So3Intervals {
             times: self.times,
             rotations: self.rotations,
@@ -698,13 +708,13 @@ impl C2Problem<'_> {
             velocities.iter().map(fixed).collect(),
             solved
                 .iter()
-                .map(|s| Unknowns::from_column_slice(s.unknowns.as_slice()))
+                .map(|s| hermite::Unknowns::from_column_slice(s.unknowns.as_slice()))
                 .collect(),
         ))
     }
 
     /// The dense output of every interval of a solution.
-    fn pieces(&self, v: &[Vector3<f64>], unknowns: &[Unknowns]) -> Result<Vec<Piece>> {
+    fn pieces(&self, v: &[Vector3<f64>], unknowns: &[hermite::Unknowns]) -> Result<Vec<Piece>> {
         map_intervals(unknowns.len(), |k| {
             let (_, _, segments) = hermite::accurate(&self.data(v, k), &unknowns[k], true).ok_or(
                 Error::HermiteFailed {
@@ -764,7 +774,13 @@ fn solve_natural(
         .joint((velocities.clone(), None), MIN_DAMPING)
         .or_else(|| problem.continued(&velocities))
         .map(|(v, intervals)| (v, intervals.iter().map(|i| i.unknowns).collect()))
-        .or_else(|| problem.nested(&velocities).ok())
+        .or_else(|| {
+            let (v, unknowns) = problem.nested(&velocities).ok()?;
+            let unknowns = (0..unknowns.len())
+                .map(|k| midpoint::moved_to_midpoint(&problem.data(&v, k), &unknowns[k]))
+                .collect::<Option<Vec<_>>>()?;
+            Some((v, unknowns))
+        })
 }
 
 /// The intervals of a rotation spline for the shared assembly, solved by the reduced equation:
@@ -819,7 +835,7 @@ impl Intervals for So3Intervals<'_> {
             w0: v[0] * h,
             w1: v[1] * h,
         };
-        let guess = guess.map(|g| Unknowns::from_column_slice(g.as_slice()));
+        let guess = guess.map(|g| hermite::Unknowns::from_column_slice(g.as_slice()));
         let solution = hermite::solve::<9>(&data, guess).map_err(hermite_failure(k))?;
         let derivatives = &solution.derivatives;
         Sensitivity::new(

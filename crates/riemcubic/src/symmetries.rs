@@ -318,12 +318,25 @@ impl Basis {
         }
         p
     }
+
+    /// `B` itself.
+    pub fn matrix(&self) -> SMatrix<f64, 9, 9> {
+        let mut b = SMatrix::<f64, 9, 9>::zeros();
+        for (j, &r) in self.free[..self.integrated].iter().enumerate() {
+            b[(r, j)] = 1.0;
+        }
+        for (i, d) in self.known[..9 - self.integrated].iter().enumerate() {
+            b.set_column(self.integrated + i, d);
+        }
+        b
+    }
 }
 
 /// The flow from `mid` both ways over `s` in `[-1/2, 1/2]` (see [`taylor::flow_both_ways`]),
 /// the directions of a [`Basis`], and the responses of the states at `-1/2` and `1/2` to each
 /// (`xi` with the rotation at `mid` fixed), by columns.
 #[allow(clippy::type_complexity)]
+#[inline(always)]
 pub(crate) fn flow_both_ways_with_responses(
     mid: &State,
     c: &Vector3<f64>,
@@ -434,7 +447,7 @@ mod tests {
         ] {
             let (ends, basis, fast) = flow_both_ways_with_responses(&mid, &c, ACCURATE).unwrap();
             let (full_ends, full) = integrated_both_ways::<9>(&mid, &c, ACCURATE, &all).unwrap();
-            let b = SMatrix::<f64, 9, 9>::from_fn(|i, j| basis.apply(&Nine::ith(j, 1.0))[i]);
+            let b = basis.matrix();
             let inverse = b.try_inverse().unwrap();
             for end in 0..2 {
                 assert_eq!(ends[end], full_ends[end]);
