@@ -50,10 +50,12 @@ pub(crate) const ACCURATE_LONG: Accuracy = Accuracy {
 };
 /// For the first Newton iterations, whose only job is to get within about 1e-8 of the solution.
 /// The order may go up to 16: a step then often spans the whole interval, and the series of
-/// the variations stops by its own tolerance, usually well below that order.
+/// the variations stops by its own tolerance, usually well below that order. From residuals of
+/// 1e-5 (where the C2 iteration's rough phase ends) the Jacobian is needed to about 1e-5: it
+/// then differs from the solution's by no more than it would anyway at that distance.
 pub(crate) const ROUGH: Accuracy = Accuracy {
     tolerance: 1e-8,
-    variation_tolerance: 1e-6,
+    variation_tolerance: 1e-5,
     max_order: 16,
     max_steps: 500,
 };
@@ -68,12 +70,13 @@ pub(crate) const ROUGH_HERMITE: Accuracy = Accuracy {
     max_order: 18,
     ..ROUGH
 };
-/// For the first Newton iteration of the C2 iteration, from the first guess (residuals of
-/// order 1e-2): its step needs the Jacobian only to about 1e-4, and its residuals to 1e-6 (the
-/// truncation error of the residuals, not of the Jacobian, sets the next residual).
+/// For the first Newton iteration of the C2 iteration, from the first guess (residuals `e` of
+/// order 1e-2), and for moving a first guess: the step lands at about `e^2`, so it needs the
+/// Jacobian only to about `e` and the residuals to about `e^2` (measured on the benchmark's
+/// splines: the same iterations as with 1e-6 and 1e-4, for 2.5 % fewer instructions).
 pub(crate) const COARSE: Accuracy = Accuracy {
-    tolerance: 1e-6,
-    variation_tolerance: 1e-4,
+    tolerance: 1e-5,
+    variation_tolerance: 1e-2,
     max_order: 16,
     max_steps: 500,
 };
