@@ -1,16 +1,19 @@
-//! `M Z^-1` for the small fixed-size systems of the C2 iteration, once per interval and sweep.
+//! `M Z^-1` for the C2 iteration's 9 x 9 systems (`M` of 15 rows), once per interval and sweep.
 //!
 //! Gauss-Jordan elimination on the columns of `Z`, the same column operations applied to `M`
 //! (`X Z = M` implies `X (Z E) = M E` for any `E`), with the pivot of each row chosen among
-//! the remaining columns (partial pivoting of the transposed system `Z^T X^T = M^T`). The
-//! columns are contiguous, so every update is a vector operation; nalgebra's inverse and
-//! products cost about five times as much at 9 x 9 (measured: 9.8k instructions per interval
-//! for `Z^-1`, `B Z^-1` and `Y Z^-1`).
+//! the columns not yet used (partial pivoting of the transposed system `Z^T X^T = M^T`). Each
+//! column of `Z` is stacked on the same column of `M`, 24 entries, so every update is six
+//! vector operations of four lanes. nalgebra's inverse and products cost about four times as
+//! much here (measured: 9.8k instructions per interval for `Z^-1`, `B Z^-1` and `Y Z^-1`).
 
-use nalgebra::SMatrix;
+use nalgebra::{ArrayStorage, SMatrix};
+
+const N: usize = 9;
+const R: usize = 15;
 
 /// `M Z^-1`, or `None` if `Z` is singular (or not finite).
-pub(crate) fn right_divide<const R: usize, const N: usize>(
+pub(crate) fn right_divide(
     m: &SMatrix<f64, R, N>,
     z: &SMatrix<f64, N, N>,
 ) -> Option<SMatrix<f64, R, N>> {
@@ -29,7 +32,7 @@ pub(crate) fn right_divide<const R: usize, const N: usize>(
 /// The CPU must have AVX.
 #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
 #[target_feature(enable = "avx")]
-unsafe fn right_divide_avx<const R: usize, const N: usize>(
+unsafe fn right_divide_avx(
     m: &SMatrix<f64, R, N>,
     z: &SMatrix<f64, N, N>,
 ) -> Option<SMatrix<f64, R, N>> {
@@ -37,16 +40,20 @@ unsafe fn right_divide_avx<const R: usize, const N: usize>(
 }
 
 #[inline(always)]
-fn right_divide_in<const R: usize, const N: usize>(
-    m: &SMatrix<f64, R, N>,
-    z: &SMatrix<f64, N, N>,
-) -> Option<SMatrix<f64, R, N>> {
-    let mut a = z.data.0;
-    let mut b = m.data.0;
-    for k in 0..N {
-        let (mut p, mut largest) = (k, a[k][k].abs());
-        for (c, column) in a.iter().enumerate().skip(k + 1) {
-            if column[k].abs() > largest {
+fn right_divide_in(m: &SMatrix<f64, R, N>, z: &SMatrix<f64, N, N>) -> Option<SMatrix<f64, R, N>> {
+    let mut columns = [[0.0; N + R]; N];
+    for (j, column) in columns.iter_mut().enumerate() {
+        column[..N].copy_from_slice(&z.data.0[j]);
+        column[N..].copy_from_slice(&m.data.0[j]);
+    }
+    // The column that holds row k's pivot: the columns are never swapped, which would cost
+    // more than the elimination, so the result's column k is the one `pivots[k]`.
+    let mut pivots = [0; N];
+    let mut used = [false; N];
+    for (k, pivot_of_k) in pivots.iter_mut().enumerate() {
+        let (mut p, mut largest) = (N, -1.0);
+        for (c, column) in columns.iter().enumerate() {
+            if !used[c] && column[k].abs() > largest {
                 (p, largest) = (c, column[k].abs());
             }
         }
@@ -54,24 +61,22 @@ fn right_divide_in<const R: usize, const N: usize>(
         if !(largest > 0.0 && largest.is_finite()) {
             return None;
         }
-        a.swap(k, p);
-        b.swap(k, p);
-        // Whole columns at a time: fixed lengths, which the compiler unrolls into vector
-        // operations (the rows above `k` of `a` no longer matter, but skipping them costs more).
-        let inverse = 1.0 / a[k][k];
-        a[k].iter_mut().for_each(|x| *x *= inverse);
-        b[k].iter_mut().for_each(|x| *x *= inverse);
-        let (pivot_a, pivot_b) = (a[k], b[k]);
-        for c in 0..N {
-            if c == k {
-                continue;
+        (*pivot_of_k, used[p]) = (p, true);
+        let inverse = 1.0 / columns[p][k];
+        columns[p].iter_mut().for_each(|x| *x *= inverse);
+        let pivot = columns[p];
+        for (c, column) in columns.iter_mut().enumerate() {
+            if c != p {
+                let f = column[k];
+                column.iter_mut().zip(&pivot).for_each(|(x, y)| *x -= f * y);
             }
-            let f = a[c][k];
-            a[c].iter_mut().zip(&pivot_a).for_each(|(x, y)| *x -= f * y);
-            b[c].iter_mut().zip(&pivot_b).for_each(|(x, y)| *x -= f * y);
         }
     }
-    Some(SMatrix::from_data(nalgebra::ArrayStorage(b)))
+    let mut x = [[0.0; R]; N];
+    for (out, &p) in x.iter_mut().zip(&pivots) {
+        out.copy_from_slice(&columns[p][N..]);
+    }
+    Some(SMatrix::from_data(ArrayStorage(x)))
 }
 
 #[cfg(test)]
@@ -96,13 +101,14 @@ mod tests {
             let reference = m * z.try_inverse().unwrap();
             assert!((x - reference).amax() < 1e-10 * reference.amax());
         }
-        // A zero first pivot needs a column swap.
-        let z = SMatrix::<f64, 2, 2>::new(0.0, 1.0, 2.0, 3.0);
-        let m = SMatrix::<f64, 1, 2>::new(4.0, 5.0);
+        // A zero first pivot needs a column swap; a repeated column makes Z singular.
+        let mut z = SMatrix::<f64, 9, 9>::identity();
+        z.swap_columns(0, 1);
+        let m = SMatrix::<f64, 15, 9>::from_fn(|i, j| (i + 2 * j) as f64);
         let x = right_divide(&m, &z).unwrap();
         assert!((x * z - m).amax() < 1e-15);
-        let singular = SMatrix::<f64, 2, 2>::new(1.0, 2.0, 2.0, 4.0);
-        assert!(right_divide(&m, &singular).is_none());
+        z.set_column(1, &z.column(0).clone_owned());
+        assert!(right_divide(&m, &z).is_none());
         assert!(right_divide(&m, &(z * f64::NAN)).is_none());
     }
 }
