@@ -11,11 +11,12 @@
 //! C2 iteration ([`crate::spline`]) takes the same shots and accurate flows, with the end
 //! accelerations and their derivatives ([`Accelerations`]).
 
-use nalgebra::{Quaternion, SMatrix, SVector, UnitQuaternion, Vector3, LU, U9};
+use nalgebra::{Quaternion, SMatrix, SVector, UnitQuaternion, Vector3};
 
 use crate::continuation;
 use crate::hermite::{self, finite, HermiteData, ACCEPT, TARGET};
 use crate::newton;
+use crate::right_division::right_divide;
 use crate::so3;
 use crate::symmetries;
 use crate::taylor::{self, Accuracy, Segment, State, ACCURATE, COARSE, ROUGH_HERMITE};
@@ -73,12 +74,13 @@ fn residual(
     (r, e, relative)
 }
 
-/// A shot with the derivative of its residual along the directions `B` of a
-/// [`symmetries::Basis`]: `Z = J B` (`J` the Jacobian, never formed).
+/// A shot with the derivative of its residual along the directions `B` (the columns of
+/// `basis`) of [`symmetries::flow_both_ways_with_responses`]: `Z = J B` (`J` the Jacobian,
+/// never formed).
 pub(crate) struct Shot {
     pub residual: Residual,
     pub along_basis: SMatrix<f64, 9, 9>,
-    pub basis: symmetries::Basis,
+    pub basis: SMatrix<f64, 9, 9>,
 }
 
 /// `W'(0)` and `W'(1)` of a shot, and their derivatives along its basis (stacked): what the C2
@@ -88,9 +90,9 @@ pub(crate) struct Accelerations {
     pub along_basis: SMatrix<f64, 6, 9>,
 }
 
-/// The Newton step `-J^-1 r = -B Z^-1 r`, with `Z` factored as `lu`.
-fn newton_step(lu: &LU<f64, U9, U9>, basis: &symmetries::Basis, r: &Residual) -> Option<Unknowns> {
-    lu.solve(&-r).map(|c| basis.apply(&c))
+/// The inverse Jacobian `J^-1 = B Z^-1` of a shot, for its Newton steps `-J^-1 r`.
+fn inverse_jacobian(shot: &Shot) -> Option<SMatrix<f64, 9, 9>> {
+    right_divide::<9, 18>(&shot.basis, &shot.along_basis)
 }
 
 /// The flow from `p` with the responses of both ends along its basis.
@@ -99,7 +101,7 @@ fn newton_step(lu: &LU<f64, U9, U9>, basis: &symmetries::Basis, r: &Residual) ->
 fn flow_with_responses(
     p: &Unknowns,
     accuracy: Accuracy,
-) -> Option<([State; 2], symmetries::Basis, [[SVector<f64, 9>; 9]; 2])> {
+) -> Option<([State; 2], SMatrix<f64, 9, 9>, [[SVector<f64, 9>; 9]; 2])> {
     let (mid, c) = midpoint(p);
     symmetries::flow_both_ways_with_responses(&mid, &c, accuracy)
 }
@@ -109,7 +111,7 @@ fn flow_with_responses(
 fn shot(
     data: &HermiteData,
     [back, forward]: &[State; 2],
-    basis: symmetries::Basis,
+    basis: SMatrix<f64, 9, 9>,
     [y_back, y_forward]: &[[SVector<f64, 9>; 9]; 2],
 ) -> Option<Shot> {
     let (residual, e, relative) = self::residual(data, back, forward);
@@ -198,7 +200,7 @@ fn damped_newton(
         target,
         |p| shoot(data, p, accuracy),
         |shot| shot.residual.amax(),
-        |shot| newton_step(&shot.along_basis.lu(), &shot.basis, &shot.residual),
+        |shot| inverse_jacobian(shot).map(|inverse| -(inverse * shot.residual)),
     )
 }
 
@@ -209,15 +211,16 @@ fn newton(data: &HermiteData, guess: Unknowns) -> Result<(Unknowns, Vec<Segment>
     let scale = data.velocity_scale();
     let (p, rough, reached) = damped_newton(data, guess, ROUGH_HERMITE, ROUGH_TARGET * scale)?;
     // The Newton step from the last rough shot lands within about 1e-9 of the solution.
-    let lu = rough.along_basis.lu();
-    let blind = newton_step(&lu, &rough.basis, &rough.residual).filter(|_| reached);
+    let inverse = inverse_jacobian(&rough);
+    let step = |r: &Residual| inverse.map(|inverse| -(inverse * r));
+    let blind = step(&rough.residual).filter(|_| reached);
     let (p, (residual, _, segments)) = newton::polish(
         p,
         blind,
         TARGET * scale,
         |p, last| accurate(data, p, last),
         |flow| flow.0.amax(),
-        |flow| newton_step(&lu, &rough.basis, &flow.0),
+        |flow| step(&flow.0),
     )?;
     let (p, segments) = if residual.amax() <= ACCEPT * scale {
         (p, segments)

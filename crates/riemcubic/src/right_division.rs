@@ -1,28 +1,28 @@
-//! `M Z^-1` for the C2 iteration's 9 x 9 systems (`M` of 15 rows), once per interval and sweep.
+//! `M Z^-1` for the 9 x 9 systems of the shots from an interval's midpoint, once per shot.
 //!
 //! Gauss-Jordan elimination on the columns of `Z`, the same column operations applied to `M`
 //! (`X Z = M` implies `X (Z E) = M E` for any `E`), with the pivot of each row chosen among
 //! the columns not yet used (partial pivoting of the transposed system `Z^T X^T = M^T`). Each
-//! column of `Z` is stacked on the same column of `M`, 24 entries, so every update is six
-//! vector operations of four lanes. nalgebra's inverse and products cost about four times as
+//! column of `Z` is stacked on the same column of `M` (`S = 9 + R` entries, 18 or 24 here),
+//! so every update is a few vector operations of four lanes. nalgebra's inverse and products cost about four times as
 //! much here (measured: 9.8k instructions per interval for `Z^-1`, `B Z^-1` and `Y Z^-1`).
 
 use nalgebra::{ArrayStorage, SMatrix};
 
 const N: usize = 9;
-const R: usize = 15;
 
-/// `M Z^-1`, or `None` if `Z` is singular (or not finite).
-pub(crate) fn right_divide(
+/// `M Z^-1`, or `None` if `Z` is singular (or not finite). `S` must be `9 + R`.
+pub(crate) fn right_divide<const R: usize, const S: usize>(
     m: &SMatrix<f64, R, N>,
     z: &SMatrix<f64, N, N>,
 ) -> Option<SMatrix<f64, R, N>> {
+    const { assert!(S == N + R, "S = 9 + R") };
     #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
     if std::is_x86_feature_detected!("avx") {
         // SAFETY: the CPU has AVX.
-        return unsafe { right_divide_avx(m, z) };
+        return unsafe { right_divide_avx::<R, S>(m, z) };
     }
-    right_divide_in(m, z)
+    right_divide_in::<R, S>(m, z)
 }
 
 /// [`right_divide`] compiled with AVX enabled: the same operations on each entry (no fused
@@ -32,16 +32,19 @@ pub(crate) fn right_divide(
 /// The CPU must have AVX.
 #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
 #[target_feature(enable = "avx")]
-unsafe fn right_divide_avx(
+unsafe fn right_divide_avx<const R: usize, const S: usize>(
     m: &SMatrix<f64, R, N>,
     z: &SMatrix<f64, N, N>,
 ) -> Option<SMatrix<f64, R, N>> {
-    right_divide_in(m, z)
+    right_divide_in::<R, S>(m, z)
 }
 
 #[inline(always)]
-fn right_divide_in(m: &SMatrix<f64, R, N>, z: &SMatrix<f64, N, N>) -> Option<SMatrix<f64, R, N>> {
-    let mut columns = [[0.0; N + R]; N];
+fn right_divide_in<const R: usize, const S: usize>(
+    m: &SMatrix<f64, R, N>,
+    z: &SMatrix<f64, N, N>,
+) -> Option<SMatrix<f64, R, N>> {
+    let mut columns = [[0.0; S]; N];
     for (j, column) in columns.iter_mut().enumerate() {
         column[..N].copy_from_slice(&z.data.0[j]);
         column[N..].copy_from_slice(&m.data.0[j]);
@@ -96,7 +99,7 @@ mod tests {
         for _ in 0..50 {
             let z = SMatrix::<f64, 9, 9>::from_fn(|_, _| uniform());
             let m = SMatrix::<f64, 15, 9>::from_fn(|_, _| uniform());
-            let x = right_divide(&m, &z).unwrap();
+            let x = right_divide::<15, 24>(&m, &z).unwrap();
             assert!((x * z - m).amax() < 1e-12, "{}", (x * z - m).amax());
             let reference = m * z.try_inverse().unwrap();
             assert!((x - reference).amax() < 1e-10 * reference.amax());
@@ -105,10 +108,10 @@ mod tests {
         let mut z = SMatrix::<f64, 9, 9>::identity();
         z.swap_columns(0, 1);
         let m = SMatrix::<f64, 15, 9>::from_fn(|i, j| (i + 2 * j) as f64);
-        let x = right_divide(&m, &z).unwrap();
+        let x = right_divide::<15, 24>(&m, &z).unwrap();
         assert!((x * z - m).amax() < 1e-15);
         z.set_column(1, &z.column(0).clone_owned());
-        assert!(right_divide(&m, &z).is_none());
-        assert!(right_divide(&m, &(z * f64::NAN)).is_none());
+        assert!(right_divide::<15, 24>(&m, &z).is_none());
+        assert!(right_divide::<15, 24>(&m, &(z * f64::NAN)).is_none());
     }
 }

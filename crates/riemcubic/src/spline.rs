@@ -137,11 +137,11 @@ struct Response {
 impl Response {
     fn new(shot: &midpoint::Shot, accelerations: &midpoint::Accelerations) -> Option<Self> {
         // [B; Y] Z^-1, with Y the derivatives of the accelerations along B.
-        let b = shot.basis.matrix();
+        let b = shot.basis;
         let y = &accelerations.along_basis;
         let m =
             SMatrix::<f64, 15, 9>::from_fn(|i, j| if i < 9 { b[(i, j)] } else { y[(i - 9, j)] });
-        let x = right_divide(&m, &shot.along_basis)?;
+        let x = right_divide::<15, 24>(&m, &shot.along_basis)?;
         Some(Self {
             unknowns: x.fixed_rows::<9>(0).into(),
             accelerations: x.fixed_rows::<6>(9).into(),

@@ -290,58 +290,19 @@ pub(crate) fn flow_with_jacobian<const D: usize>(
     Some((end, variation::<D>(&jacobian)))
 }
 
-/// Nine directions in the parameters `(W, W', C)` at an interval's midpoint, the columns of a
-/// matrix `B`: the integrated unit directions, then the independent symmetry directions. A
-/// Newton step solves with the residual's derivative along `B` (formed from the responses to
-/// them like a Jacobian) and maps back by `B`, so the Jacobian itself is never formed.
-#[derive(Clone, Copy)]
-pub(crate) struct Basis {
-    /// The parameters of the unit directions (the first `integrated`).
-    free: [usize; 9],
-    integrated: usize,
-    /// The symmetry directions, after them.
-    known: [Nine; SYMMETRIES],
-}
-
-impl Basis {
-    /// `B c`: the change of the parameters with coordinates `c` in this basis.
-    pub fn apply(&self, c: &Nine) -> Nine {
-        let mut p = Nine::zeros();
-        for (j, &r) in self.free[..self.integrated].iter().enumerate() {
-            p[r] = c[j];
-        }
-        for (d, &x) in self.known[..9 - self.integrated]
-            .iter()
-            .zip(&c.as_slice()[self.integrated..])
-        {
-            p += d * x;
-        }
-        p
-    }
-
-    /// `B` itself.
-    pub fn matrix(&self) -> SMatrix<f64, 9, 9> {
-        let mut b = SMatrix::<f64, 9, 9>::zeros();
-        for (j, &r) in self.free[..self.integrated].iter().enumerate() {
-            b[(r, j)] = 1.0;
-        }
-        for (i, d) in self.known[..9 - self.integrated].iter().enumerate() {
-            b.set_column(self.integrated + i, d);
-        }
-        b
-    }
-}
-
 /// The flow from `mid` both ways over `s` in `[-1/2, 1/2]` (see [`taylor::flow_both_ways`]),
-/// the directions of a [`Basis`], and the responses of the states at `-1/2` and `1/2` to each
-/// (`xi` with the rotation at `mid` fixed), by columns.
+/// nine directions in the parameters `(W, W', C)` at `mid` as the columns of a matrix `B` (the
+/// integrated unit directions, then the independent symmetry directions), and the responses
+/// of the states at `-1/2` and `1/2` to each (`xi` with the rotation at `mid` fixed). A Newton
+/// step solves with the residual's derivative along `B`, formed from the responses like a
+/// Jacobian, and maps back by `B`, so the Jacobian itself is never formed.
 #[allow(clippy::type_complexity)]
 #[inline(always)]
 pub(crate) fn flow_both_ways_with_responses(
     mid: &State,
     c: &Vector3<f64>,
     accuracy: Accuracy,
-) -> Option<([State; 2], Basis, [[Nine; 9]; 2])> {
+) -> Option<([State; 2], SMatrix<f64, 9, 9>, [[Nine; 9]; 2])> {
     let directions = directions(mid, c);
     let mut split = Split::new(&directions);
     let free = &split.free[..split.integrated];
@@ -353,19 +314,18 @@ pub(crate) fn flow_both_ways_with_responses(
             integrated_both_ways::<9>(mid, c, accuracy, &split.free)?
         }
     };
-    let mut basis = Basis {
-        free: split.free,
-        integrated: split.integrated,
-        known: [Nine::zeros(); SYMMETRIES],
-    };
+    let mut basis = SMatrix::<f64, 9, 9>::zeros();
+    for (j, &r) in split.free[..split.integrated].iter().enumerate() {
+        basis[(r, j)] = 1.0;
+    }
+    for (j, &column) in split.columns[..split.known].iter().enumerate() {
+        basis.set_column(split.integrated + j, &directions[column]);
+    }
     for (end, span) in [(0, -0.5), (1, 0.5)] {
         let known = responses_of_symmetries(mid, &ends[end], c, span);
         for (j, &column) in split.columns[..split.known].iter().enumerate() {
             responses[end][split.integrated + j] = known[column];
         }
-    }
-    for (j, &column) in split.columns[..split.known].iter().enumerate() {
-        basis.known[j] = directions[column];
     }
     Some((ends, basis, responses))
 }
@@ -447,8 +407,7 @@ mod tests {
         ] {
             let (ends, basis, fast) = flow_both_ways_with_responses(&mid, &c, ACCURATE).unwrap();
             let (full_ends, full) = integrated_both_ways::<9>(&mid, &c, ACCURATE, &all).unwrap();
-            let b = basis.matrix();
-            let inverse = b.try_inverse().unwrap();
+            let inverse = basis.try_inverse().unwrap();
             for end in 0..2 {
                 assert_eq!(ends[end], full_ends[end]);
                 // The Jacobian Y B^-1 against the nine integrated columns.
