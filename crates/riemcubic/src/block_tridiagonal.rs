@@ -42,9 +42,11 @@ where
                 &rhs[i] - l * &x[i - 1],
             )
         };
-        let lu = pivot.lu();
-        upper.push(lu.solve(&system.upper[row])?);
-        x.push(lu.solve(&right)?);
+        // The inverse of the pivot block: closed form up to 4 x 4 (nalgebra), which costs a
+        // fraction of an LU factorisation and its two solves on SO(3)'s 3 x 3 blocks.
+        let inverse = pivot.try_inverse()?;
+        upper.push(&inverse * &system.upper[row]);
+        x.push(&inverse * &right);
     }
     for i in (0..n.saturating_sub(1)).rev() {
         let next = &upper[i] * &x[i + 1];
