@@ -137,14 +137,23 @@ struct Response {
 impl Response {
     fn new(shot: &midpoint::Shot, accelerations: &midpoint::Accelerations) -> Option<Self> {
         // [B; Y] Z^-1, with Y the derivatives of the accelerations along B.
-        let b = shot.basis;
-        let y = &accelerations.along_basis;
-        let m =
-            SMatrix::<f64, 15, 9>::from_fn(|i, j| if i < 9 { b[(i, j)] } else { y[(i - 9, j)] });
+        // Stacked and split column by column: nalgebra's `from_fn` and the conversion of row
+        // views go through its element iterators, at several times the cost.
+        let (b, y) = (&shot.basis.data.0, &accelerations.along_basis.data.0);
+        let mut m = SMatrix::<f64, 15, 9>::zeros();
+        for (j, column) in m.data.0.iter_mut().enumerate() {
+            column[..9].copy_from_slice(&b[j]);
+            column[9..].copy_from_slice(&y[j]);
+        }
         let x = right_divide::<15, 24>(&m, &shot.along_basis)?;
+        let (mut unknowns, mut accelerations) = (SMatrix::zeros(), SMatrix::zeros());
+        for (j, column) in x.data.0.iter().enumerate() {
+            unknowns.data.0[j].copy_from_slice(&column[..9]);
+            accelerations.data.0[j].copy_from_slice(&column[9..]);
+        }
         Some(Self {
-            unknowns: x.fixed_rows::<9>(0).into(),
-            accelerations: x.fixed_rows::<6>(9).into(),
+            unknowns,
+            accelerations,
         })
     }
 
