@@ -6,10 +6,11 @@
 //! `x0`. One expansion at the midpoint serves both halves, at a lower order than an expansion
 //! at the start needs for the whole interval (on the benchmark's intervals mostly 17-18 in one
 //! step, where from the start an expansion of the highest order, 20, usually falls short and
-//! a second step follows), at the price of nine unknowns instead of six. Newton as in [`crate::hermite`]: rough shots from the
-//! fourth-order guess moved to the midpoint, then accurate flows with the rough Jacobian. The
-//! C2 iteration ([`crate::spline`]) takes the same shots and accurate flows, with the end
-//! accelerations and their derivatives ([`Accelerations`]).
+//! a second step follows), at the price of nine unknowns instead of six. Newton as in
+//! [`crate::hermite`]: rough shots from the fourth-order guess moved to the midpoint, then
+//! accurate flows with the rough Jacobian. The C2 iteration ([`crate::spline`]) takes the same
+//! shots and accurate flows, with the end accelerations and their derivatives
+//! ([`Accelerations`]).
 
 use nalgebra::{Quaternion, SMatrix, SVector, UnitQuaternion, Vector3};
 
@@ -117,8 +118,8 @@ fn shot(
     let (residual, e, relative) = self::residual(data, back, forward);
     // x(0) -> x(0) exp(xi_0) and x(1) -> x(1) exp(xi_1) move y = x(1)^-1 x(0) x0^-1 x1 to
     // exp(R xi_0 - xi_1) y, R the rotation `relative`, and e = log(y) by J_l^-1(e) times that.
-    let turn = so3::left_jacobian_inverse(&e) * relative.to_rotation_matrix();
     let inverse = so3::left_jacobian_inverse(&e);
+    let turn = inverse * relative.to_rotation_matrix();
     let mut along_basis = SMatrix::<f64, 9, 9>::zeros();
     for (j, (b, f)) in y_back.iter().zip(y_forward).enumerate() {
         let mut column = along_basis.column_mut(j);

@@ -136,9 +136,8 @@ struct Response {
 
 impl Response {
     fn new(shot: &midpoint::Shot, accelerations: &midpoint::Accelerations) -> Option<Self> {
-        // [B; Y] Z^-1, with Y the derivatives of the accelerations along B.
-        // Stacked and split column by column: nalgebra's `from_fn` and the conversion of row
-        // views go through its element iterators, at several times the cost.
+        // [B; Y] Z^-1, Y the derivatives of the accelerations along B, stacked and split column
+        // by column (nalgebra's `from_fn` and row-view conversions cost several times more).
         let (b, y) = (&shot.basis.data.0, &accelerations.along_basis.data.0);
         let mut m = SMatrix::<f64, 15, 9>::zeros();
         for (j, column) in m.data.0.iter_mut().enumerate() {
