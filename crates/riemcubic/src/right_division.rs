@@ -4,8 +4,9 @@
 //! (`X Z = M` implies `X (Z E) = M E` for any `E`), with the pivot of each row chosen among
 //! the columns not yet used (partial pivoting of the transposed system `Z^T X^T = M^T`). Each
 //! column of `Z` is stacked on the same column of `M` (`S = 9 + R` entries, 18 or 24 here),
-//! so every update is a few vector operations of four lanes. nalgebra's inverse and products cost about four times as
-//! much here (measured: 9.8k instructions per interval for `Z^-1`, `B Z^-1` and `Y Z^-1`).
+//! so every update is a few vector operations of four lanes. Measured for the C2 responses
+//! `[B; Y] Z^-1`: 3.2k instructions per interval, against 9.8k with nalgebra's inverse and
+//! products.
 
 use nalgebra::{ArrayStorage, SMatrix};
 
