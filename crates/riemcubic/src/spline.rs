@@ -125,7 +125,6 @@ type Linearisation = assembly::Linearisation<U3>;
 /// With `F` the Hermite residual (`[W(0) - W0, W(1) - W1, log(...)]`), `J = F_p` its Jacobian
 /// and `Z = J B` its derivative along the shot's basis `B`, the unknowns move by `-J^-1 F`
 /// at fixed knot velocities and by `J^-1 [dW0; dW1; 0]` at zero residual, and `J^-1 = B Z^-1`.
-#[derive(Clone)]
 struct Response {
     /// `J^-1`: the unknowns per unit of residual.
     unknowns: SMatrix<f64, 9, 9>,
@@ -135,6 +134,14 @@ struct Response {
 }
 
 impl Response {
+    /// Room for a response, before a fill writes it.
+    fn zeros() -> Self {
+        Self {
+            unknowns: SMatrix::zeros(),
+            accelerations: SMatrix::zeros(),
+        }
+    }
+
     fn new(shot: &midpoint::Shot, accelerations: &midpoint::Accelerations) -> Option<Self> {
         // [B; Y] Z^-1, Y the derivatives of the accelerations along B, stacked and split column
         // by column (nalgebra's `from_fn` and row-view conversions cost several times more).
@@ -167,35 +174,85 @@ impl Response {
 /// reuses: on a long spline, an array of them (about 2 kB each) allocated afresh for every
 /// sweep is mapped and page-faulted in every time (measured at N = 1e5: 315k page faults and
 /// 0.5 s of system time per natural spline).
-struct Sweep(Vec<Option<Interval>>);
+struct Sweep(Vec<Slot>);
+
+/// One interval of a sweep, with the derivatives of the sweep's last rough fill, which the
+/// accurate fills keep (one allocation for both: separate ones, of about half the size each,
+/// are returned to the system and faulted in again on every spline at N = 1e4, by glibc's
+/// heuristics).
+struct Slot {
+    interval: Option<Interval>,
+    response: Response,
+}
 
 impl Sweep {
     fn new() -> Self {
         Self(Vec::new())
     }
 
-    /// Fills the sweep with `f` over the intervals `0..n` on the current rayon thread pool.
-    /// False if any fails; the sweep then holds nothing to read.
-    fn fill(&mut self, n: usize, f: impl Fn(usize) -> Option<Interval> + Sync + Send) -> bool {
-        (0..n).into_par_iter().map(f).collect_into_vec(&mut self.0);
-        self.0.iter().all(Option::is_some)
+    /// Fills the sweep with rough shots `f` over the intervals `0..n` on the current rayon
+    /// thread pool. False if any fails; the sweep then holds nothing to read.
+    fn fill_rough(
+        &mut self,
+        n: usize,
+        f: impl Fn(usize) -> Option<(Interval, Response)> + Sync + Send,
+    ) -> bool {
+        self.0.resize_with(n, || Slot {
+            interval: None,
+            response: Response::zeros(),
+        });
+        self.0.par_iter_mut().enumerate().for_each(|(k, slot)| {
+            slot.interval = f(k).map(|(interval, response)| {
+                slot.response = response;
+                interval
+            });
+        });
+        self.0.iter().all(|slot| slot.interval.is_some())
+    }
+
+    /// Refills a filled sweep with accurate flows `f` over its intervals, each given its
+    /// response; false if any fails.
+    fn fill_accurate(
+        &mut self,
+        f: impl Fn(usize, &Response) -> Option<Interval> + Sync + Send,
+    ) -> bool {
+        self.0
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(k, slot)| slot.interval = f(k, &slot.response));
+        self.0.iter().all(|slot| slot.interval.is_some())
     }
 
     /// The intervals of a filled sweep.
     fn iter(&self) -> impl Iterator<Item = &Interval> {
-        self.0.iter().map(|i| i.as_ref().expect("a filled sweep"))
+        self.0
+            .iter()
+            .map(|slot| slot.interval.as_ref().expect("a filled sweep"))
     }
 
     fn into_intervals(self) -> impl Iterator<Item = Interval> {
-        self.0.into_iter().map(|i| i.expect("a filled sweep"))
+        self.0
+            .into_iter()
+            .map(|slot| slot.interval.expect("a filled sweep"))
     }
-}
 
-impl std::ops::Index<usize> for Sweep {
-    type Output = Interval;
-
-    fn index(&self, k: usize) -> &Interval {
-        self.0[k].as_ref().expect("a filled sweep")
+    /// Interval `k`'s unknowns after a Newton step of `damping` times `(dv0, dv1)` in the
+    /// knot velocities at its ends.
+    fn stepped(
+        &self,
+        k: usize,
+        (dv0, dv1): (&Vector3<f64>, &Vector3<f64>),
+        h: f64,
+        damping: f64,
+    ) -> Unknowns {
+        let Slot { interval, response } = &self.0[k];
+        let interval = interval.as_ref().expect("a filled sweep");
+        let p = &response.unknowns;
+        interval.unknowns
+            + (interval.correction
+                + p.fixed_columns::<3>(0) * (dv0 * h)
+                + p.fixed_columns::<3>(3) * (dv1 * h))
+                * damping
     }
 }
 
@@ -204,8 +261,6 @@ struct Interval {
     unknowns: Unknowns,
     /// The Newton correction of the unknowns at fixed knot velocities, `-F_p^-1 F`.
     correction: Unknowns,
-    /// The derivatives the linearisation came from.
-    response: Response,
     /// `w'` at the ends as they are, and linearised with the correction applied.
     current: Linearisation,
     corrected: Linearisation,
@@ -222,7 +277,7 @@ impl Interval {
         unknowns: Unknowns,
         residual: &SVector<f64, 9>,
         accelerations: &[Vector3<f64>; 2],
-        response: Response,
+        response: &Response,
         segments: Vec<Segment>,
         data: &HermiteData,
         h: f64,
@@ -246,22 +301,11 @@ impl Interval {
         (hermite::finite(&correction) && hermite::finite(&shift)).then_some(Self {
             unknowns,
             correction,
-            response,
             current,
             corrected,
             hermite_residual: residual.amax() / data.velocity_scale(),
             segments,
         })
-    }
-
-    /// The unknowns after a Newton step of `damping` times `(dv0, dv1)` in the knot velocities.
-    fn stepped(&self, dv0: &Vector3<f64>, dv1: &Vector3<f64>, h: f64, damping: f64) -> Unknowns {
-        let p = &self.response.unknowns;
-        self.unknowns
-            + (self.correction
-                + p.fixed_columns::<3>(0) * (dv0 * h)
-                + p.fixed_columns::<3>(3) * (dv1 * h))
-                * damping
     }
 }
 
@@ -455,33 +499,35 @@ impl C2Problem<'_> {
         accuracy: Accuracy,
         sweep: &mut Sweep,
     ) -> bool {
-        sweep.fill(self.h.len(), |k| {
+        sweep.fill_rough(self.h.len(), |k| {
             let data = self.data(v, k);
             let (shot, accelerations) =
                 midpoint::shoot_with_accelerations(&data, &unknowns[k], accuracy)?;
-            Interval::new(
+            let response = Response::new(&shot, &accelerations)?;
+            let interval = Interval::new(
                 unknowns[k],
                 &shot.residual,
                 &accelerations.values,
-                Response::new(&shot, &accelerations)?,
+                &response,
                 Vec::new(),
                 &data,
                 self.h[k],
-            )
+            )?;
+            Some((interval, response))
         })
     }
 
-    /// Every interval integrated accurately from `unknowns`, with the derivatives of `previous`,
-    /// into `sweep`; false if any flow fails. With `record`, each keeps its dense output.
+    /// Every interval of the filled `sweep` integrated accurately from `unknowns`, with the
+    /// derivatives of its last rough fill; false if any flow fails. With `record`, each keeps
+    /// its dense output.
     fn accurate(
         &self,
         v: &[Vector3<f64>],
         unknowns: &[Unknowns],
-        previous: &[Response],
         record: bool,
         sweep: &mut Sweep,
     ) -> bool {
-        sweep.fill(self.h.len(), |k| {
+        sweep.fill_accurate(|k, response| {
             let data = self.data(v, k);
             let (residual, accelerations, segments) =
                 midpoint::accurate(&data, &unknowns[k], record)?;
@@ -489,7 +535,7 @@ impl C2Problem<'_> {
                 unknowns[k],
                 &residual,
                 &accelerations,
-                previous[k].clone(),
+                response,
                 segments,
                 &data,
                 self.h[k],
@@ -529,7 +575,7 @@ impl C2Problem<'_> {
                 let trial_v: Vec<Vector3<f64>> =
                     v.iter().zip(&step).map(|(v, s)| v + s * damping).collect();
                 let trial_unknowns: Vec<Unknowns> = (0..n)
-                    .map(|k| intervals[k].stepped(&step[k], &step[k + 1], self.h[k], damping))
+                    .map(|k| intervals.stepped(k, (&step[k], &step[k + 1]), self.h[k], damping))
                     .collect();
                 if self.rough(&trial_v, &trial_unknowns, ROUGH, &mut trial)
                     && self.measure(&trial, Some(&m.scales)).merit < m.merit
@@ -549,15 +595,14 @@ impl C2Problem<'_> {
         // the rough flows' truncation error (about 1e-9) of the solution.
         let step = self.newton_step(&m)?;
         let mut unknowns: Vec<Unknowns> = (0..n)
-            .map(|k| intervals[k].stepped(&step[k], &step[k + 1], self.h[k], 1.0))
+            .map(|k| intervals.stepped(k, (&step[k], &step[k + 1]), self.h[k], 1.0))
             .collect();
         v.iter_mut().zip(&step).for_each(|(v, s)| *v += s);
-        let responses: Vec<Response> = intervals.iter().map(|i| i.response.clone()).collect();
         // The first accurate sweep is rarely the last (its residuals are those of the rough
         // flows, about 1e-8): it keeps no dense output, which is recorded again if it was.
         let mut polished = 0;
         loop {
-            if !self.accurate(&v, &unknowns, &responses, polished > 0, &mut intervals) {
+            if !self.accurate(&v, &unknowns, polished > 0, &mut intervals) {
                 return None;
             }
             m = self.measure(&intervals, None);
@@ -567,7 +612,7 @@ impl C2Problem<'_> {
             }
             let step = self.newton_step(&m)?;
             unknowns = (0..n)
-                .map(|k| intervals[k].stepped(&step[k], &step[k + 1], self.h[k], 1.0))
+                .map(|k| intervals.stepped(k, (&step[k], &step[k + 1]), self.h[k], 1.0))
                 .collect();
             v.iter_mut().zip(&step).for_each(|(v, s)| *v += s);
             polished += 1;
@@ -575,7 +620,7 @@ impl C2Problem<'_> {
         if !(m.hermite <= hermite::ACCEPT && m.c2 <= C2_ACCEPT) {
             return None;
         }
-        if polished == 0 && !self.accurate(&v, &unknowns, &responses, true, &mut intervals) {
+        if polished == 0 && !self.accurate(&v, &unknowns, true, &mut intervals) {
             return None;
         }
         Some((v, intervals))
