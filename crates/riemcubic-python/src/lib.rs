@@ -599,6 +599,13 @@ fn integrate_reduced<'py>(
     ))
 }
 
+/// The extension's allocator: glibc's malloc returns the large work arrays of a construction
+/// to the system when it frees them and faults them in afresh on the next one (measured at
+/// N = 1e5 keyframes: 150k page faults and 0.2-0.35 s of system time per natural spline, a
+/// fifth of its time), where mimalloc keeps them for reuse (about 3k faults).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<RotationSplineCore>()?;
