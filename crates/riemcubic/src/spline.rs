@@ -416,16 +416,32 @@ fn hermite_failure(interval: usize) -> impl Fn(f64) -> Error {
 
 /// The residuals of one iterate of the C2 iteration.
 struct Measure {
-    /// C2 residuals from the corrected linearisation, and its Jacobian: the Newton system.
+    /// C2 residuals from the corrected linearisation: the right-hand side of the Newton system.
     residuals: Vec<Vector3<f64>>,
-    system: BlockTridiagonal<U3>,
-    /// Scales of the C2 residuals (the larger of `|w'|` on either side and the intervals'
-    /// acceleration scales) and the merit they define.
+    /// The max-norms of the C2 residuals as they are.
+    sizes: Vec<f64>,
+    /// Scales of the C2 residuals: the larger of `|w'|` on either side and the intervals'
+    /// acceleration scales.
     scales: Vec<f64>,
-    merit: f64,
+    /// The sum of the squared relative Hermite residuals.
+    hermite_squares: f64,
     /// The largest relative C2 residual and the largest relative Hermite residual.
     c2: f64,
     hermite: f64,
+}
+
+impl Measure {
+    /// The merit of the iterate with its C2 residuals relative to `scales` (those of this
+    /// iterate, or of the one a line search compares it with).
+    fn merit(&self, scales: &[f64]) -> f64 {
+        let c2: f64 = self
+            .sizes
+            .iter()
+            .zip(scales)
+            .map(|(r, s)| (r / s).powi(2))
+            .sum();
+        c2 + self.hermite_squares
+    }
 }
 
 /// The C2 conditions of one spline, with the data it needs.
@@ -450,44 +466,44 @@ impl C2Problem<'_> {
         .ok()
     }
 
-    /// The residuals at `intervals`; `scales` fixes the weights of the merit (by default
-    /// those of this iterate).
-    fn measure(&self, intervals: &Sweep, scales: Option<&[f64]>) -> Measure {
+    /// The residuals at `intervals`.
+    fn measure(&self, intervals: &Sweep) -> Measure {
         let corrected: Vec<&Linearisation> = intervals.iter().map(|i| &i.corrected).collect();
         let current: Vec<&Linearisation> = intervals.iter().map(|i| &i.current).collect();
-        // The corrected and the current linearisations share their derivatives.
         let (residuals, _) = self.layout.shared.residuals(&corrected, U3);
-        let system = self.layout.shared.system(&current, U3);
-        let (actual, own_scales) = self.layout.shared.residuals(&current, U3);
-        let scales = scales.map_or(own_scales, <[f64]>::to_vec);
-        let relative: Vec<f64> = actual
+        let (actual, scales) = self.layout.shared.residuals(&current, U3);
+        let sizes: Vec<f64> = actual.iter().map(|r| r.amax()).collect();
+        let c2 = sizes
             .iter()
             .zip(&scales)
-            .map(|(r, s)| r.amax() / s)
-            .collect();
-        let c2 = relative.iter().copied().fold(0.0, f64::max);
+            .map(|(r, s)| r / s)
+            .fold(0.0, f64::max);
         let hermite = intervals
             .iter()
             .map(|i| i.hermite_residual)
             .fold(0.0, f64::max);
-        let merit = relative.iter().map(|x| x * x).sum::<f64>()
-            + intervals
-                .iter()
-                .map(|i| i.hermite_residual.powi(2))
-                .sum::<f64>();
+        let hermite_squares = intervals
+            .iter()
+            .map(|i| i.hermite_residual.powi(2))
+            .sum::<f64>();
         Measure {
             residuals,
-            system,
+            sizes,
             scales,
-            merit,
+            hermite_squares,
             c2,
             hermite,
         }
     }
 
-    /// The Newton step in the knot velocities (zero at the known ones), `None` if singular.
-    fn newton_step(&self, m: &Measure) -> Option<Vec<Vector3<f64>>> {
-        self.layout.step(&m.system, &m.residuals)
+    /// The Newton step in the knot velocities (zero at the known ones) from the measure `m` of
+    /// `intervals`, `None` if singular. The system comes from the current linearisations,
+    /// whose derivatives the corrected ones share; it is assembled only for the iterates a
+    /// step is taken from.
+    fn newton_step(&self, m: &Measure, intervals: &Sweep) -> Option<Vec<Vector3<f64>>> {
+        let current: Vec<&Linearisation> = intervals.iter().map(|i| &i.current).collect();
+        let system = self.layout.shared.system(&current, U3);
+        self.layout.step(&system, &m.residuals)
     }
 
     /// Every interval shot roughly (with derivatives) from `unknowns`, into `sweep`; false if
@@ -562,14 +578,14 @@ impl C2Problem<'_> {
         if !self.rough(&v, &guesses, COARSE, &mut intervals) {
             return None;
         }
-        let mut m = self.measure(&intervals, None);
+        let mut m = self.measure(&intervals);
         let mut iterations = 0;
         while m.hermite > ROUGH_C2_TARGET || m.c2 > ROUGH_C2_TARGET {
             iterations += 1;
             if iterations > MAX_ITERATIONS {
                 return None;
             }
-            let step = self.newton_step(&m)?;
+            let step = self.newton_step(&m, &intervals)?;
             let mut damping = 1.0;
             loop {
                 let trial_v: Vec<Vector3<f64>> =
@@ -577,13 +593,14 @@ impl C2Problem<'_> {
                 let trial_unknowns: Vec<Unknowns> = (0..n)
                     .map(|k| intervals.stepped(k, (&step[k], &step[k + 1]), self.h[k], damping))
                     .collect();
-                if self.rough(&trial_v, &trial_unknowns, ROUGH, &mut trial)
-                    && self.measure(&trial, Some(&m.scales)).merit < m.merit
-                {
-                    v = trial_v;
-                    std::mem::swap(&mut intervals, &mut trial);
-                    m = self.measure(&intervals, None);
-                    break;
+                if self.rough(&trial_v, &trial_unknowns, ROUGH, &mut trial) {
+                    let next = self.measure(&trial);
+                    if next.merit(&m.scales) < m.merit(&m.scales) {
+                        v = trial_v;
+                        std::mem::swap(&mut intervals, &mut trial);
+                        m = next;
+                        break;
+                    }
                 }
                 damping *= 0.5;
                 if damping < min_damping {
@@ -593,7 +610,7 @@ impl C2Problem<'_> {
         }
         // The Newton step from the last rough shots, before any accurate flow: it lands within
         // the rough flows' truncation error (about 1e-9) of the solution.
-        let step = self.newton_step(&m)?;
+        let step = self.newton_step(&m, &intervals)?;
         let mut unknowns: Vec<Unknowns> = (0..n)
             .map(|k| intervals.stepped(k, (&step[k], &step[k + 1]), self.h[k], 1.0))
             .collect();
@@ -605,12 +622,12 @@ impl C2Problem<'_> {
             if !self.accurate(&v, &unknowns, polished > 0, &mut intervals) {
                 return None;
             }
-            m = self.measure(&intervals, None);
+            m = self.measure(&intervals);
             if (m.hermite <= hermite::TARGET && m.c2 <= C2_TARGET) || polished == POLISH_ITERATIONS
             {
                 break;
             }
-            let step = self.newton_step(&m)?;
+            let step = self.newton_step(&m, &intervals)?;
             unknowns = (0..n)
                 .map(|k| intervals.stepped(k, (&step[k], &step[k + 1]), self.h[k], 1.0))
                 .collect();
