@@ -134,9 +134,8 @@ impl HermiteData {
     }
 
     /// `W'(0)` and `W'(1)` of the second-order cubic: `W' = phi'' - phi x phi'' / 2`, with
-    /// `phi''(1) = A0 + C + g`.
-    pub fn second_order_accelerations(&self) -> (Vector3<f64>, Vector3<f64>) {
-        let r = self.chord();
+    /// `phi''(1) = A0 + C + g`; `r` is the [`chord`](Self::chord).
+    pub fn second_order_accelerations(&self, r: Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
         let (a0, c, g) = self.second_order(r);
         let end = a0 + c + g;
         (a0, end - 0.5 * r.cross(&end))

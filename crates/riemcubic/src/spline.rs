@@ -311,11 +311,12 @@ impl Interval {
 
 /// SO(3)'s own first guess, beside the shared [`assembly::Linearisation::chord_model`].
 impl Linearisation {
-    /// The second-order model of the interval (see [`HermiteData::second_order_accelerations`])
-    /// with the derivatives of the Lie-algebra cubic.
-    fn model(data: &HermiteData, h: f64) -> Self {
+    /// The second-order model of the interval with the given `chord` (see
+    /// [`HermiteData::second_order_accelerations`]) with the derivatives of the Lie-algebra
+    /// cubic, which do not depend on the data's velocities.
+    fn model(data: &HermiteData, chord: Vector3<f64>, h: f64) -> Self {
         let i = Matrix3::identity();
-        let (start, end) = data.second_order_accelerations();
+        let (start, end) = data.second_order_accelerations(chord);
         Self {
             start: start / (h * h),
             end: end / (h * h),
@@ -353,15 +354,6 @@ impl Layout {
     /// The knots whose velocities are unknown (one block row each).
     fn unknown_knots(&self) -> std::ops::Range<usize> {
         self.shared.unknown_knots()
-    }
-
-    /// The C2 residuals at the unknown knots, their block tridiagonal Jacobian, and the scale
-    /// of each residual.
-    fn assemble(
-        &self,
-        lin: &[&Linearisation],
-    ) -> (Vec<Vector3<f64>>, BlockTridiagonal<U3>, Vec<f64>) {
-        self.shared.assemble(lin, U3)
     }
 
     /// The Newton step for every knot (zero at the known ones), `None` if singular.
@@ -807,11 +799,29 @@ fn model_guess(
     h: &[f64],
     velocities: &mut [Vector3<f64>],
 ) -> Result<()> {
-    for _ in 0..MODEL_ITERATIONS {
-        let model: Vec<Linearisation> = (0..h.len())
-            .map(|k| Linearisation::model(&interval_data(times, rotations, velocities, k), h[k]))
-            .collect();
-        let (residuals, system, _) = layout.assemble(&model.iter().collect::<Vec<_>>());
+    let n = h.len();
+    let chords: Vec<Vector3<f64>> = (0..n)
+        .map(|k| so3::log(&(rotations[k].inverse() * rotations[k + 1])))
+        .collect();
+    let model = |velocities: &[Vector3<f64>], k: usize| {
+        Linearisation::model(
+            &interval_data(times, rotations, velocities, k),
+            chords[k],
+            h[k],
+        )
+    };
+    let mut models: Vec<Linearisation> = (0..n).map(|k| model(velocities, k)).collect();
+    // The same system for every iterate: the model's derivatives depend on `h` alone.
+    let system = layout.shared.system(&models.iter().collect::<Vec<_>>(), U3);
+    for iteration in 0..MODEL_ITERATIONS {
+        if iteration > 0 {
+            for (k, m) in models.iter_mut().enumerate() {
+                *m = model(velocities, k);
+            }
+        }
+        let (residuals, _) = layout
+            .shared
+            .residuals(&models.iter().collect::<Vec<_>>(), U3);
         let step = layout
             .step(&system, &residuals)
             .ok_or(Error::SplineFailed {
