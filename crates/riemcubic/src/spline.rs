@@ -177,9 +177,7 @@ impl Response {
 struct Sweep(Vec<Slot>);
 
 /// One interval of a sweep, with the derivatives of the sweep's last rough fill, which the
-/// accurate fills keep (one allocation for both: separate ones, of about half the size each,
-/// are returned to the system and faulted in again on every spline at N = 1e4, by glibc's
-/// heuristics).
+/// accurate fills keep and read in place.
 struct Slot {
     interval: Option<Interval>,
     response: Response,
@@ -642,9 +640,7 @@ impl C2Problem<'_> {
     /// the first rotation is shared out along the keyframes.
     fn continued(&self, first_guess: &[Vector3<f64>]) -> Option<(Vec<Vector3<f64>>, Sweep)> {
         let n = self.h.len();
-        let chords: Vec<Vector3<f64>> = (0..n)
-            .map(|k| so3::log(&(self.rotations[k].inverse() * self.rotations[k + 1])))
-            .collect();
+        let chords = chords(self.rotations);
         let scaled = |lambda: f64| {
             let mut rotations = Vec::with_capacity(n + 1);
             rotations.push(self.rotations[0]);
@@ -789,6 +785,15 @@ impl C2Problem<'_> {
     }
 }
 
+/// The relative rotations `log(x_k^-1 x_(k+1))` of consecutive keyframes, in the body frame of
+/// the first of each pair (as [`HermiteData::chord`]).
+fn chords(rotations: &[UnitQuaternion<f64>]) -> Vec<Vector3<f64>> {
+    rotations
+        .windows(2)
+        .map(|pair| so3::log(&(pair[0].inverse() * pair[1])))
+        .collect()
+}
+
 /// The first guess of the knot velocities (the unknown ones of `velocities`, updated in place):
 /// the C2 spline of the second-order model of each interval. Its first iterate from rest is the
 /// Euclidean cubic spline of the chords (as scipy's first guess).
@@ -800,9 +805,7 @@ fn model_guess(
     velocities: &mut [Vector3<f64>],
 ) -> Result<()> {
     let n = h.len();
-    let chords: Vec<Vector3<f64>> = (0..n)
-        .map(|k| so3::log(&(rotations[k].inverse() * rotations[k + 1])))
-        .collect();
+    let chords = chords(rotations);
     let model = |velocities: &[Vector3<f64>], k: usize| {
         Linearisation::model(
             &interval_data(times, rotations, velocities, k),
