@@ -201,6 +201,20 @@ impl Layout {
     where
         DefaultAllocator: Allocator<D, D> + Allocator<D>,
     {
+        self.residuals_of(|k| (&lin[k].start, &lin[k].end, lin[k].scale), d)
+    }
+
+    /// The [`residuals`](Self::residuals) of the accelerations at the ends of each interval
+    /// `k` and its scale, `ends(k) = (start, end, scale)`.
+    pub fn residuals_of<'a, D: Dim>(
+        &self,
+        ends: impl Fn(usize) -> (&'a OVector<f64, D>, &'a OVector<f64, D>, f64),
+        d: D,
+    ) -> (Vec<OVector<f64, D>>, Vec<f64>)
+    where
+        DefaultAllocator: Allocator<D, D> + Allocator<D>,
+        OVector<f64, D>: 'a,
+    {
         let knots = self.unknown_knots();
         let mut residuals = Vec::with_capacity(knots.len());
         let mut scales = Vec::with_capacity(knots.len());
@@ -209,12 +223,14 @@ impl Layout {
             let mut residual = OVector::<f64, D>::zeros_generic(d, nalgebra::U1);
             let mut scale: f64 = 0.0;
             if let Some(b) = before {
-                residual += &lin[b].end;
-                scale = scale.max(lin[b].scale).max(lin[b].end.amax());
+                let (_, end, interval_scale) = ends(b);
+                residual += end;
+                scale = scale.max(interval_scale).max(end.amax());
             }
             if let Some(a) = after {
-                residual -= &lin[a].start;
-                scale = scale.max(lin[a].scale).max(lin[a].start.amax());
+                let (start, _, interval_scale) = ends(a);
+                residual -= start;
+                scale = scale.max(interval_scale).max(start.amax());
             }
             residuals.push(residual);
             scales.push(scale);

@@ -259,9 +259,10 @@ struct Interval {
     unknowns: Unknowns,
     /// The Newton correction of the unknowns at fixed knot velocities, `-F_p^-1 F`.
     correction: Unknowns,
-    /// `w'` at the ends as they are, and linearised with the correction applied.
+    /// `w'` at the ends as they are, with its derivatives, and `w'` at the start and the end
+    /// linearised with the correction applied (the derivatives are the same).
     current: Linearisation,
-    corrected: Linearisation,
+    corrected: [Vector3<f64>; 2],
     /// The Hermite residual's max-norm relative to the data's velocity scale.
     hermite_residual: f64,
     /// The dense output (empty for rough shots).
@@ -291,11 +292,10 @@ impl Interval {
             end_second: response.acceleration_derivative(1, 1, h),
             scale: assembly::acceleration_scale(data.velocity_scale(), h),
         };
-        let corrected = Linearisation {
-            start: current.start + shift.fixed_rows::<3>(0) / (h * h),
-            end: current.end + shift.fixed_rows::<3>(3) / (h * h),
-            ..current.clone()
-        };
+        let corrected = [
+            current.start + shift.fixed_rows::<3>(0) / (h * h),
+            current.end + shift.fixed_rows::<3>(3) / (h * h),
+        ];
         (hermite::finite(&correction) && hermite::finite(&shift)).then_some(Self {
             unknowns,
             correction,
@@ -458,10 +458,22 @@ impl C2Problem<'_> {
 
     /// The residuals at `intervals`.
     fn measure(&self, intervals: &Sweep) -> Measure {
-        let corrected: Vec<&Linearisation> = intervals.iter().map(|i| &i.corrected).collect();
-        let current: Vec<&Linearisation> = intervals.iter().map(|i| &i.current).collect();
-        let (residuals, _) = self.layout.shared.residuals(&corrected, U3);
-        let (actual, scales) = self.layout.shared.residuals(&current, U3);
+        let each: Vec<&Interval> = intervals.iter().collect();
+        let shared = &self.layout.shared;
+        let (residuals, _) = shared.residuals_of(
+            |k| {
+                let [start, end] = &each[k].corrected;
+                (start, end, each[k].current.scale)
+            },
+            U3,
+        );
+        let (actual, scales) = shared.residuals_of(
+            |k| {
+                let current = &each[k].current;
+                (&current.start, &current.end, current.scale)
+            },
+            U3,
+        );
         let sizes: Vec<f64> = actual.iter().map(|r| r.amax()).collect();
         let c2 = sizes
             .iter()
