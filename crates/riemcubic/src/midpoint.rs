@@ -50,10 +50,10 @@ pub(crate) fn moved_to_midpoint(data: &HermiteData, p: &hermite::Unknowns) -> Op
         a: p.fixed_rows::<3>(0).into(),
     };
     let c: Vector3<f64> = p.fixed_rows::<3>(3).into();
-    let mid = taylor::flow(&start, &c, 0.5, COARSE, |_, _, _| {})?;
+    let (w, a) = taylor::velocities_after(&start, &c, 0.5, COARSE)?;
     let mut q = Unknowns::zeros();
-    q.fixed_rows_mut::<3>(0).copy_from(&mid.w);
-    q.fixed_rows_mut::<3>(3).copy_from(&mid.a);
+    q.fixed_rows_mut::<3>(0).copy_from(&w);
+    q.fixed_rows_mut::<3>(3).copy_from(&a);
     q.fixed_rows_mut::<3>(6).copy_from(&c);
     Some(q)
 }

@@ -793,6 +793,56 @@ pub(crate) fn flow(
     None
 }
 
+/// `W` and `W'` a scaled time `span` after `start`, from the reduced equation alone: the
+/// rotation's series, two thirds of the work of a step, is not computed. One Taylor step to
+/// the lowest order whose last two terms are within the tolerance (relative to the velocity
+/// scale), else [`flow`] with the rotation. For first guesses, which need only velocities.
+pub(crate) fn velocities_after(
+    start: &State,
+    c: &Vector3<f64>,
+    span: f64,
+    accuracy: Accuracy,
+) -> Option<(Vector3<f64>, Vector3<f64>)> {
+    let scale = velocity_scale(start, c);
+    let size = |w: &Vector3<f64>| w.amax() / scale;
+    let h = span.abs();
+    let mut w = [Vector3::zeros(); ORDER + 1];
+    (w[0], w[1]) = (start.w, start.a);
+    // h^(order - 1) and h^order.
+    let mut powers = (1.0, h);
+    for order in 2..=accuracy.max_order {
+        // W'' = W' x W + C at order k = order - 2: the sum over m + n = k + 1 of
+        // m w[m] x w[n], whose terms (m, n) and (n, m) pair to (m - n) w[m] x w[n].
+        let top = order - 1;
+        let mut sum = (w[top] * top as f64).cross(&w[0]);
+        if top == 1 {
+            sum += c;
+        }
+        for m in top / 2 + 1..top {
+            sum += (w[m] * (2 * m - top) as f64).cross(&w[top - m]);
+        }
+        w[order] = sum / (order * (order - 1)) as f64;
+        powers = (powers.1, powers.1 * h);
+        if order >= MIN_ORDER
+            && size(&w[order - 1]) * powers.0 <= accuracy.tolerance
+            && size(&w[order]) * powers.1 <= accuracy.tolerance
+        {
+            // Horner's rule for W and W' at span.
+            let (mut value, mut slope) = (w[order], w[order] * order as f64);
+            for m in (0..order).rev() {
+                value = value * span + w[m];
+                if m > 0 {
+                    slope = slope * span + w[m] * m as f64;
+                }
+            }
+            return (value.iter().chain(slope.iter()).all(|x| x.is_finite()))
+                .then_some((value, slope));
+        }
+    }
+    let end = flow(start, c, span, accuracy, |_, _, _| {})?;
+    Some((end.w, end.a))
+}
+
 /// Integrates from `mid` over `[-half, half]` (`half > 0`): the solution's expansion at `mid`
 /// serves both directions (and on sensible knot intervals covers the whole span in one step).
 /// `each_step` gets the expansion, start (relative
@@ -976,6 +1026,29 @@ mod tests {
         let qb = b.q / b.q.norm();
         let dq = (qa - qb).norm().min((qa + qb).norm());
         dq.max((a.w - b.w).amax()).max((a.a - b.a).amax())
+    }
+
+    #[test]
+    fn velocities_after_agree_with_the_flow() {
+        let case = |size: f64| {
+            let s = start([size, -0.4 * size, 0.7 * size], [0.5 * size, size, -size]);
+            (s, Vector3::new(-size, 2.0 * size, 0.3 * size))
+        };
+        // Small data: one step of the velocities' series, to either tolerance, both ways.
+        for (size, span) in [(0.3, 0.5), (0.05, -0.5), (0.8, 1.0)] {
+            let (s, c) = case(size);
+            let scale = velocity_scale(&s, &c);
+            let end = flow(&s, &c, span, ACCURATE, |_, _, _| {}).unwrap();
+            for (accuracy, tolerance) in [(ACCURATE, 1e-14), (COARSE, 1e-4)] {
+                let (w, a) = velocities_after(&s, &c, span, accuracy).unwrap();
+                let error = (w - end.w).amax().max((a - end.a).amax()) / scale;
+                assert!(error < tolerance, "size {size}, span {span}: {error:e}");
+            }
+        }
+        // Large data, beyond one step: the flow with the rotation, exactly.
+        let (s, c) = case(20.0);
+        let end = flow(&s, &c, 0.5, COARSE, |_, _, _| {}).unwrap();
+        assert_eq!(velocities_after(&s, &c, 0.5, COARSE), Some((end.w, end.a)));
     }
 
     #[test]
