@@ -185,10 +185,14 @@ struct Shot<const D: usize> {
 
 /// Whether every entry of `m` is finite.
 pub(crate) fn finite<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> bool {
-    // `x * 0` is 0 for finite `x` and NaN otherwise: a sum without branches, which the
-    // compiler vectorises (nalgebra's element iterator with an early exit cost about 1k
-    // instructions per Jacobian).
-    m.as_slice().iter().fold(0.0, |sum, x| sum + x * 0.0) == 0.0
+    // An entry is finite unless its exponent bits are all set. Their largest by integer `max`
+    // is a reduction the compiler vectorises; a float sum such as `sum + x * 0` is not (its
+    // order is fixed), and on a 9x9 Jacobian its chain of adds cost about 100 ns, measured.
+    const EXPONENT: u64 = 0x7ff0_0000_0000_0000;
+    m.as_slice()
+        .iter()
+        .fold(0, |largest, x| largest.max(x.to_bits() & EXPONENT))
+        < EXPONENT
 }
 
 /// Integrates from the unknowns `p` with the variational equations.

@@ -8,7 +8,7 @@
 //! `[B; Y] Z^-1`: 3.2k instructions per interval, against 9.8k with nalgebra's inverse and
 //! products.
 
-use nalgebra::{ArrayStorage, SMatrix};
+use nalgebra::SMatrix;
 
 const N: usize = 9;
 
@@ -17,39 +17,52 @@ pub(crate) fn right_divide<const R: usize, const S: usize>(
     m: &SMatrix<f64, R, N>,
     z: &SMatrix<f64, N, N>,
 ) -> Option<SMatrix<f64, R, N>> {
+    let mut x = SMatrix::zeros();
+    right_divide_into::<R, S>(|j, column| column.copy_from_slice(&m.data.0[j]), z, &mut x)
+        .then_some(x)
+}
+
+/// `M Z^-1` into `x`, with `m(j, column)` writing column `j` of `M`; false if `Z` is singular
+/// (or not finite). Large callers keep `x` in place rather than move it.
+pub(crate) fn right_divide_into<const R: usize, const S: usize>(
+    m: impl Fn(usize, &mut [f64]),
+    z: &SMatrix<f64, N, N>,
+    x: &mut SMatrix<f64, R, N>,
+) -> bool {
     const { assert!(S == N + R, "S = 9 + R") };
+    let mut columns = [[0.0; S]; N];
+    for (j, column) in columns.iter_mut().enumerate() {
+        column[..N].copy_from_slice(&z.data.0[j]);
+        m(j, &mut column[N..]);
+    }
     #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
     if std::is_x86_feature_detected!("avx") {
         // SAFETY: the CPU has AVX.
-        return unsafe { right_divide_avx::<R, S>(m, z) };
+        return unsafe { eliminate_avx::<R, S>(&mut columns, x) };
     }
-    right_divide_in::<R, S>(m, z)
+    eliminate::<R, S>(&mut columns, x)
 }
 
-/// [`right_divide`] compiled with AVX enabled: the same operations on each entry (no fused
+/// [`eliminate`] compiled with AVX enabled: the same operations on each entry (no fused
 /// multiply-add), so the same results.
 ///
 /// # Safety
 /// The CPU must have AVX.
 #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
 #[target_feature(enable = "avx")]
-unsafe fn right_divide_avx<const R: usize, const S: usize>(
-    m: &SMatrix<f64, R, N>,
-    z: &SMatrix<f64, N, N>,
-) -> Option<SMatrix<f64, R, N>> {
-    right_divide_in::<R, S>(m, z)
+unsafe fn eliminate_avx<const R: usize, const S: usize>(
+    columns: &mut [[f64; S]; N],
+    x: &mut SMatrix<f64, R, N>,
+) -> bool {
+    eliminate::<R, S>(columns, x)
 }
 
+/// The elimination on the stacked columns `[Z; M]`, the result into `x`.
 #[inline(always)]
-fn right_divide_in<const R: usize, const S: usize>(
-    m: &SMatrix<f64, R, N>,
-    z: &SMatrix<f64, N, N>,
-) -> Option<SMatrix<f64, R, N>> {
-    let mut columns = [[0.0; S]; N];
-    for (j, column) in columns.iter_mut().enumerate() {
-        column[..N].copy_from_slice(&z.data.0[j]);
-        column[N..].copy_from_slice(&m.data.0[j]);
-    }
+fn eliminate<const R: usize, const S: usize>(
+    columns: &mut [[f64; S]; N],
+    x: &mut SMatrix<f64, R, N>,
+) -> bool {
     // The column that holds row k's pivot: the columns are never swapped, which would cost
     // more than the elimination, so the result's column k is the one `pivots[k]`.
     let mut pivots = [0; N];
@@ -63,7 +76,7 @@ fn right_divide_in<const R: usize, const S: usize>(
         }
         // Also false for NaN.
         if !(largest > 0.0 && largest.is_finite()) {
-            return None;
+            return false;
         }
         (*pivot_of_k, used[p]) = (p, true);
         let inverse = 1.0 / columns[p][k];
@@ -76,11 +89,10 @@ fn right_divide_in<const R: usize, const S: usize>(
             }
         }
     }
-    let mut x = [[0.0; R]; N];
-    for (out, &p) in x.iter_mut().zip(&pivots) {
+    for (out, &p) in x.data.0.iter_mut().zip(&pivots) {
         out.copy_from_slice(&columns[p][N..]);
     }
-    Some(SMatrix::from_data(ArrayStorage(x)))
+    true
 }
 
 #[cfg(test)]

@@ -12,7 +12,7 @@ use crate::error::{Error, Result};
 use crate::hermite::{self, HermiteData};
 use crate::midpoint::{self, Unknowns};
 use crate::piece::Piece;
-use crate::right_division::right_divide;
+use crate::right_division::right_divide_into;
 use crate::so3;
 use crate::taylor::Segment;
 use crate::taylor::{Accuracy, COARSE, ROUGH};
@@ -126,47 +126,50 @@ type Linearisation = assembly::Linearisation<U3>;
 /// and `Z = J B` its derivative along the shot's basis `B`, the unknowns move by `-J^-1 F`
 /// at fixed knot velocities and by `J^-1 [dW0; dW1; 0]` at zero residual, and `J^-1 = B Z^-1`.
 struct Response {
-    /// `J^-1`: the unknowns per unit of residual.
-    unknowns: SMatrix<f64, 9, 9>,
-    /// The scaled `W'(0)` and `W'(1)` (stacked) per unit of residual: their derivatives along
-    /// `B` times `Z^-1`.
-    accelerations: SMatrix<f64, 6, 9>,
+    /// `J^-1` (the unknowns per unit of residual, rows 0..9) over the scaled `W'(0)` and
+    /// `W'(1)` per unit of residual (their derivatives along `B` times `Z^-1`, rows 9..15):
+    /// `[B; Y] Z^-1` in one matrix, written where it is kept.
+    stacked: SMatrix<f64, 15, 9>,
 }
 
 impl Response {
     /// Room for a response, before a fill writes it.
     fn zeros() -> Self {
         Self {
-            unknowns: SMatrix::zeros(),
-            accelerations: SMatrix::zeros(),
+            stacked: SMatrix::zeros(),
         }
     }
 
-    fn new(shot: &midpoint::Shot, accelerations: &midpoint::Accelerations) -> Option<Self> {
-        // [B; Y] Z^-1, Y the derivatives of the accelerations along B, stacked and split column
-        // by column (nalgebra's `from_fn` and row-view conversions cost several times more).
+    /// Computes the response of `shot` in place; false if its `Z` is singular.
+    fn fill(&mut self, shot: &midpoint::Shot, accelerations: &midpoint::Accelerations) -> bool {
+        // Y is the derivatives of the accelerations along B.
         let (b, y) = (&shot.basis.data.0, &accelerations.along_basis.data.0);
-        let mut m = SMatrix::<f64, 15, 9>::zeros();
-        for (j, column) in m.data.0.iter_mut().enumerate() {
-            column[..9].copy_from_slice(&b[j]);
-            column[9..].copy_from_slice(&y[j]);
-        }
-        let x = right_divide::<15, 24>(&m, &shot.along_basis)?;
-        let (mut unknowns, mut accelerations) = (SMatrix::zeros(), SMatrix::zeros());
-        for (j, column) in x.data.0.iter().enumerate() {
-            unknowns.data.0[j].copy_from_slice(&column[..9]);
-            accelerations.data.0[j].copy_from_slice(&column[9..]);
-        }
-        Some(Self {
-            unknowns,
-            accelerations,
-        })
+        right_divide_into::<15, 24>(
+            |j, column| {
+                column[..9].copy_from_slice(&b[j]);
+                column[9..].copy_from_slice(&y[j]);
+            },
+            &shot.along_basis,
+            &mut self.stacked,
+        )
+    }
+
+    /// `J^-1` applied to `v`, in its first 9 entries, and the accelerations' derivatives
+    /// applied to it, in the last 6.
+    fn apply(&self, v: &SVector<f64, 9>) -> SVector<f64, 15> {
+        self.stacked * v
+    }
+
+    /// Columns `3 knot..3 knot + 3` of `J^-1`: the unknowns per unit of the scaled velocity
+    /// at the start (`knot = 0`) or end (`1`).
+    fn unknowns_per_velocity(&self, knot: usize) -> SMatrix<f64, 9, 3> {
+        self.stacked.fixed_view::<9, 3>(0, 3 * knot).into()
     }
 
     /// The derivative of `w'` at the start (`end = 0`) or end (`1`) with respect to the knot
     /// velocity at the start (`knot = 0`) or end (`1`), in unscaled units.
     fn acceleration_derivative(&self, end: usize, knot: usize, h: f64) -> Matrix3<f64> {
-        self.accelerations.fixed_view::<3, 3>(3 * end, 3 * knot) / h
+        self.stacked.fixed_view::<3, 3>(9 + 3 * end, 3 * knot) / h
     }
 }
 
@@ -189,22 +192,21 @@ impl Sweep {
     }
 
     /// Fills the sweep with rough shots `f` over the intervals `0..n` on the current rayon
-    /// thread pool. False if any fails; the sweep then holds nothing to read.
+    /// thread pool, each writing its response in place. False if any fails; the sweep then
+    /// holds nothing to read.
     fn fill_rough(
         &mut self,
         n: usize,
-        f: impl Fn(usize) -> Option<(Interval, Response)> + Sync + Send,
+        f: impl Fn(usize, &mut Response) -> Option<Interval> + Sync + Send,
     ) -> bool {
         self.0.resize_with(n, || Slot {
             interval: None,
             response: Response::zeros(),
         });
-        self.0.par_iter_mut().enumerate().for_each(|(k, slot)| {
-            slot.interval = f(k).map(|(interval, response)| {
-                slot.response = response;
-                interval
-            });
-        });
+        self.0
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(k, slot)| slot.interval = f(k, &mut slot.response));
         self.0.iter().all(|slot| slot.interval.is_some())
     }
 
@@ -245,11 +247,10 @@ impl Sweep {
     ) -> Unknowns {
         let Slot { interval, response } = &self.0[k];
         let interval = interval.as_ref().expect("a filled sweep");
-        let p = &response.unknowns;
         interval.unknowns
             + (interval.correction
-                + p.fixed_columns::<3>(0) * (dv0 * h)
-                + p.fixed_columns::<3>(3) * (dv1 * h))
+                + response.unknowns_per_velocity(0) * (dv0 * h)
+                + response.unknowns_per_velocity(1) * (dv1 * h))
                 * damping
     }
 }
@@ -281,8 +282,8 @@ impl Interval {
         data: &HermiteData,
         h: f64,
     ) -> Option<Self> {
-        let correction = -(response.unknowns * residual);
-        let shift = -(response.accelerations * residual);
+        let moved = -response.apply(residual);
+        let (correction, shift) = (moved.fixed_rows::<9>(0), moved.fixed_rows::<6>(9));
         let current = Linearisation {
             start: accelerations[0] / (h * h),
             end: accelerations[1] / (h * h),
@@ -296,9 +297,9 @@ impl Interval {
             current.start + shift.fixed_rows::<3>(0) / (h * h),
             current.end + shift.fixed_rows::<3>(3) / (h * h),
         ];
-        (hermite::finite(&correction) && hermite::finite(&shift)).then_some(Self {
+        hermite::finite(&moved).then_some(Self {
             unknowns,
-            correction,
+            correction: correction.into(),
             current,
             corrected,
             hermite_residual: residual.amax() / data.velocity_scale(),
@@ -517,21 +518,22 @@ impl C2Problem<'_> {
         accuracy: Accuracy,
         sweep: &mut Sweep,
     ) -> bool {
-        sweep.fill_rough(self.h.len(), |k| {
+        sweep.fill_rough(self.h.len(), |k, response| {
             let data = self.data(v, k);
             let (shot, accelerations) =
                 midpoint::shoot_with_accelerations(&data, &unknowns[k], accuracy)?;
-            let response = Response::new(&shot, &accelerations)?;
-            let interval = Interval::new(
+            if !response.fill(&shot, &accelerations) {
+                return None;
+            }
+            Interval::new(
                 unknowns[k],
                 &shot.residual,
                 &accelerations.values,
-                &response,
+                response,
                 Vec::new(),
                 &data,
                 self.h[k],
-            )?;
-            Some((interval, response))
+            )
         })
     }
 

@@ -495,10 +495,14 @@ impl<const D: usize> Variation<D> {
             chunks * V::PAIRS <= PARAMETER_PAIRS,
             "room for the parameters"
         );
-        // Coefficients of W and of W' (a[m] = (m + 1) w[m + 1]), repeated across the lanes.
-        let w: [Chunk<V>; ORDER + 1] = std::array::from_fn(|m| splat(&e.w[m]));
-        let a: [Chunk<V>; ORDER] =
-            std::array::from_fn(|m| splat(&(e.w[(m + 1).min(ORDER)] * (m + 1) as f64)));
+        // Coefficients of W and of W' (a[m] = (m + 1) w[m + 1]), repeated across the lanes
+        // where they are used: a broadcast from memory costs no more than a load, and splatting
+        // every order up front wrote about 4 kB per step.
+        let w = &e.w;
+        let mut a = [Vector3::zeros(); ORDER];
+        for (m, a) in a.iter_mut().enumerate().take(e.order) {
+            *a = w[m + 1] * (m + 1) as f64;
+        }
         // Every coefficient is written before it is read, so the workspace needs no clearing.
         let VariationWork { dw, da, xi } = work;
         let mut dc_columns = [[[0.0; PARAMETER_LANES]; PARAMETER_PAIRS]; 3];
@@ -520,7 +524,7 @@ impl<const D: usize> Variation<D> {
             for at in 0..chunks {
                 let mut sum = chunk::<V>(&dw[k], at);
                 for (v, xi_j) in w[..=k].iter().rev().zip(known.iter()) {
-                    let m = chunk::<V>(xi_j, at);
+                    let (v, m) = (splat::<V>(v), chunk::<V>(xi_j, at));
                     sum[0] -= v[1] * m[2] - v[2] * m[1];
                     sum[1] -= v[2] * m[0] - v[0] * m[2];
                     sum[2] -= v[0] * m[1] - v[1] * m[0];
@@ -548,6 +552,7 @@ impl<const D: usize> Variation<D> {
                     .zip(known_a.iter())
                     .zip(w[..=k].iter().rev().zip(known_w[..=k].iter().rev()));
                 for ((u, d), (v, x)) in terms {
+                    let (u, v) = (splat::<V>(u), splat::<V>(v));
                     let (x, d) = (chunk::<V>(x, at), chunk::<V>(d, at));
                     sum[0] += (u[1] * x[2] - u[2] * x[1]) - (v[1] * d[2] - v[2] * d[1]);
                     sum[1] += (u[2] * x[0] - u[0] * x[2]) - (v[2] * d[0] - v[0] * d[2]);
