@@ -160,16 +160,32 @@ impl Response {
         self.stacked * v
     }
 
-    /// Columns `3 knot..3 knot + 3` of `J^-1`: the unknowns per unit of the scaled velocity
-    /// at the start (`knot = 0`) or end (`1`).
-    fn unknowns_per_velocity(&self, knot: usize) -> SMatrix<f64, 9, 3> {
-        self.stacked.fixed_view::<9, 3>(0, 3 * knot).into()
+    /// The unknowns moved by the scaled velocity changes `dv` at the start (`knot = 0`) or
+    /// end (`1`): columns `3 knot..3 knot + 3` of `J^-1` times `dv`, read in place (a
+    /// nalgebra view converted to a matrix first copies it entry by entry).
+    fn unknowns_per_velocity(&self, knot: usize, dv: &Vector3<f64>) -> Unknowns {
+        let columns = &self.stacked.data.0[3 * knot..3 * knot + 3];
+        let mut moved = Unknowns::zeros();
+        for (column, x) in columns.iter().zip(dv.iter()) {
+            for (m, c) in moved.iter_mut().zip(&column[..9]) {
+                *m += c * x;
+            }
+        }
+        moved
     }
 
     /// The derivative of `w'` at the start (`end = 0`) or end (`1`) with respect to the knot
     /// velocity at the start (`knot = 0`) or end (`1`), in unscaled units.
     fn acceleration_derivative(&self, end: usize, knot: usize, h: f64) -> Matrix3<f64> {
-        self.stacked.fixed_view::<3, 3>(9 + 3 * end, 3 * knot) / h
+        // From the columns in place, as in `unknowns_per_velocity`.
+        let columns = &self.stacked.data.0[3 * knot..3 * knot + 3];
+        let mut derivative = Matrix3::zeros();
+        for (out, column) in derivative.data.0.iter_mut().zip(columns) {
+            for (d, x) in out.iter_mut().zip(&column[9 + 3 * end..12 + 3 * end]) {
+                *d = x / h;
+            }
+        }
+        derivative
     }
 }
 
@@ -199,14 +215,21 @@ impl Sweep {
         n: usize,
         f: impl Fn(usize, &mut Response) -> Option<Interval> + Sync + Send,
     ) -> bool {
-        self.0.resize_with(n, || Slot {
-            interval: None,
-            response: Response::zeros(),
-        });
-        self.0
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(k, slot)| slot.interval = f(k, &mut slot.response));
+        if self.0.len() == n {
+            self.0
+                .par_iter_mut()
+                .enumerate()
+                .for_each(|(k, slot)| slot.interval = f(k, &mut slot.response));
+        } else {
+            // Each slot written once: filling the storage with empty slots first would write
+            // it twice (16 MB at N = 1e4).
+            self.0.clear();
+            self.0.par_extend((0..n).into_par_iter().map(|k| {
+                let mut response = Response::zeros();
+                let interval = f(k, &mut response);
+                Slot { interval, response }
+            }));
+        }
         self.0.iter().all(|slot| slot.interval.is_some())
     }
 
@@ -249,8 +272,8 @@ impl Sweep {
         let interval = interval.as_ref().expect("a filled sweep");
         interval.unknowns
             + (interval.correction
-                + response.unknowns_per_velocity(0) * (dv0 * h)
-                + response.unknowns_per_velocity(1) * (dv1 * h))
+                + response.unknowns_per_velocity(0, &(dv0 * h))
+                + response.unknowns_per_velocity(1, &(dv1 * h)))
                 * damping
     }
 }
