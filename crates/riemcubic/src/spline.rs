@@ -259,22 +259,27 @@ impl Sweep {
             .map(|slot| slot.interval.expect("a filled sweep"))
     }
 
-    /// Interval `k`'s unknowns after a Newton step of `damping` times `(dv0, dv1)` in the
-    /// knot velocities at its ends.
-    fn stepped(
+    /// Interval `k`'s unknowns after a Newton step of `(dv0, dv1)` in the knot velocities at
+    /// its ends.
+    fn stepped(&self, k: usize, dv: (&Vector3<f64>, &Vector3<f64>), h: f64) -> Unknowns {
+        let (unknowns, step) = self.step_of(k, dv, h);
+        unknowns + step
+    }
+
+    /// Interval `k`'s unknowns and their Newton step for the step `(dv0, dv1)` in the knot
+    /// velocities at its ends.
+    fn step_of(
         &self,
         k: usize,
         (dv0, dv1): (&Vector3<f64>, &Vector3<f64>),
         h: f64,
-        damping: f64,
-    ) -> Unknowns {
+    ) -> (Unknowns, Unknowns) {
         let Slot { interval, response } = &self.0[k];
         let interval = interval.as_ref().expect("a filled sweep");
-        interval.unknowns
-            + (interval.correction
-                + response.unknowns_per_velocity(0, &(dv0 * h))
-                + response.unknowns_per_velocity(1, &(dv1 * h)))
-                * damping
+        let step = interval.correction
+            + response.unknowns_per_velocity(0, &(dv0 * h))
+            + response.unknowns_per_velocity(1, &(dv1 * h));
+        (interval.unknowns, step)
     }
 }
 
@@ -601,7 +606,7 @@ impl C2Problem<'_> {
             Some(unknowns) => unknowns,
             None => self.first_guesses(&v)?,
         };
-        let (mut intervals, mut trial) = (Sweep::new(), Sweep::new());
+        let mut intervals = Sweep::new();
         if !self.rough(&v, &guesses, COARSE, &mut intervals) {
             return None;
         }
@@ -613,18 +618,21 @@ impl C2Problem<'_> {
                 return None;
             }
             let step = self.newton_step(&m, &intervals)?;
+            // Each trial refills the one sweep in place (a second one would double the
+            // memory the iteration touches): what a shorter step needs is kept here.
+            let steps: Vec<(Unknowns, Unknowns)> = (0..n)
+                .map(|k| intervals.step_of(k, (&step[k], &step[k + 1]), self.h[k]))
+                .collect();
             let mut damping = 1.0;
             loop {
                 let trial_v: Vec<Vector3<f64>> =
                     v.iter().zip(&step).map(|(v, s)| v + s * damping).collect();
-                let trial_unknowns: Vec<Unknowns> = (0..n)
-                    .map(|k| intervals.stepped(k, (&step[k], &step[k + 1]), self.h[k], damping))
-                    .collect();
-                if self.rough(&trial_v, &trial_unknowns, ROUGH, &mut trial) {
-                    let next = self.measure(&trial);
+                let trial_unknowns: Vec<Unknowns> =
+                    steps.iter().map(|(u, s)| u + s * damping).collect();
+                if self.rough(&trial_v, &trial_unknowns, ROUGH, &mut intervals) {
+                    let next = self.measure(&intervals);
                     if next.merit(&m.scales) < m.merit(&m.scales) {
                         v = trial_v;
-                        std::mem::swap(&mut intervals, &mut trial);
                         m = next;
                         break;
                     }
@@ -639,7 +647,7 @@ impl C2Problem<'_> {
         // the rough flows' truncation error (about 1e-9) of the solution.
         let step = self.newton_step(&m, &intervals)?;
         let mut unknowns: Vec<Unknowns> = (0..n)
-            .map(|k| intervals.stepped(k, (&step[k], &step[k + 1]), self.h[k], 1.0))
+            .map(|k| intervals.stepped(k, (&step[k], &step[k + 1]), self.h[k]))
             .collect();
         v.iter_mut().zip(&step).for_each(|(v, s)| *v += s);
         // The first accurate sweep is rarely the last (its residuals are those of the rough
@@ -656,7 +664,7 @@ impl C2Problem<'_> {
             }
             let step = self.newton_step(&m, &intervals)?;
             unknowns = (0..n)
-                .map(|k| intervals.stepped(k, (&step[k], &step[k + 1]), self.h[k], 1.0))
+                .map(|k| intervals.stepped(k, (&step[k], &step[k + 1]), self.h[k]))
                 .collect();
             v.iter_mut().zip(&step).for_each(|(v, s)| *v += s);
             polished += 1;
