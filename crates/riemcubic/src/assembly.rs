@@ -7,6 +7,8 @@
 //! (equal accelerations on both sides of every interior knot, plus the end conditions) then have
 //! a block tridiagonal Jacobian (block cyclic if periodic), solved in O(N).
 
+use std::borrow::Borrow;
+
 use nalgebra::allocator::Allocator;
 use nalgebra::{DMatrix, DVector, DefaultAllocator, Dim, DimMin, Dyn, OMatrix, OVector};
 
@@ -248,6 +250,26 @@ impl Layout {
     where
         DefaultAllocator: Allocator<D, D> + Allocator<D>,
     {
+        self.system_of(
+            |k, end| match end {
+                0 => [&lin[k].start_first, &lin[k].start_second],
+                _ => [&lin[k].end_first, &lin[k].end_second],
+            },
+            d,
+        )
+    }
+
+    /// The [`system`](Self::system) from the derivatives of the acceleration at the start
+    /// (`end = 0`) or end (`1`) of each interval `k` with respect to its first and second knot
+    /// velocity, `blocks(k, end)`, borrowed or computed on demand.
+    pub fn system_of<D: DimMin<D, Output = D>, B: Borrow<OMatrix<f64, D, D>>>(
+        &self,
+        blocks: impl Fn(usize, usize) -> [B; 2],
+        d: D,
+    ) -> BlockTridiagonal<D>
+    where
+        DefaultAllocator: Allocator<D, D> + Allocator<D>,
+    {
         let knots = self.unknown_knots();
         let mut system = BlockTridiagonal::with_capacity(knots.len());
         for k in knots {
@@ -255,12 +277,14 @@ impl Layout {
             let zeros = || OMatrix::<f64, D, D>::zeros_generic(d, d);
             let (mut lower, mut diag, mut upper) = (zeros(), zeros(), zeros());
             if let Some(b) = before {
-                lower += &lin[b].end_first;
-                diag += &lin[b].end_second;
+                let [first, second] = blocks(b, 1);
+                lower += first.borrow();
+                diag += second.borrow();
             }
             if let Some(a) = after {
-                diag -= &lin[a].start_first;
-                upper -= &lin[a].start_second;
+                let [first, second] = blocks(a, 0);
+                diag -= first.borrow();
+                upper -= second.borrow();
             }
             system.lower.push(lower);
             system.diag.push(diag);

@@ -253,6 +253,11 @@ impl Sweep {
             .map(|slot| slot.interval.as_ref().expect("a filled sweep"))
     }
 
+    /// The response of interval `k` of a filled sweep.
+    fn response(&self, k: usize) -> &Response {
+        &self.0[k].response
+    }
+
     fn into_intervals(self) -> impl Iterator<Item = Interval> {
         self.0
             .into_iter()
@@ -283,15 +288,20 @@ impl Sweep {
     }
 }
 
-/// One interval of the C2 iteration, linearised at its current unknowns and knot velocities.
+/// One interval of the C2 iteration, linearised at its current unknowns and knot velocities;
+/// the derivatives of its accelerations are its slot's [`Response`], read where the Newton
+/// system is assembled (a copy here, 288 B a slot, cost about 7 % of the natural spline's time
+/// at 1e4 in memory traffic, measured).
 struct Interval {
     unknowns: Unknowns,
     /// The Newton correction of the unknowns at fixed knot velocities, `-F_p^-1 F`.
     correction: Unknowns,
-    /// `w'` at the ends as they are, with its derivatives, and `w'` at the start and the end
-    /// linearised with the correction applied (the derivatives are the same).
-    current: Linearisation,
+    /// `w'` (unscaled) at the start and the end as they are, and linearised with the
+    /// correction applied.
+    current: [Vector3<f64>; 2],
     corrected: [Vector3<f64>; 2],
+    /// [`assembly::acceleration_scale`] of the interval.
+    scale: f64,
     /// The Hermite residual's max-norm relative to the data's velocity scale.
     hermite_residual: f64,
     /// The dense output (empty for rough shots).
@@ -312,24 +322,17 @@ impl Interval {
     ) -> Option<Self> {
         let moved = -response.apply(residual);
         let (correction, shift) = (moved.fixed_rows::<9>(0), moved.fixed_rows::<6>(9));
-        let current = Linearisation {
-            start: accelerations[0] / (h * h),
-            end: accelerations[1] / (h * h),
-            start_first: response.acceleration_derivative(0, 0, h),
-            start_second: response.acceleration_derivative(0, 1, h),
-            end_first: response.acceleration_derivative(1, 0, h),
-            end_second: response.acceleration_derivative(1, 1, h),
-            scale: assembly::acceleration_scale(data.velocity_scale(), h),
-        };
+        let current = [accelerations[0] / (h * h), accelerations[1] / (h * h)];
         let corrected = [
-            current.start + shift.fixed_rows::<3>(0) / (h * h),
-            current.end + shift.fixed_rows::<3>(3) / (h * h),
+            current[0] + shift.fixed_rows::<3>(0) / (h * h),
+            current[1] + shift.fixed_rows::<3>(3) / (h * h),
         ];
         hermite::finite(&moved).then_some(Self {
             unknowns,
             correction: correction.into(),
             current,
             corrected,
+            scale: assembly::acceleration_scale(data.velocity_scale(), h),
             hermite_residual: residual.amax() / data.velocity_scale(),
             segments,
         })
@@ -492,14 +495,14 @@ impl C2Problem<'_> {
         let (residuals, _) = shared.residuals_of(
             |k| {
                 let [start, end] = &each[k].corrected;
-                (start, end, each[k].current.scale)
+                (start, end, each[k].scale)
             },
             U3,
         );
         let (actual, scales) = shared.residuals_of(
             |k| {
-                let current = &each[k].current;
-                (&current.start, &current.end, current.scale)
+                let [start, end] = &each[k].current;
+                (start, end, each[k].scale)
             },
             U3,
         );
@@ -528,12 +531,17 @@ impl C2Problem<'_> {
     }
 
     /// The Newton step in the knot velocities (zero at the known ones) from the measure `m` of
-    /// `intervals`, `None` if singular. The system comes from the current linearisations,
-    /// whose derivatives the corrected ones share; it is assembled only for the iterates a
-    /// step is taken from.
+    /// `intervals`, `None` if singular. The system comes from the intervals' responses (the
+    /// derivatives of the current and the corrected accelerations alike); it is assembled only
+    /// for the iterates a step is taken from.
     fn newton_step(&self, m: &Measure, intervals: &Sweep) -> Option<Vec<Vector3<f64>>> {
-        let current: Vec<&Linearisation> = intervals.iter().map(|i| &i.current).collect();
-        let system = self.layout.shared.system(&current, U3);
+        let system = self.layout.shared.system_of(
+            |k, end| {
+                let response = intervals.response(k);
+                [0, 1].map(|knot| response.acceleration_derivative(end, knot, self.h[k]))
+            },
+            U3,
+        );
         self.layout.step(&system, &m.residuals)
     }
 
