@@ -126,17 +126,21 @@ type Linearisation = assembly::Linearisation<U3>;
 /// and `Z = J B` its derivative along the shot's basis `B`, the unknowns move by `-J^-1 F`
 /// at fixed knot velocities and by `J^-1 [dW0; dW1; 0]` at zero residual, and `J^-1 = B Z^-1`.
 struct Response {
-    /// `J^-1` (the unknowns per unit of residual, rows 0..9) over the scaled `W'(0)` and
-    /// `W'(1)` per unit of residual (their derivatives along `B` times `Z^-1`, rows 9..15):
-    /// `[B; Y] Z^-1` in one matrix, written where it is kept.
-    stacked: SMatrix<f64, 15, 9>,
+    /// `[B; Y] Z^-1` by columns: `J^-1` (the unknowns per unit of residual, rows 0..9) over
+    /// the scaled `W'(0)` and `W'(1)` per unit of residual (their derivatives along `B` times
+    /// `Z^-1`, rows 9..15). In single precision: a rough shot's derivatives are good to 1e-4
+    /// at best, which rounding to 6e-8 does not change, and at half the size the slots cost
+    /// less memory traffic (measured: natural spline at 1e4 66.4 -> 63.9 ms, knot velocities
+    /// at N = 1000 within 8.5e-16 rad/s of the double-precision ones). An entry beyond single
+    /// precision's range makes the interval's correction non-finite, and its shot fails.
+    stacked: [[f32; 15]; 9],
 }
 
 impl Response {
     /// Room for a response, before a fill writes it.
     fn zeros() -> Self {
         Self {
-            stacked: SMatrix::zeros(),
+            stacked: [[0.0; 15]; 9],
         }
     }
 
@@ -144,31 +148,43 @@ impl Response {
     fn fill(&mut self, shot: &midpoint::Shot, accelerations: &midpoint::Accelerations) -> bool {
         // Y is the derivatives of the accelerations along B.
         let (b, y) = (&shot.basis.data.0, &accelerations.along_basis.data.0);
-        right_divide_into::<15, 24>(
+        let mut x = SMatrix::<f64, 15, 9>::zeros();
+        let regular = right_divide_into::<15, 24>(
             |j, column| {
                 column[..9].copy_from_slice(&b[j]);
                 column[9..].copy_from_slice(&y[j]);
             },
             &shot.along_basis,
-            &mut self.stacked,
-        )
+            &mut x,
+        );
+        for (out, column) in self.stacked.iter_mut().zip(&x.data.0) {
+            for (o, c) in out.iter_mut().zip(column) {
+                *o = *c as f32;
+            }
+        }
+        regular
     }
 
     /// `J^-1` applied to `v`, in its first 9 entries, and the accelerations' derivatives
     /// applied to it, in the last 6.
     fn apply(&self, v: &SVector<f64, 9>) -> SVector<f64, 15> {
-        self.stacked * v
+        let mut out = SVector::<f64, 15>::zeros();
+        for (column, x) in self.stacked.iter().zip(v.iter()) {
+            for (o, c) in out.iter_mut().zip(column) {
+                *o += f64::from(*c) * x;
+            }
+        }
+        out
     }
 
     /// The unknowns moved by the scaled velocity changes `dv` at the start (`knot = 0`) or
-    /// end (`1`): columns `3 knot..3 knot + 3` of `J^-1` times `dv`, read in place (a
-    /// nalgebra view converted to a matrix first copies it entry by entry).
+    /// end (`1`): columns `3 knot..3 knot + 3` of `J^-1` times `dv`.
     fn unknowns_per_velocity(&self, knot: usize, dv: &Vector3<f64>) -> Unknowns {
-        let columns = &self.stacked.data.0[3 * knot..3 * knot + 3];
+        let columns = &self.stacked[3 * knot..3 * knot + 3];
         let mut moved = Unknowns::zeros();
         for (column, x) in columns.iter().zip(dv.iter()) {
             for (m, c) in moved.iter_mut().zip(&column[..9]) {
-                *m += c * x;
+                *m += f64::from(*c) * x;
             }
         }
         moved
@@ -177,12 +193,11 @@ impl Response {
     /// The derivative of `w'` at the start (`end = 0`) or end (`1`) with respect to the knot
     /// velocity at the start (`knot = 0`) or end (`1`), in unscaled units.
     fn acceleration_derivative(&self, end: usize, knot: usize, h: f64) -> Matrix3<f64> {
-        // From the columns in place, as in `unknowns_per_velocity`.
-        let columns = &self.stacked.data.0[3 * knot..3 * knot + 3];
+        let columns = &self.stacked[3 * knot..3 * knot + 3];
         let mut derivative = Matrix3::zeros();
         for (out, column) in derivative.data.0.iter_mut().zip(columns) {
             for (d, x) in out.iter_mut().zip(&column[9 + 3 * end..12 + 3 * end]) {
-                *d = x / h;
+                *d = f64::from(*x) / h;
             }
         }
         derivative
