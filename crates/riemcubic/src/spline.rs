@@ -305,7 +305,7 @@ impl Sweep {
 
 /// One interval of the C2 iteration, linearised at its current unknowns and knot velocities;
 /// the derivatives of its accelerations are its slot's [`Response`], read where the Newton
-/// system is assembled (a copy here, 288 B a slot, cost about 7 % of the natural spline's time
+/// system is assembled (a copy here, 288 B a slot, cost about 4 % of the natural spline's time
 /// at 1e4 in memory traffic, measured).
 struct Interval {
     unknowns: Unknowns,
