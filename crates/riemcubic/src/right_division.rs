@@ -22,8 +22,8 @@ pub(crate) fn right_divide<const R: usize, const S: usize>(
         .then_some(x)
 }
 
-/// `M Z^-1` into `x`, with `m(j, column)` writing column `j` of `M`; false if `Z` is singular
-/// (or not finite). Large callers keep `x` in place rather than move it.
+/// `M Z^-1` into `x`, with `m(j, column)` writing column `j` of `M` (so that a caller with `M`
+/// in parts need not stack it first); false if `Z` is singular (or not finite).
 pub(crate) fn right_divide_into<const R: usize, const S: usize>(
     m: impl Fn(usize, &mut [f64]),
     z: &SMatrix<f64, N, N>,

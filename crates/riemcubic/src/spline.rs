@@ -168,26 +168,13 @@ impl Response {
     /// `J^-1` applied to `v`, in its first 9 entries, and the accelerations' derivatives
     /// applied to it, in the last 6.
     fn apply(&self, v: &SVector<f64, 9>) -> SVector<f64, 15> {
-        let mut out = SVector::<f64, 15>::zeros();
-        for (column, x) in self.stacked.iter().zip(v.iter()) {
-            for (o, c) in out.iter_mut().zip(column) {
-                *o += f64::from(*c) * x;
-            }
-        }
-        out
+        combination(&self.stacked, v.as_slice())
     }
 
     /// The unknowns moved by the scaled velocity changes `dv` at the start (`knot = 0`) or
     /// end (`1`): columns `3 knot..3 knot + 3` of `J^-1` times `dv`.
     fn unknowns_per_velocity(&self, knot: usize, dv: &Vector3<f64>) -> Unknowns {
-        let columns = &self.stacked[3 * knot..3 * knot + 3];
-        let mut moved = Unknowns::zeros();
-        for (column, x) in columns.iter().zip(dv.iter()) {
-            for (m, c) in moved.iter_mut().zip(&column[..9]) {
-                *m += f64::from(*c) * x;
-            }
-        }
-        moved
+        combination(&self.stacked[3 * knot..3 * knot + 3], dv.as_slice())
     }
 
     /// The derivative of `w'` at the start (`end = 0`) or end (`1`) with respect to the knot
@@ -202,6 +189,18 @@ impl Response {
         }
         derivative
     }
+}
+
+/// The first `R` rows of the single-precision `columns` combined with the coefficients `x`, in
+/// double precision.
+fn combination<const R: usize>(columns: &[[f32; 15]], x: &[f64]) -> SVector<f64, R> {
+    let mut out = SVector::<f64, R>::zeros();
+    for (column, x) in columns.iter().zip(x) {
+        for (o, c) in out.iter_mut().zip(column) {
+            *o += f64::from(*c) * x;
+        }
+    }
+    out
 }
 
 /// The intervals of one sweep of the C2 iteration, in storage that the next sweep into it
