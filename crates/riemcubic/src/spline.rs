@@ -81,8 +81,11 @@ const ROUGH_C2_TARGET: f64 = 1e-5;
 const POLISH_ITERATIONS: usize = 4;
 /// Continuation in the data gives up below this step in its parameter.
 const MIN_CONTINUATION_STEP: f64 = 1e-3;
-/// Iterations on the second-order model for the first guess of the knot velocities.
-const MODEL_ITERATIONS: usize = 3;
+/// Iterations on the second-order model for the first guess of the knot velocities: the first
+/// from rest (the Euclidean spline of the chords), then one more, which lands at the model's
+/// own error (a third moved the first C2 residual of the benchmark's splines from 1.70e-2 to
+/// 1.77e-2 at N = 1e4, measured, and changed no iteration count).
+const MODEL_ITERATIONS: usize = 2;
 const MAX_ITERATIONS: usize = 50;
 const MIN_DAMPING: f64 = 1.0 / 1024.0;
 /// Splines with more intervals than this are solved in windows when the joint iteration on the
