@@ -8,9 +8,11 @@
 //! step, where from the start an expansion of the highest order, 20, usually falls short and
 //! a second step follows), at the price of nine unknowns instead of six. Newton as in
 //! [`crate::hermite`]: rough shots from the fourth-order guess moved to the midpoint, then
-//! accurate flows with the rough Jacobian. The C2 iteration ([`crate::spline`]) takes the same
-//! shots and accurate flows, with the end accelerations and their derivatives
-//! ([`Accelerations`]).
+//! accurate flows with the rough Jacobian. Where one expansion covers the interval, the first
+//! accurate flow is the last: the Newton corrections of its residual are added to its series
+//! as their first variation instead of integrated again ([`corrected_in_series`]). The C2
+//! iteration ([`crate::spline`]) takes the same shots and accurate flows, with the end
+//! accelerations and their derivatives ([`Accelerations`]).
 
 use nalgebra::{Quaternion, SMatrix, SVector, UnitQuaternion, Vector3};
 
@@ -30,6 +32,8 @@ type Residual = SVector<f64, 9>;
 /// Rough iterations stop here and accurate ones take over (relative to the velocity scale):
 /// the accurate ones converge just as well with a Jacobian this far from the solution.
 const ROUGH_TARGET: f64 = 1e-3;
+/// Newton corrections added to an accurate series before it counts as not converging.
+const CORRECTIONS: usize = 4;
 
 fn midpoint(p: &Unknowns) -> (State, Vector3<f64>) {
     let state = State {
@@ -205,9 +209,10 @@ fn damped_newton(
     )
 }
 
-/// Newton from `guess`: rough iterations to [`ROUGH_TARGET`] and one more step, then accurate
-/// residuals with the rough Jacobian; if that stalls, accurate Newton. Returns the unknowns
-/// and the dense output; `Err` carries the smallest residual reached.
+/// Newton from `guess`: rough iterations to [`ROUGH_TARGET`] and one more step, then one
+/// accurate expansion corrected in its series, or else accurate residuals with the rough
+/// Jacobian; if that stalls, accurate Newton. Returns the unknowns and the dense output; `Err`
+/// carries the smallest residual reached.
 fn newton(data: &HermiteData, guess: Unknowns) -> Result<(Unknowns, Vec<Segment>), f64> {
     let scale = data.velocity_scale();
     let (p, rough, reached) = damped_newton(data, guess, ROUGH_HERMITE, ROUGH_TARGET * scale)?;
@@ -215,6 +220,9 @@ fn newton(data: &HermiteData, guess: Unknowns) -> Result<(Unknowns, Vec<Segment>
     let inverse = inverse_jacobian(&rough);
     let step = |r: &Residual| inverse.map(|inverse| -(inverse * r));
     let blind = step(&rough.residual).filter(|_| reached);
+    if let Some(solved) = blind.and_then(|blind| corrected_in_series(data, p, &blind, step)) {
+        return Ok(solved);
+    }
     let (p, (residual, _, segments)) = newton::polish(
         p,
         blind,
@@ -239,6 +247,57 @@ fn newton(data: &HermiteData, guess: Unknowns) -> Result<(Unknowns, Vec<Segment>
         return Ok((p, accurate(data, &p, true).ok_or(f64::INFINITY)?.2));
     }
     Ok((p, segments))
+}
+
+/// The solution one accurate expansion after the rough phase, which ended at `p` with the
+/// Newton step `blind`: the expansion at `p + blind` (if one step covers the interval), its
+/// residual's Newton corrections (`step`, with the rough Jacobian) added to the series instead
+/// of integrated again. `None` where that does not reach [`TARGET`] within the bound below.
+///
+/// The landing of the blind step, `F(p + blind)`, is Newton's quadratic term (or more), so
+/// `kappa = |F(p + blind)| / |blind|^2` bounds the curvature of `F`, and the flow from the
+/// corrected unknowns differs from the corrected series by about `kappa |d|^2` (`d` the
+/// corrections' sum), which must stay below a hundredth of the target.
+fn corrected_in_series(
+    data: &HermiteData,
+    p: Unknowns,
+    blind: &Unknowns,
+    step: impl Fn(&Residual) -> Option<Unknowns>,
+) -> Option<(Unknowns, Vec<Segment>)> {
+    let target = TARGET * data.velocity_scale();
+    let p = p + blind;
+    let (mid, c) = midpoint(&p);
+    let mut series = taylor::expand_at_midpoint(&mid, &c, ACCURATE)?;
+    let landing = |series: &taylor::MidpointSeries| {
+        let (back, forward) = series.ends();
+        let (r, _, _) = residual(data, &back, &forward);
+        finite(&r).then_some(r)
+    };
+    let mut r = landing(&series)?;
+    let kappa = r.amax() / blind.amax().powi(2);
+    let mut total = Unknowns::zeros();
+    for corrections in 0..=CORRECTIONS {
+        if r.amax() <= target {
+            let segments = series.into_segments(|start| data.x0.quaternion() * start.q.conjugate());
+            return Some((p + total, segments));
+        }
+        if corrections == CORRECTIONS {
+            break;
+        }
+        let d = step(&r)?;
+        total += d;
+        let quadratic = kappa * total.amax().powi(2);
+        if quadratic.is_nan() || quadratic > 0.01 * target {
+            return None;
+        }
+        series.correct([
+            &d.fixed_rows::<3>(0).into(),
+            &d.fixed_rows::<3>(3).into(),
+            &d.fixed_rows::<3>(6).into(),
+        ]);
+        r = landing(&series)?;
+    }
+    None
 }
 
 /// Newton from the guess `p` of [`crate::hermite`]'s unknowns, moved to the midpoint.
@@ -339,6 +398,52 @@ mod tests {
                 .amax()
                 .max((c - start.fixed_rows::<3>(3)).amax());
             assert!(error < 1e-10 * scale * scale, "seed {seed}: {error:e}");
+        }
+    }
+
+    #[test]
+    fn corrections_added_to_the_series_give_the_flow_of_the_corrected_unknowns() {
+        // Smooth data, whose blind step from the rough phase lands close enough for the
+        // corrections to be added to the series: its dense output against the flow integrated
+        // afresh from the unknowns it returns, which must meet the target too.
+        for seed in 0..20 {
+            // Velocities near the chord, as on a smooth spline (random velocities at the ends
+            // of the chord need accelerations that one expansion does not cover).
+            let data = random_data(seed, 0.5, 0.1);
+            let chord = data.chord();
+            let data = HermiteData {
+                w0: chord + data.w0,
+                w1: chord + data.w1,
+                ..data
+            };
+            let scale = data.velocity_scale();
+            let guess = first_guess(&data).unwrap();
+            let (p, rough, reached) =
+                damped_newton(&data, guess, ROUGH_HERMITE, ROUGH_TARGET * scale).unwrap();
+            assert!(reached);
+            let inverse = inverse_jacobian(&rough).unwrap();
+            let step = |r: &Residual| Some(-(inverse * r));
+            let blind = step(&rough.residual).unwrap();
+            let (solution, segments) = corrected_in_series(&data, p, &blind, step)
+                .unwrap_or_else(|| panic!("seed {seed}: not corrected in the series"));
+            let (residual, _, flown) = accurate(&data, &solution, true).unwrap();
+            assert!(
+                residual.amax() <= TARGET * scale,
+                "seed {seed}: {residual:e}"
+            );
+            let (corrected, flown) = (Piece::new(segments), Piece::new(flown));
+            for s in [0.0, 0.15, 0.5, 0.7, 1.0] {
+                let angle = corrected.rotation(s).angle_to(&flown.rotation(s));
+                assert!(angle < 1e-15, "seed {seed}, s = {s}: {angle:e} rad");
+                for n in 0..3 {
+                    let w = (corrected.velocity_derivative(s, n) - flown.velocity_derivative(s, n))
+                        .amax();
+                    assert!(
+                        w < 1e-14 * scale,
+                        "seed {seed}, s = {s}, derivative {n}: {w:e}"
+                    );
+                }
+            }
         }
     }
 }

@@ -61,9 +61,10 @@ pub(crate) const ROUGH: Accuracy = Accuracy {
 };
 /// For Newton on one Hermite problem when only the solution is kept. From the fourth-order
 /// first guess (residuals of 1e-5 to 2e-4 on smooth data) one rough shot usually suffices,
-/// and its Jacobian also serves the accurate iterations: a shot to 1e-9 with variations to
-/// 1e-5 lets them finish in two flows more often than the 1e-8 and 1e-4 of [`ROUGH`] and its
-/// variations (measured: 2.08 accurate flows per interval on smooth data, against 2.42).
+/// and its Jacobian also serves the accurate corrections. Measured on the benchmark's 1e4
+/// smooth intervals: after a shot to 1e-9 with variations to 1e-5, one accurate expansion
+/// with one correction in its series ends 93 % of the solves and with two 5 %; shots to 1e-8
+/// (variations to 1e-5 or 1e-4, order 16) were no faster.
 pub(crate) const ROUGH_HERMITE: Accuracy = Accuracy {
     tolerance: 1e-9,
     variation_tolerance: 1e-5,
@@ -221,6 +222,16 @@ impl Convolution {
     /// At order `k`: `sum_j q[j] (0, w[k - j])` as a quaternion and `sum_j a[j] x w[k - j]`.
     #[inline(always)]
     fn products<V: Lanes>(&self, k: usize) -> (Quaternion<f64>, Vector3<f64>) {
+        Self::summed_products::<V, 1>([(self, self)], k)
+    }
+
+    /// The sums of [`Self::products`] over `pairs`, each pair's `q` and `a` from the first and
+    /// its `w` from the second, in the same partial sums.
+    #[inline(always)]
+    fn summed_products<V: Lanes, const P: usize>(
+        pairs: [(&Self, &Self); P],
+        k: usize,
+    ) -> (Quaternion<f64>, Vector3<f64>) {
         // Each sum in LANES partial sums; the entries past k are zeros on one side or the other.
         // Two passes, four sums for the quaternion and three for the cross product, so that the
         // partial sums and the loaded chunks fit in the sixteen vector registers.
@@ -230,22 +241,26 @@ impl Convolution {
         let mut q = [V::zero(); 4];
         for chunk in 0..chunks {
             let j = chunk * LANES;
-            let [s, x, y, z] = [0, 1, 2, 3].map(|i| lane(&self.q[i], j));
-            let [wx, wy, wz] = [0, 1, 2].map(|i| lane(&self.reversed[i], offset + j));
-            // (s, v) (0, w) = (-v.w, s w + v x w).
-            q[0] += x * wx + y * wy + z * wz;
-            q[1] += s * wx + (y * wz - z * wy);
-            q[2] += s * wy + (z * wx - x * wz);
-            q[3] += s * wz + (x * wy - y * wx);
+            for (left, right) in pairs {
+                let [s, x, y, z] = [0, 1, 2, 3].map(|i| lane(&left.q[i], j));
+                let [wx, wy, wz] = [0, 1, 2].map(|i| lane(&right.reversed[i], offset + j));
+                // (s, v) (0, w) = (-v.w, s w + v x w).
+                q[0] += x * wx + y * wy + z * wz;
+                q[1] += s * wx + (y * wz - z * wy);
+                q[2] += s * wy + (z * wx - x * wz);
+                q[3] += s * wz + (x * wy - y * wx);
+            }
         }
         let mut a = [V::zero(); 3];
         for chunk in 0..chunks {
             let j = chunk * LANES;
-            let [ax, ay, az] = [0, 1, 2].map(|i| lane(&self.a[i], j));
-            let [wx, wy, wz] = [0, 1, 2].map(|i| lane(&self.reversed[i], offset + j));
-            a[0] += ay * wz - az * wy;
-            a[1] += az * wx - ax * wz;
-            a[2] += ax * wy - ay * wx;
+            for (left, right) in pairs {
+                let [ax, ay, az] = [0, 1, 2].map(|i| lane(&left.a[i], j));
+                let [wx, wy, wz] = [0, 1, 2].map(|i| lane(&right.reversed[i], offset + j));
+                a[0] += ay * wz - az * wy;
+                a[1] += az * wx - ax * wz;
+                a[2] += ax * wy - ay * wx;
+            }
         }
         let [s, x, y, z] = q.map(V::total);
         let [ax, ay, az] = a.map(V::total);
@@ -423,6 +438,95 @@ impl Expansion {
             q: q / q.norm(),
             w,
             a,
+        }
+    }
+
+    /// Adds to the series its first variation along the change `(dw, da)` of `W` and `W'` at
+    /// the expansion point and `dc` of `C`, the rotation there held fixed, to the order where
+    /// the variation's terms at `h` fall within the tolerance (at most the series' own).
+    /// The products are always those of the series as expanded, so corrections added one
+    /// after another are all linearised at the same solution.
+    fn add_variation(
+        &mut self,
+        [dw, da, dc]: [&Vector3<f64>; 3],
+        h: f64,
+        velocity_scale: f64,
+        tolerance: f64,
+    ) {
+        #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+        if std::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU has AVX.
+            return unsafe { self.add_variation_avx([dw, da, dc], h, velocity_scale, tolerance) };
+        }
+        self.add_variation_in::<F64x2x2>([dw, da, dc], h, velocity_scale, tolerance)
+    }
+
+    /// [`Self::add_variation`] compiled with AVX enabled.
+    ///
+    /// # Safety
+    /// The CPU must have AVX.
+    #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+    #[target_feature(enable = "avx")]
+    unsafe fn add_variation_avx(
+        &mut self,
+        change: [&Vector3<f64>; 3],
+        h: f64,
+        velocity_scale: f64,
+        tolerance: f64,
+    ) {
+        self.add_variation_in::<F64x4>(change, h, velocity_scale, tolerance)
+    }
+
+    /// [`Self::add_variation`] in lanes `V`: the recursion of [`Self::expand_in`]
+    /// differentiated, `dq' = (dq (0, W) + q (0, dW)) / 2` and `dW'' = dW' x W + W' x dW + dC`.
+    #[inline(always)]
+    fn add_variation_in<V: Lanes>(
+        &mut self,
+        [dw, da, dc]: [&Vector3<f64>; 3],
+        h: f64,
+        velocity_scale: f64,
+        tolerance: f64,
+    ) {
+        let n = self.order;
+        let mut variation = Convolution::zeros();
+        let mut w = [Vector3::zeros(); ORDER + 1];
+        (w[0], w[1]) = (*dw, *da);
+        variation.set_w(0, dw);
+        variation.set_w(1, da);
+        self.w[0] += dw;
+        self.w[1] += da;
+        let larger = |a: f64, b: f64| if b > a { b } else { a };
+        let size = |q: &Quaternion<f64>, w: &Vector3<f64>| {
+            let q = q.coords.iter().fold(0.0, |m, x| larger(m, x.abs()));
+            w.iter().fold(q, |m, x| larger(m, x.abs() / velocity_scale))
+        };
+        // The variation's quaternion coefficient of the last order (zero at the start).
+        let mut q_last = Quaternion::new(0.0, 0.0, 0.0, 0.0);
+        // h^(order - 1) and h^order.
+        let mut powers = (1.0, 1.0);
+        for k in 0..n {
+            let (dq, dda) = Convolution::summed_products::<V, 2>(
+                [(&self.series, &variation), (&variation, &self.series)],
+                k,
+            );
+            let q = dq * (0.5 / (k + 1) as f64);
+            variation.set_q(k + 1, &q);
+            self.q[k + 1] += q;
+            if k + 2 <= n {
+                let ddw = if k == 0 { dda + dc } else { dda };
+                w[k + 2] = ddw / ((k + 1) * (k + 2)) as f64;
+                variation.set_w(k + 2, &w[k + 2]);
+                self.w[k + 2] += w[k + 2];
+            }
+            let order = k + 1;
+            powers = (powers.1, powers.1 * h);
+            let q_before = std::mem::replace(&mut q_last, q);
+            if order >= MIN_ORDER
+                && size(&q_before, &w[order - 1]) * powers.0 <= tolerance
+                && size(&q, &w[order]) * powers.1 <= tolerance
+            {
+                return;
+            }
         }
     }
 }
@@ -940,6 +1044,54 @@ pub(crate) fn flow_both_ways_with_variation<const D: usize>(
     Some((back, forward, back_variation, forward_variation))
 }
 
+/// A knot interval's solution as the one expansion at its midpoint that covers the scaled time
+/// `[0, 1]` both ways, for Newton corrections added to the series as its first variation
+/// ([`Self::correct`]) rather than integrated again: the flow from the corrected midpoint
+/// state differs from the corrected series by terms of the order of the correction squared.
+pub(crate) struct MidpointSeries {
+    expansion: Expansion,
+    velocity_scale: f64,
+    tolerance: f64,
+}
+
+/// The expansion at `mid` over `[-1/2, 1/2]` ([`flow_both_ways`] with `half = 1/2`), or `None`
+/// if one step does not cover both halves.
+pub(crate) fn expand_at_midpoint(
+    mid: &State,
+    c: &Vector3<f64>,
+    accuracy: Accuracy,
+) -> Option<MidpointSeries> {
+    let mut expansion = Expansion::empty();
+    let velocity_scale = velocity_scale(mid, c);
+    let step = expansion.expand(mid, c, 0.5, velocity_scale, accuracy);
+    (step >= 0.5).then_some(MidpointSeries {
+        expansion,
+        velocity_scale,
+        tolerance: accuracy.tolerance,
+    })
+}
+
+impl MidpointSeries {
+    /// The states at `s = 0` and `s = 1`, the quaternions renormalised.
+    pub fn ends(&self) -> (State, State) {
+        self.expansion.states_both_ways(0.5)
+    }
+
+    /// Adds the first variation along the change `(dW, dW', dC)` of the midpoint state.
+    pub fn correct(&mut self, change: [&Vector3<f64>; 3]) {
+        self.expansion
+            .add_variation(change, 0.5, self.velocity_scale, self.tolerance);
+    }
+
+    /// The dense output, as [`record_both_ways`] gives it.
+    pub fn into_segments(self, g: impl FnOnce(&State) -> Quaternion<f64>) -> Vec<Segment> {
+        let (start, _) = self.ends();
+        let mut segment = Segment::both_ways(&self.expansion, 0.5, 0.5);
+        segment.rotate(&g(&start));
+        vec![segment]
+    }
+}
+
 /// [`flow_both_ways`] from `mid` at `s = 1/2` over a knot interval's scaled time `[0, 1]`,
 /// with its dense output, the rotation left-multiplied by `g(x(0))` (the rotation at `s = 0`
 /// as integrated, normalised): the states at 0 and 1 and the segments in the order of `s`.
@@ -1150,6 +1302,13 @@ mod tests {
                 assert_eq!(x.to_bits(), y.to_bits());
                 assert_eq!(sse2.order, avx.order);
                 assert_eq!(bits(&sse2), bits(&avx));
+                // And the variations added to them.
+                let change = [1e-6 * seed, -2e-7, 3e-7].map(|x| Vector3::new(x, -x, 0.5 * x));
+                let change = [&change[0], &change[1], &change[2]];
+                sse2.add_variation_in::<F64x2x2>(change, target, 2.0, accuracy.tolerance);
+                // SAFETY: the CPU has AVX (checked above).
+                unsafe { avx.add_variation_avx(change, target, 2.0, accuracy.tolerance) };
+                assert_eq!(bits(&sse2), bits(&avx));
             }
         }
     }
@@ -1330,6 +1489,51 @@ mod tests {
             assert!((dw - var.dw.column(col)).norm() < 1e-7);
             assert!((da - var.da.column(col)).norm() < 1e-7);
             assert!((xi - var.xi.column(col)).norm() < 1e-7);
+        }
+    }
+
+    #[test]
+    fn a_corrected_series_is_the_series_of_the_corrected_state_to_second_order() {
+        // The series at `mid` with the variation along a change of size 1e-8 added, against
+        // the series expanded afresh at the changed state: they differ by the square of the
+        // change (and rounding), where the uncorrected series differs by the change itself.
+        let mid = start([0.4, -0.3, 0.2], [0.1, 0.25, -0.2]);
+        let c = Vector3::new(-0.3, 0.2, 0.15);
+        let [dw, da, dc] =
+            [[3.0, -2.0, 1.0], [-1.0, 2.0, 2.0], [2.0, 1.0, -3.0]].map(|v| Vector3::from(v) * 1e-8);
+        let moved = State {
+            w: mid.w + dw,
+            a: mid.a + da,
+            ..mid
+        };
+        let fresh = expand_at_midpoint(&moved, &(c + dc), ACCURATE).unwrap();
+        let mut corrected = expand_at_midpoint(&mid, &c, ACCURATE).unwrap();
+        let uncorrected = corrected.ends();
+        corrected.correct([&dw, &da, &dc]);
+        let (fresh_ends, corrected_ends) = (fresh.ends(), corrected.ends());
+        for (f, (c, u)) in [fresh_ends.0, fresh_ends.1].iter().zip(
+            [corrected_ends.0, corrected_ends.1]
+                .iter()
+                .zip([uncorrected.0, uncorrected.1]),
+        ) {
+            assert!(distance(f, c) < 1e-15, "{:e}", distance(f, c));
+            assert!(distance(f, &u) > 1e-9);
+        }
+        // Inside the interval too, in the dense output: rounding grows with each derivative
+        // (the polynomials are in u = 2 s - 1), the change itself would show as 1e-8.
+        let (fresh, corrected) = (
+            fresh.into_segments(|_| Quaternion::identity()),
+            corrected.into_segments(|_| Quaternion::identity()),
+        );
+        for u in [-0.7, -0.2, 0.35, 0.9] {
+            let q = (fresh[0].quaternion(u) - corrected[0].quaternion(u)).norm();
+            assert!(q < 1e-15, "u = {u}: {q:e}");
+            for (n, bound) in [1e-15, 2e-15, 1e-14].into_iter().enumerate() {
+                let w = (fresh[0].velocity_derivative(u, n)
+                    - corrected[0].velocity_derivative(u, n))
+                .amax();
+                assert!(w < bound, "u = {u}, derivative {n}: {w:e}");
+            }
         }
     }
 }
