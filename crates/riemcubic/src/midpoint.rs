@@ -22,7 +22,9 @@ use crate::newton;
 use crate::right_division::right_divide;
 use crate::so3;
 use crate::symmetries;
-use crate::taylor::{self, Accuracy, Segment, State, ACCURATE, COARSE, ROUGH_HERMITE};
+use crate::taylor::{
+    self, Accuracy, MidpointSeries, Segment, State, ACCURATE, COARSE, ROUGH_HERMITE,
+};
 
 /// `(W, W', C)` at `s = 1/2`.
 pub(crate) type Unknowns = SVector<f64, 9>;
@@ -267,8 +269,11 @@ fn corrected_in_series(
     let target = TARGET * data.velocity_scale();
     let p = p + blind;
     let (mid, c) = midpoint(&p);
-    let mut series = taylor::expand_at_midpoint(&mid, &c, ACCURATE)?;
-    let landing = |series: &taylor::MidpointSeries| {
+    let mut series = MidpointSeries::empty();
+    if !series.expand(&mid, &c, ACCURATE) {
+        return None;
+    }
+    let landing = |series: &MidpointSeries| {
         let (back, forward) = series.ends();
         let (r, _, _) = residual(data, &back, &forward);
         finite(&r).then_some(r)
@@ -278,7 +283,7 @@ fn corrected_in_series(
     let mut total = Unknowns::zeros();
     for corrections in 0..=CORRECTIONS {
         if r.amax() <= target {
-            let segments = series.into_segments(|start| data.x0.quaternion() * start.q.conjugate());
+            let segments = series.segments(|start| data.x0.quaternion() * start.q.conjugate());
             return Some((p + total, segments));
         }
         if corrections == CORRECTIONS {

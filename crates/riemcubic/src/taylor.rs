@@ -1054,24 +1054,27 @@ pub(crate) struct MidpointSeries {
     tolerance: f64,
 }
 
-/// The expansion at `mid` over `[-1/2, 1/2]` ([`flow_both_ways`] with `half = 1/2`), or `None`
-/// if one step does not cover both halves.
-pub(crate) fn expand_at_midpoint(
-    mid: &State,
-    c: &Vector3<f64>,
-    accuracy: Accuracy,
-) -> Option<MidpointSeries> {
-    let mut expansion = Expansion::empty();
-    let velocity_scale = velocity_scale(mid, c);
-    let step = expansion.expand(mid, c, 0.5, velocity_scale, accuracy);
-    (step >= 0.5).then_some(MidpointSeries {
-        expansion,
-        velocity_scale,
-        tolerance: accuracy.tolerance,
-    })
-}
-
 impl MidpointSeries {
+    /// Room for a series, which [`Self::expand`] fills in place (it is 3 kB, moved at a cost).
+    pub fn empty() -> Self {
+        Self {
+            expansion: Expansion::empty(),
+            velocity_scale: 1.0,
+            tolerance: 0.0,
+        }
+    }
+
+    /// The expansion at `mid` over `[-1/2, 1/2]` ([`flow_both_ways`] with `half = 1/2`);
+    /// false if one step does not cover both halves.
+    pub fn expand(&mut self, mid: &State, c: &Vector3<f64>, accuracy: Accuracy) -> bool {
+        self.velocity_scale = velocity_scale(mid, c);
+        self.tolerance = accuracy.tolerance;
+        let step = self
+            .expansion
+            .expand(mid, c, 0.5, self.velocity_scale, accuracy);
+        step >= 0.5
+    }
+
     /// The states at `s = 0` and `s = 1`, the quaternions renormalised.
     pub fn ends(&self) -> (State, State) {
         self.expansion.states_both_ways(0.5)
@@ -1084,7 +1087,7 @@ impl MidpointSeries {
     }
 
     /// The dense output, as [`record_both_ways`] gives it.
-    pub fn into_segments(self, g: impl FnOnce(&State) -> Quaternion<f64>) -> Vec<Segment> {
+    pub fn segments(&self, g: impl FnOnce(&State) -> Quaternion<f64>) -> Vec<Segment> {
         let (start, _) = self.ends();
         let mut segment = Segment::both_ways(&self.expansion, 0.5, 0.5);
         segment.rotate(&g(&start));
@@ -1506,8 +1509,13 @@ mod tests {
             a: mid.a + da,
             ..mid
         };
-        let fresh = expand_at_midpoint(&moved, &(c + dc), ACCURATE).unwrap();
-        let mut corrected = expand_at_midpoint(&mid, &c, ACCURATE).unwrap();
+        let expanded = |mid: &State, c: &Vector3<f64>| {
+            let mut series = MidpointSeries::empty();
+            assert!(series.expand(mid, c, ACCURATE));
+            series
+        };
+        let fresh = expanded(&moved, &(c + dc));
+        let mut corrected = expanded(&mid, &c);
         let uncorrected = corrected.ends();
         corrected.correct([&dw, &da, &dc]);
         let (fresh_ends, corrected_ends) = (fresh.ends(), corrected.ends());
@@ -1522,8 +1530,8 @@ mod tests {
         // Inside the interval too, in the dense output: rounding grows with each derivative
         // (the polynomials are in u = 2 s - 1), the change itself would show as 1e-8.
         let (fresh, corrected) = (
-            fresh.into_segments(|_| Quaternion::identity()),
-            corrected.into_segments(|_| Quaternion::identity()),
+            fresh.segments(|_| Quaternion::identity()),
+            corrected.segments(|_| Quaternion::identity()),
         );
         for u in [-0.7, -0.2, 0.35, 0.9] {
             let q = (fresh[0].quaternion(u) - corrected[0].quaternion(u)).norm();
