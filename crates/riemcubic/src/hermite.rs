@@ -96,6 +96,12 @@ impl HermiteData {
     /// exact by five-point Gauss-Legendre, `N` being of degree six) then solves to fourth order,
     /// with `W'(0) = phi''(0)` and `C` those of the cubic (`P` starts with `N(0) s^3 / 6`).
     pub fn first_guess(&self) -> Unknowns {
+        let (a0, c, _) = self.fourth_order(self.chord());
+        unknowns(&a0, &c)
+    }
+
+    /// [`Self::first_guess`] as `(W'(0), C, int N)`, `r` the [`chord`](Self::chord).
+    fn fourth_order(&self, r: Vector3<f64>) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
         // Gauss-Legendre nodes and weights on [0, 1].
         const GAUSS: [(f64, f64); 5] = [
             (0.046_910_077_030_668_004, 0.118_463_442_528_094_54),
@@ -104,11 +110,11 @@ impl HermiteData {
             (0.769_234_655_052_841_5, 0.239_314_335_249_683_24),
             (0.953_089_922_969_332, 0.118_463_442_528_094_54),
         ];
-        let r = self.chord();
         let (a, c, g) = self.second_order(r);
         // The second-order cubic: phi = W0 s + a s^2 / 2 + b s^3 / 6.
         let b = c + g;
-        let (mut shift, mut slope_shift) = (Vector3::zeros(), Vector3::zeros());
+        let (mut shift, mut slope_shift, mut integral) =
+            (Vector3::zeros(), Vector3::zeros(), Vector3::zeros());
         for (s, weight) in GAUSS {
             let d2 = a + s * b;
             let d1 = self.w0 + s * (a + s * b / 2.0);
@@ -120,11 +126,27 @@ impl HermiteData {
                     / 6.0;
             shift += n * (weight * (1.0 - s) * (1.0 - s) / 2.0);
             slope_shift += n * (weight * (1.0 - s));
+            integral += n * weight;
         }
         let half_turn = 0.5 * r.cross(&self.w1);
         let w1 = self.w1 + half_turn + r.cross(&half_turn) / 6.0;
         let (a0, c) = self.cubic(r - shift, w1 - slope_shift);
-        unknowns(&a0, &c)
+        (a0, c, integral)
+    }
+
+    /// `W'(0)` and `W'(1)` of the fourth-order solution ([`Self::first_guess`]), `r` the
+    /// [`chord`](Self::chord): differentiating `W = phi' - phi x phi' / 2 + phi x (phi x phi') / 6`,
+    /// `W' = phi'' - phi x phi'' / 2 + [phi' x (phi x phi') + phi x (phi x phi'')] / 6`, at
+    /// `s = 1` with `phi = r`, `phi' = J_r^-1(r) W1` and `phi'' = A0 + C + int N` (the
+    /// shifted cubic's, plus `P''(1)`).
+    pub fn fourth_order_accelerations(&self, r: Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+        let (a0, c, integral) = self.fourth_order(r);
+        let half_turn = 0.5 * r.cross(&self.w1);
+        let d1 = self.w1 + half_turn + r.cross(&half_turn) / 6.0;
+        let d2 = a0 + c + integral;
+        let end =
+            d2 - 0.5 * r.cross(&d2) + (d1.cross(&r.cross(&d1)) + r.cross(&r.cross(&d2))) / 6.0;
+        (a0, end)
     }
 
     /// The unknowns of the second-order cubic.
@@ -396,6 +418,35 @@ pub(crate) mod tests {
             };
             let ratio = error(0.1) / error(0.05);
             assert!(ratio > 13.0, "seed {seed}: error ratio {ratio}");
+        }
+    }
+
+    #[test]
+    fn fourth_order_accelerations_are_right_to_fourth_order() {
+        // W'(0) and W'(1) against the solution's: halving the data divides the error by 16,
+        // where that of the second-order accelerations falls by 8.
+        for seed in 0..6 {
+            let data = random_data(seed, 2.0, 2.0);
+            let error = |scale: f64, fourth_order: bool| {
+                let scaled = data.scaled(&data.chord(), scale);
+                let solution = solve::<9>(&scaled, None).unwrap();
+                let r = scaled.chord();
+                let (start, end) = if fourth_order {
+                    scaled.fourth_order_accelerations(r)
+                } else {
+                    scaled.second_order_accelerations(r)
+                };
+                (start - solution.unknowns.fixed_rows::<3>(0))
+                    .amax()
+                    .max((end - solution.end_acceleration).amax())
+            };
+            let fourth = error(0.1, true) / error(0.05, true);
+            let second = error(0.1, false) / error(0.05, false);
+            assert!(fourth > 13.0, "seed {seed}: error ratio {fourth}");
+            assert!(
+                second < 11.0,
+                "seed {seed}: second-order error ratio {second}"
+            );
         }
     }
 

@@ -15,7 +15,7 @@ use crate::piece::Piece;
 use crate::right_division::right_divide_into;
 use crate::so3;
 use crate::taylor::Segment;
-use crate::taylor::{Accuracy, COARSE, ROUGH};
+use crate::taylor::{Accuracy, ROUGH};
 use crate::validate;
 use rayon::prelude::*;
 use std::sync::OnceLock;
@@ -77,14 +77,21 @@ const C2_ACCEPT: f64 = 1e-10;
 /// The rough phase of the joint iteration ends at C2 and Hermite residuals of this relative
 /// size; one more Newton step from there lands within the rough flows' truncation error.
 const ROUGH_C2_TARGET: f64 = 1e-5;
+/// ... or at the first shot, from the fourth-order model's guess, if its residuals are below
+/// this: Newton's step then lands at about `e^2 / 100` and each accurate sweep with the
+/// shot's derivatives gains a factor of about `e / 50`, so the polish converges in three
+/// sweeps (four from 1e-2). Measured on the benchmark's splines, whose first C2 residual is
+/// 2.2e-3, 3.2e-3 and 5.2e-3 at N = 1e2, 1e4 and 1e5: at 1e4, 1.3e-7, 2.1e-11 and 1.8e-15.
+const DIRECT_C2_TARGET: f64 = 1e-2;
 /// Accurate iterations of the joint iteration with the last rough derivatives.
 const POLISH_ITERATIONS: usize = 4;
 /// Continuation in the data gives up below this step in its parameter.
 const MIN_CONTINUATION_STEP: f64 = 1e-3;
-/// Iterations on the second-order model for the first guess of the knot velocities: the first
-/// from rest (the Euclidean spline of the chords), then one more, which lands at the model's
-/// own error (a third moved the first C2 residual of the benchmark's splines from 1.70e-2 to
-/// 1.77e-2 at N = 1e4, measured, and changed no iteration count).
+/// Iterations on the model for the first guess of the knot velocities: the first from rest
+/// (the Euclidean spline of the chords; at rest the fourth-order model is the second-order
+/// one, every term along the chord), then one on the fourth-order model. On the benchmark's
+/// splines at N = 1e4 that leaves a first C2 residual of 3.2e-3 (1.7e-2 with the second-order
+/// model); a third iteration 1.7e-3, which changed no iteration count after it (measured).
 const MODEL_ITERATIONS: usize = 2;
 const MAX_ITERATIONS: usize = 50;
 const MIN_DAMPING: f64 = 1.0 / 1024.0;
@@ -358,12 +365,17 @@ impl Interval {
 
 /// SO(3)'s own first guess, beside the shared [`assembly::Linearisation::chord_model`].
 impl Linearisation {
-    /// The second-order model of the interval with the given `chord` (see
-    /// [`HermiteData::second_order_accelerations`]) with the derivatives of the Lie-algebra
+    /// The second- or fourth-order model of the interval with the given `chord` (see
+    /// [`HermiteData::second_order_accelerations`] and
+    /// [`HermiteData::fourth_order_accelerations`]) with the derivatives of the Lie-algebra
     /// cubic, which do not depend on the data's velocities.
-    fn model(data: &HermiteData, chord: Vector3<f64>, h: f64) -> Self {
+    fn model(data: &HermiteData, chord: Vector3<f64>, h: f64, fourth_order: bool) -> Self {
         let i = Matrix3::identity();
-        let (start, end) = data.second_order_accelerations(chord);
+        let (start, end) = if fourth_order {
+            data.fourth_order_accelerations(chord)
+        } else {
+            data.second_order_accelerations(chord)
+        };
         Self {
             start: start / (h * h),
             end: end / (h * h),
@@ -632,12 +644,13 @@ impl C2Problem<'_> {
             None => self.first_guesses(&v)?,
         };
         let mut intervals = Sweep::new();
-        if !self.rough(&v, &guesses, COARSE, &mut intervals) {
+        if !self.rough(&v, &guesses, ROUGH, &mut intervals) {
             return None;
         }
         let mut m = self.measure(&intervals);
         let mut iterations = 0;
-        while m.hermite > ROUGH_C2_TARGET || m.c2 > ROUGH_C2_TARGET {
+        let direct = m.hermite <= DIRECT_C2_TARGET && m.c2 <= DIRECT_C2_TARGET;
+        while !direct && (m.hermite > ROUGH_C2_TARGET || m.c2 > ROUGH_C2_TARGET) {
             iterations += 1;
             if iterations > MAX_ITERATIONS {
                 return None;
@@ -876,20 +889,21 @@ fn model_guess(
 ) -> Result<()> {
     let n = h.len();
     let chords = chords(rotations);
-    let model = |velocities: &[Vector3<f64>], k: usize| {
+    let model = |velocities: &[Vector3<f64>], k: usize, fourth_order: bool| {
         Linearisation::model(
             &interval_data(times, rotations, velocities, k),
             chords[k],
             h[k],
+            fourth_order,
         )
     };
-    let mut models: Vec<Linearisation> = (0..n).map(|k| model(velocities, k)).collect();
+    let mut models: Vec<Linearisation> = (0..n).map(|k| model(velocities, k, false)).collect();
     // The same system for every iterate: the model's derivatives depend on `h` alone.
     let system = layout.shared.system(&models.iter().collect::<Vec<_>>(), U3);
     for iteration in 0..MODEL_ITERATIONS {
         if iteration > 0 {
             for (k, m) in models.iter_mut().enumerate() {
-                *m = model(velocities, k);
+                *m = model(velocities, k, true);
             }
         }
         let (residuals, _) = layout

@@ -52,7 +52,9 @@ pub(crate) const ACCURATE_LONG: Accuracy = Accuracy {
 /// The order may go up to 16: a step then often spans the whole interval, and the series of
 /// the variations stops by its own tolerance, usually well below that order. From residuals of
 /// 1e-5 (where the C2 iteration's rough phase ends) the Jacobian is needed to about 1e-5: it
-/// then differs from the solution's by no more than it would anyway at that distance.
+/// then differs from the solution's by no more than it would anyway at that distance. Also
+/// the C2 iteration's first shot, from residuals `e` of 1e-3 to 1e-2: its step lands at about
+/// `e^2 / 100`, within the accuracy of these flows.
 pub(crate) const ROUGH: Accuracy = Accuracy {
     tolerance: 1e-8,
     variation_tolerance: 1e-5,
@@ -71,10 +73,9 @@ pub(crate) const ROUGH_HERMITE: Accuracy = Accuracy {
     max_order: 18,
     ..ROUGH
 };
-/// For the first Newton iteration of the C2 iteration, from the first guess (residuals `e` of
-/// order 1e-2), and for moving a first guess: the step lands at about `e^2`, so it needs the
-/// Jacobian only to about `e` and the residuals to about `e^2` (measured on the benchmark's
-/// splines: the same iterations as with 1e-6 and 1e-4, for 2.5 % fewer instructions).
+/// For moving a first guess to the interval's midpoint, whose own error is 1e-5 or more: the
+/// velocities to 1e-5 (the variations' tolerance is that of a Newton step from residuals of
+/// 1e-2, which needs the Jacobian only to about that).
 pub(crate) const COARSE: Accuracy = Accuracy {
     tolerance: 1e-5,
     variation_tolerance: 1e-2,
