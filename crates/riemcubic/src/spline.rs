@@ -15,7 +15,7 @@ use crate::piece::Piece;
 use crate::right_division::right_divide_into;
 use crate::so3;
 use crate::taylor::Segment;
-use crate::taylor::{Accuracy, ROUGH};
+use crate::taylor::{Accuracy, FIRST_SHOT, ROUGH};
 use crate::validate;
 use rayon::prelude::*;
 use std::sync::OnceLock;
@@ -81,7 +81,7 @@ const ROUGH_C2_TARGET: f64 = 1e-5;
 /// this: Newton's step then lands at about `e^2 / 100` and each accurate sweep with the
 /// shot's derivatives gains a factor of about `e / 50`, so the polish converges in three
 /// sweeps (four from 1e-2). Measured on the benchmark's splines, whose first C2 residual is
-/// 2.2e-3, 3.2e-3 and 5.2e-3 at N = 1e2, 1e4 and 1e5: at 1e4, 1.3e-7, 2.1e-11 and 1.8e-15.
+/// 2.2e-3, 3.2e-3 and 5.2e-3 at N = 1e2, 1e4 and 1e5: at 1e4, 1.3e-7, 2.2e-11 and 2.1e-15.
 const DIRECT_C2_TARGET: f64 = 1e-2;
 /// Accurate iterations of the joint iteration with the last rough derivatives.
 const POLISH_ITERATIONS: usize = 4;
@@ -644,7 +644,7 @@ impl C2Problem<'_> {
             None => self.first_guesses(&v)?,
         };
         let mut intervals = Sweep::new();
-        if !self.rough(&v, &guesses, ROUGH, &mut intervals) {
+        if !self.rough(&v, &guesses, FIRST_SHOT, &mut intervals) {
             return None;
         }
         let mut m = self.measure(&intervals);
@@ -682,7 +682,8 @@ impl C2Problem<'_> {
             }
         }
         // The Newton step from the last rough shots, before any accurate flow: it lands within
-        // the rough flows' truncation error (about 1e-9) of the solution.
+        // the rough flows' truncation error (about 1e-9) of the solution, or straight from the
+        // first shot at about the square of its residuals over 100.
         let step = self.newton_step(&m, &intervals)?;
         let mut unknowns: Vec<Unknowns> = (0..n)
             .map(|k| intervals.stepped(k, (&step[k], &step[k + 1]), self.h[k]))
