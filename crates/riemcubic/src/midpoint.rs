@@ -36,6 +36,9 @@ type Residual = SVector<f64, 9>;
 const ROUGH_TARGET: f64 = 1e-3;
 /// Newton corrections added to an accurate series before it counts as not converging.
 const CORRECTIONS: usize = 4;
+/// The corrections added to a series may leave it this far (relative to [`TARGET`]) from the
+/// flow of the corrected unknowns, by their quadratic term's estimate.
+pub(crate) const LINEARISATION: f64 = 0.1;
 
 fn midpoint(p: &Unknowns) -> (State, Vector3<f64>) {
     let state = State {
@@ -189,6 +192,54 @@ pub(crate) fn accurate(
     finite(&residual).then_some((residual, [back.a, forward.a], segments))
 }
 
+/// The accurate expansion at `p` into `series`, with its residual and `W'(0)`, `W'(1)`;
+/// `None` if one step does not cover the interval (or the flow fails).
+fn expand_series(
+    data: &HermiteData,
+    p: &Unknowns,
+    series: &mut MidpointSeries,
+) -> Option<(Residual, [Vector3<f64>; 2])> {
+    let (mid, c) = midpoint(p);
+    if !series.expand(&mid, &c, ACCURATE) {
+        return None;
+    }
+    series_residual(data, series)
+}
+
+/// [`expand_series`] into a series of its own, to be kept.
+pub(crate) fn accurate_series(
+    data: &HermiteData,
+    p: &Unknowns,
+) -> Option<(Residual, [Vector3<f64>; 2], Box<MidpointSeries>)> {
+    let mut series = Box::new(MidpointSeries::empty());
+    let (residual, accelerations) = expand_series(data, p, &mut series)?;
+    Some((residual, accelerations, series))
+}
+
+/// The residual of a series and its `W'(0)`, `W'(1)`; `None` if not finite.
+pub(crate) fn series_residual(
+    data: &HermiteData,
+    series: &MidpointSeries,
+) -> Option<(Residual, [Vector3<f64>; 2])> {
+    let (back, forward) = series.ends();
+    let (r, _, _) = residual(data, &back, &forward);
+    finite(&r).then_some((r, [back.a, forward.a]))
+}
+
+/// Adds the change `d` of the unknowns to a series ([`MidpointSeries::correct`]).
+pub(crate) fn correct(series: &mut MidpointSeries, d: &Unknowns) {
+    series.correct([
+        &d.fixed_rows::<3>(0).into(),
+        &d.fixed_rows::<3>(3).into(),
+        &d.fixed_rows::<3>(6).into(),
+    ]);
+}
+
+/// The dense output of a series, moved onto `x(0) = x0`.
+pub(crate) fn segments_of(x0: &UnitQuaternion<f64>, series: &MidpointSeries) -> Vec<Segment> {
+    series.segments(|start| x0.quaternion() * start.q.conjugate())
+}
+
 /// The first guess of the unknowns: [`HermiteData::first_guess`] moved to the midpoint.
 pub(crate) fn first_guess(data: &HermiteData) -> Option<Unknowns> {
     moved_to_midpoint(data, &data.first_guess())
@@ -259,7 +310,7 @@ fn newton(data: &HermiteData, guess: Unknowns) -> Result<(Unknowns, Vec<Segment>
 /// The landing of the blind step, `F(p + blind)`, is Newton's quadratic term (or more), so
 /// `kappa = |F(p + blind)| / |blind|^2` bounds the curvature of `F`, and the flow from the
 /// corrected unknowns differs from the corrected series by about `kappa |d|^2` (`d` the
-/// corrections' sum), which must stay below a hundredth of the target.
+/// corrections' sum), which must stay below [`LINEARISATION`] times the target.
 fn corrected_in_series(
     data: &HermiteData,
     p: Unknowns,
@@ -268,23 +319,13 @@ fn corrected_in_series(
 ) -> Option<(Unknowns, Vec<Segment>)> {
     let target = TARGET * data.velocity_scale();
     let p = p + blind;
-    let (mid, c) = midpoint(&p);
     let mut series = MidpointSeries::empty();
-    if !series.expand(&mid, &c, ACCURATE) {
-        return None;
-    }
-    let landing = |series: &MidpointSeries| {
-        let (back, forward) = series.ends();
-        let (r, _, _) = residual(data, &back, &forward);
-        finite(&r).then_some(r)
-    };
-    let mut r = landing(&series)?;
+    let (mut r, _) = expand_series(data, &p, &mut series)?;
     let kappa = r.amax() / blind.amax().powi(2);
     let mut total = Unknowns::zeros();
     for corrections in 0..=CORRECTIONS {
         if r.amax() <= target {
-            let segments = series.segments(|start| data.x0.quaternion() * start.q.conjugate());
-            return Some((p + total, segments));
+            return Some((p + total, segments_of(&data.x0, &series)));
         }
         if corrections == CORRECTIONS {
             break;
@@ -292,15 +333,11 @@ fn corrected_in_series(
         let d = step(&r)?;
         total += d;
         let quadratic = kappa * total.amax().powi(2);
-        if quadratic.is_nan() || quadratic > 0.01 * target {
+        if quadratic.is_nan() || quadratic > LINEARISATION * target {
             return None;
         }
-        series.correct([
-            &d.fixed_rows::<3>(0).into(),
-            &d.fixed_rows::<3>(3).into(),
-            &d.fixed_rows::<3>(6).into(),
-        ]);
-        r = landing(&series)?;
+        correct(&mut series, &d);
+        r = series_residual(data, &series)?.0;
     }
     None
 }

@@ -14,8 +14,7 @@ use crate::midpoint::{self, Unknowns};
 use crate::piece::Piece;
 use crate::right_division::right_divide_into;
 use crate::so3;
-use crate::taylor::Segment;
-use crate::taylor::{Accuracy, FIRST_SHOT, ROUGH};
+use crate::taylor::{Accuracy, MidpointSeries, Segment, FIRST_SHOT, ROUGH};
 use crate::validate;
 use rayon::prelude::*;
 use std::sync::OnceLock;
@@ -83,7 +82,7 @@ const ROUGH_C2_TARGET: f64 = 1e-5;
 /// sweeps (four from 1e-2). Measured on the benchmark's splines, whose first C2 residual is
 /// 2.2e-3, 3.2e-3 and 5.2e-3 at N = 1e2, 1e4 and 1e5: at 1e4, 1.3e-7, 2.2e-11 and 2.1e-15.
 const DIRECT_C2_TARGET: f64 = 1e-2;
-/// Accurate iterations of the joint iteration with the last rough derivatives.
+/// Newton steps after the accurate sweep of the joint iteration, with the last rough derivatives.
 const POLISH_ITERATIONS: usize = 4;
 /// Continuation in the data gives up below this step in its parameter.
 const MIN_CONTINUATION_STEP: f64 = 1e-3;
@@ -258,15 +257,14 @@ impl Sweep {
     }
 
     /// Refills a filled sweep with accurate flows `f` over its intervals, each given its
-    /// response; false if any fails.
+    /// response and the interval it replaces; false if any fails.
     fn fill_accurate(
         &mut self,
-        f: impl Fn(usize, &Response) -> Option<Interval> + Sync + Send,
+        f: impl Fn(usize, &Response, Option<Interval>) -> Option<Interval> + Sync + Send,
     ) -> bool {
-        self.0
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(k, slot)| slot.interval = f(k, &slot.response));
+        self.0.par_iter_mut().enumerate().for_each(|(k, slot)| {
+            slot.interval = f(k, &slot.response, slot.interval.take());
+        });
         self.0.iter().all(|slot| slot.interval.is_some())
     }
 
@@ -280,6 +278,15 @@ impl Sweep {
     /// The response of interval `k` of a filled sweep.
     fn response(&self, k: usize) -> &Response {
         &self.0[k].response
+    }
+
+    /// The velocity scale of interval `k` of a filled sweep.
+    fn velocity_scale(&self, k: usize) -> f64 {
+        self.0[k]
+            .interval
+            .as_ref()
+            .expect("a filled sweep")
+            .velocity_scale
     }
 
     fn into_intervals(self) -> impl Iterator<Item = Interval> {
@@ -326,10 +333,31 @@ struct Interval {
     corrected: [Vector3<f64>; 2],
     /// [`assembly::acceleration_scale`] of the interval.
     scale: f64,
+    /// [`HermiteData::velocity_scale`] of its data.
+    velocity_scale: f64,
     /// The Hermite residual's max-norm relative to the data's velocity scale.
     hermite_residual: f64,
-    /// The dense output (empty for rough shots).
-    segments: Vec<Segment>,
+    dense: Dense,
+}
+
+/// An interval's dense output: none for rough shots and unrecorded flows; a flow's segments;
+/// or the series of its one expansion, which the Newton corrections that follow can still
+/// move ([`MidpointSeries::correct`]), with the unknowns it was expanded at.
+enum Dense {
+    Unrecorded,
+    Segments(Vec<Segment>),
+    Series(Box<MidpointSeries>, Unknowns),
+}
+
+impl Dense {
+    /// The segments of a recorded interval that starts at the rotation `x0`.
+    fn into_segments(self, x0: &UnitQuaternion<f64>) -> Vec<Segment> {
+        match self {
+            Dense::Segments(segments) => segments,
+            Dense::Series(series, _) => midpoint::segments_of(x0, &series),
+            Dense::Unrecorded => unreachable!("the last sweep records every interval"),
+        }
+    }
 }
 
 impl Interval {
@@ -340,7 +368,7 @@ impl Interval {
         residual: &SVector<f64, 9>,
         accelerations: &[Vector3<f64>; 2],
         response: &Response,
-        segments: Vec<Segment>,
+        dense: Dense,
         data: &HermiteData,
         h: f64,
     ) -> Option<Self> {
@@ -357,8 +385,9 @@ impl Interval {
             current,
             corrected,
             scale: assembly::acceleration_scale(data.velocity_scale(), h),
+            velocity_scale: data.velocity_scale(),
             hermite_residual: residual.amax() / data.velocity_scale(),
-            segments,
+            dense,
         })
     }
 }
@@ -595,7 +624,7 @@ impl C2Problem<'_> {
                 &shot.residual,
                 &accelerations.values,
                 response,
-                Vec::new(),
+                Dense::Unrecorded,
                 &data,
                 self.h[k],
             )
@@ -612,27 +641,98 @@ impl C2Problem<'_> {
         record: bool,
         sweep: &mut Sweep,
     ) -> bool {
-        sweep.fill_accurate(|k, response| {
-            let data = self.data(v, k);
-            let (residual, accelerations, segments) =
-                midpoint::accurate(&data, &unknowns[k], record)?;
-            Interval::new(
-                unknowns[k],
-                &residual,
-                &accelerations,
-                response,
-                segments,
-                &data,
-                self.h[k],
-            )
+        sweep.fill_accurate(|k, response, _| self.flow(v, k, &unknowns[k], record, response))
+    }
+
+    /// Interval `k` integrated accurately from `unknowns`, linearised with `response`; with
+    /// `record`, keeping its series where one expansion covers it, else its segments.
+    fn flow(
+        &self,
+        v: &[Vector3<f64>],
+        k: usize,
+        unknowns: &Unknowns,
+        record: bool,
+        response: &Response,
+    ) -> Option<Interval> {
+        let data = self.data(v, k);
+        let series = record
+            .then(|| midpoint::accurate_series(&data, unknowns))
+            .flatten();
+        let (residual, accelerations, dense) = match series {
+            Some((residual, accelerations, series)) => {
+                (residual, accelerations, Dense::Series(series, *unknowns))
+            }
+            None => {
+                let (residual, accelerations, segments) =
+                    midpoint::accurate(&data, unknowns, record)?;
+                let dense = if record {
+                    Dense::Segments(segments)
+                } else {
+                    Dense::Unrecorded
+                };
+                (residual, accelerations, dense)
+            }
+        };
+        Interval::new(
+            *unknowns,
+            &residual,
+            &accelerations,
+            response,
+            dense,
+            &data,
+            self.h[k],
+        )
+    }
+
+    /// The filled `sweep` moved to `unknowns` and the knot velocities `v` by Newton steps:
+    /// each interval whose series was recorded gets the step added to it, when the quadratic
+    /// error `kappa |d|^2` of the corrections since its expansion stays below
+    /// [`midpoint::LINEARISATION`] times the Hermite target (`kappa` is the interval's landing
+    /// from the last rough step, `landings[k]`, over that step squared, `steps[k]`: Newton's
+    /// quadratic term or more; the same curvature is taken to bound the linearised
+    /// accelerations, whose C2 target is ten times looser); any other is integrated again.
+    /// False if any flow fails.
+    fn corrected(
+        &self,
+        v: &[Vector3<f64>],
+        unknowns: &[Unknowns],
+        (landings, steps): (&[f64], &[f64]),
+        sweep: &mut Sweep,
+    ) -> bool {
+        sweep.fill_accurate(|k, response, old| {
+            if let Some(Interval {
+                unknowns: current,
+                dense: Dense::Series(mut series, expanded),
+                ..
+            }) = old
+            {
+                let data = self.data(v, k);
+                let kappa = landings[k] / (steps[k] * steps[k]);
+                let total = (unknowns[k] - expanded).amax() / data.velocity_scale();
+                if kappa * total * total <= midpoint::LINEARISATION * hermite::TARGET {
+                    midpoint::correct(&mut series, &(unknowns[k] - current));
+                    let (residual, accelerations) = midpoint::series_residual(&data, &series)?;
+                    return Interval::new(
+                        unknowns[k],
+                        &residual,
+                        &accelerations,
+                        response,
+                        Dense::Series(series, expanded),
+                        &data,
+                        self.h[k],
+                    );
+                }
+            }
+            self.flow(v, k, &unknowns[k], true, response)
         })
     }
 
     /// Newton on the knot velocities and every interval's unknowns at once: each iteration one
     /// shot per interval, its Hermite residual eliminated by the implicit function theorem
     /// (the Schur complement of simultaneous shooting), so the system for the velocities is
-    /// the same block tridiagonal one. Rough shots first, then accurate residuals with the
-    /// last rough derivatives. `None` if it does not converge; the nested iteration then runs.
+    /// the same block tridiagonal one. Rough shots first, then one accurate sweep, whose
+    /// series take the Newton steps after it with the last rough derivatives. `None` if it
+    /// does not converge; the nested iteration then runs.
     fn joint(
         &self,
         (mut v, unknowns): (Vec<Vector3<f64>>, Option<Vec<Unknowns>>),
@@ -683,35 +783,41 @@ impl C2Problem<'_> {
         }
         // The Newton step from the last rough shots, before any accurate flow: it lands within
         // the rough flows' truncation error (about 1e-9) of the solution, or straight from the
-        // first shot at about the square of its residuals over 100.
+        // first shot at about the square of its residuals over 100. Each interval's step,
+        // relative to its velocity scale, bounds the quadratic error of the corrections below.
         let step = self.newton_step(&m, &intervals)?;
-        let mut unknowns: Vec<Unknowns> = (0..n)
-            .map(|k| intervals.stepped(k, (&step[k], &step[k + 1]), self.h[k]))
-            .collect();
+        let (mut unknowns, steps): (Vec<Unknowns>, Vec<f64>) = (0..n)
+            .map(|k| {
+                let (unknowns, change) = intervals.step_of(k, (&step[k], &step[k + 1]), self.h[k]);
+                let velocities = (step[k] * self.h[k])
+                    .amax()
+                    .max((step[k + 1] * self.h[k]).amax());
+                let size = change.amax().max(velocities);
+                (unknowns + change, size / intervals.velocity_scale(k))
+            })
+            .unzip();
         v.iter_mut().zip(&step).for_each(|(v, s)| *v += s);
-        // The first accurate sweep is rarely the last (its residuals are those of the rough
-        // flows, about 1e-8): it keeps no dense output, which is recorded again if it was.
+        // The accurate sweep keeps each interval's series (or, where one expansion does not
+        // cover it, its segments); the Newton steps after it are added to the series.
+        if !self.accurate(&v, &unknowns, true, &mut intervals) {
+            return None;
+        }
+        m = self.measure(&intervals);
+        let landings: Vec<f64> = intervals.iter().map(|i| i.hermite_residual).collect();
         let mut polished = 0;
-        loop {
-            if !self.accurate(&v, &unknowns, polished > 0, &mut intervals) {
-                return None;
-            }
-            m = self.measure(&intervals);
-            if (m.hermite <= hermite::TARGET && m.c2 <= C2_TARGET) || polished == POLISH_ITERATIONS
-            {
-                break;
-            }
+        while !(m.hermite <= hermite::TARGET && m.c2 <= C2_TARGET) && polished < POLISH_ITERATIONS {
             let step = self.newton_step(&m, &intervals)?;
             unknowns = (0..n)
                 .map(|k| intervals.stepped(k, (&step[k], &step[k + 1]), self.h[k]))
                 .collect();
             v.iter_mut().zip(&step).for_each(|(v, s)| *v += s);
+            if !self.corrected(&v, &unknowns, (&landings, &steps), &mut intervals) {
+                return None;
+            }
+            m = self.measure(&intervals);
             polished += 1;
         }
         if !(m.hermite <= hermite::ACCEPT && m.c2 <= C2_ACCEPT) {
-            return None;
-        }
-        if polished == 0 && !self.accurate(&v, &unknowns, true, &mut intervals) {
             return None;
         }
         Some((v, intervals))
@@ -1090,7 +1196,8 @@ impl RotationSpline {
                 velocities,
                 intervals
                     .into_intervals()
-                    .map(|i| Piece::new(i.segments))
+                    .zip(rotations)
+                    .map(|(i, x0)| Piece::new(i.dense.into_segments(x0)))
                     .collect(),
             ),
             None => {

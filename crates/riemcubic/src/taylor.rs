@@ -228,6 +228,30 @@ impl Convolution {
         }
     }
 
+    /// The coefficients `q[k + 1]` and (up to order `top`) `w[k + 2]` from the `products` at
+    /// order `k` ([`Self::products`]), of `q' = q (0, W) / 2` and `W'' = W' x W + C`, set here
+    /// too.
+    #[inline(always)]
+    fn next_orders(
+        &mut self,
+        k: usize,
+        (dq, dda): (Quaternion<f64>, Vector3<f64>),
+        c: &Vector3<f64>,
+        top: usize,
+        (q, w): (
+            &mut [Quaternion<f64>; ORDER + 1],
+            &mut [Vector3<f64>; ORDER + 1],
+        ),
+    ) {
+        q[k + 1] = dq * (0.5 / (k + 1) as f64);
+        self.set_q(k + 1, &q[k + 1]);
+        if k + 2 <= top {
+            let ddw = if k == 0 { dda + c } else { dda };
+            w[k + 2] = ddw / ((k + 1) * (k + 2)) as f64;
+            self.set_w(k + 2, &w[k + 2]);
+        }
+    }
+
     /// At order `k`: `sum_j q[j] (0, w[k - j])` as a quaternion and `sum_j a[j] x w[k - j]`.
     #[inline(always)]
     fn products<V: Lanes>(&self, k: usize) -> (Quaternion<f64>, Vector3<f64>) {
@@ -359,15 +383,8 @@ impl Expansion {
         // target^(order - 1) and target^order.
         let mut powers = (1.0, 1.0);
         for k in 0..accuracy.max_order {
-            // q' = q (0, W) / 2 and W'' = W' x W + C, order by order.
-            let (dq, dda) = series.products::<V>(k);
-            q[k + 1] = dq * (0.5 / (k + 1) as f64);
-            series.set_q(k + 1, &q[k + 1]);
-            if k + 2 <= ORDER {
-                let ddw = if k == 0 { dda + c } else { dda };
-                w[k + 2] = ddw / ((k + 1) * (k + 2)) as f64;
-                series.set_w(k + 2, &w[k + 2]);
-            }
+            let products = series.products::<V>(k);
+            series.next_orders(k, products, c, ORDER, (q, w));
             let order = k + 1;
             powers = (powers.1, powers.1 * target);
             if order >= MIN_ORDER {
@@ -392,42 +409,9 @@ impl Expansion {
         unreachable!("the loop returns at the highest order")
     }
 
-    /// The states at `-h` and `h` (the quaternions renormalised), from the even and odd
-    /// parts of the series by Horner's rule in `h^2`: each coefficient used once for both.
+    /// The states at `-h` and `h` (the quaternions renormalised).
     fn states_both_ways(&self, h: f64) -> (State, State) {
-        let h2 = h * h;
-        let zero = Vector3::zeros();
-        let (mut q_even, mut q_odd) = (
-            Quaternion::new(0.0, 0.0, 0.0, 0.0),
-            Quaternion::new(0.0, 0.0, 0.0, 0.0),
-        );
-        let (mut w_even, mut w_odd) = (zero, zero);
-        // W' = sum of k w_k s^(k-1): odd k give the even powers of s.
-        let (mut a_even, mut a_odd) = (zero, zero);
-        for k in (0..=self.order).rev() {
-            let (q, w) = (self.q[k], self.w[k]);
-            if k % 2 == 0 {
-                q_even = q_even * h2 + q;
-                w_even = w_even * h2 + w;
-                if k > 0 {
-                    a_odd = a_odd * h2 + w * k as f64;
-                }
-            } else {
-                q_odd = q_odd * h2 + q;
-                w_odd = w_odd * h2 + w;
-                a_even = a_even * h2 + w * k as f64;
-            }
-        }
-        let (q_odd, w_odd, a_odd) = (q_odd * h, w_odd * h, a_odd * h);
-        let state = |q: Quaternion<f64>, w, a| State {
-            q: q / q.norm(),
-            w,
-            a,
-        };
-        (
-            state(q_even - q_odd, w_even - w_odd, a_even - a_odd),
-            state(q_even + q_odd, w_even + w_odd, a_even + a_odd),
-        )
+        states_both_ways(&self.q[..=self.order], &self.w[..=self.order], h)
     }
 
     /// The state after a time `h` (the quaternion renormalised).
@@ -449,95 +433,44 @@ impl Expansion {
             a,
         }
     }
+}
 
-    /// Adds to the series its first variation along the change `(dw, da)` of `W` and `W'` at
-    /// the expansion point and `dc` of `C`, the rotation there held fixed, to the order where
-    /// the variation's terms at `h` fall within the tolerance (at most the series' own).
-    /// The products are always those of the series as expanded, so corrections added one
-    /// after another are all linearised at the same solution.
-    fn add_variation(
-        &mut self,
-        [dw, da, dc]: [&Vector3<f64>; 3],
-        h: f64,
-        velocity_scale: f64,
-        tolerance: f64,
-    ) {
-        #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
-        if std::is_x86_feature_detected!("avx") {
-            // SAFETY: the CPU has AVX.
-            return unsafe { self.add_variation_avx([dw, da, dc], h, velocity_scale, tolerance) };
-        }
-        self.add_variation_in::<F64x2x2>([dw, da, dc], h, velocity_scale, tolerance)
-    }
-
-    /// [`Self::add_variation`] compiled with AVX enabled.
-    ///
-    /// # Safety
-    /// The CPU must have AVX.
-    #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
-    #[target_feature(enable = "avx")]
-    unsafe fn add_variation_avx(
-        &mut self,
-        change: [&Vector3<f64>; 3],
-        h: f64,
-        velocity_scale: f64,
-        tolerance: f64,
-    ) {
-        self.add_variation_in::<F64x4>(change, h, velocity_scale, tolerance)
-    }
-
-    /// [`Self::add_variation`] in lanes `V`: the recursion of [`Self::expand_in`]
-    /// differentiated, `dq' = (dq (0, W) + q (0, dW)) / 2` and `dW'' = dW' x W + W' x dW + dC`.
-    #[inline(always)]
-    fn add_variation_in<V: Lanes>(
-        &mut self,
-        [dw, da, dc]: [&Vector3<f64>; 3],
-        h: f64,
-        velocity_scale: f64,
-        tolerance: f64,
-    ) {
-        let n = self.order;
-        let mut variation = Convolution::zeros();
-        let mut w = [Vector3::zeros(); ORDER + 1];
-        (w[0], w[1]) = (*dw, *da);
-        variation.set_w(0, dw);
-        variation.set_w(1, da);
-        self.w[0] += dw;
-        self.w[1] += da;
-        let larger = |a: f64, b: f64| if b > a { b } else { a };
-        let size = |q: &Quaternion<f64>, w: &Vector3<f64>| {
-            let q = q.coords.iter().fold(0.0, |m, x| larger(m, x.abs()));
-            w.iter().fold(q, |m, x| larger(m, x.abs() / velocity_scale))
-        };
-        // The variation's quaternion coefficient of the last order (zero at the start).
-        let mut q_last = Quaternion::new(0.0, 0.0, 0.0, 0.0);
-        // h^(order - 1) and h^order.
-        let mut powers = (1.0, 1.0);
-        for k in 0..n {
-            let (dq, dda) = Convolution::summed_products::<V, 2>(
-                [(&self.series, &variation), (&variation, &self.series)],
-                k,
-            );
-            let q = dq * (0.5 / (k + 1) as f64);
-            variation.set_q(k + 1, &q);
-            self.q[k + 1] += q;
-            if k + 2 <= n {
-                let ddw = if k == 0 { dda + dc } else { dda };
-                w[k + 2] = ddw / ((k + 1) * (k + 2)) as f64;
-                variation.set_w(k + 2, &w[k + 2]);
-                self.w[k + 2] += w[k + 2];
+/// The states at `-h` and `h` of the series with the coefficients `q`, `w` (the quaternions
+/// renormalised), from the even and odd parts of the series by Horner's rule in `h^2`: each coefficient used once for both.
+fn states_both_ways(q: &[Quaternion<f64>], w: &[Vector3<f64>], h: f64) -> (State, State) {
+    let h2 = h * h;
+    let zero = Vector3::zeros();
+    let (mut q_even, mut q_odd) = (
+        Quaternion::new(0.0, 0.0, 0.0, 0.0),
+        Quaternion::new(0.0, 0.0, 0.0, 0.0),
+    );
+    let (mut w_even, mut w_odd) = (zero, zero);
+    // W' = sum of k w_k s^(k-1): odd k give the even powers of s.
+    let (mut a_even, mut a_odd) = (zero, zero);
+    for k in (0..q.len()).rev() {
+        let (q, w) = (q[k], w[k]);
+        if k % 2 == 0 {
+            q_even = q_even * h2 + q;
+            w_even = w_even * h2 + w;
+            if k > 0 {
+                a_odd = a_odd * h2 + w * k as f64;
             }
-            let order = k + 1;
-            powers = (powers.1, powers.1 * h);
-            let q_before = std::mem::replace(&mut q_last, q);
-            if order >= MIN_ORDER
-                && size(&q_before, &w[order - 1]) * powers.0 <= tolerance
-                && size(&q, &w[order]) * powers.1 <= tolerance
-            {
-                return;
-            }
+        } else {
+            q_odd = q_odd * h2 + q;
+            w_odd = w_odd * h2 + w;
+            a_even = a_even * h2 + w * k as f64;
         }
     }
+    let (q_odd, w_odd, a_odd) = (q_odd * h, w_odd * h, a_odd * h);
+    let state = |q: Quaternion<f64>, w, a| State {
+        q: q / q.norm(),
+        w,
+        a,
+    };
+    (
+        state(q_even - q_odd, w_even - w_odd, a_even - a_odd),
+        state(q_even + q_odd, w_even + w_odd, a_even + a_odd),
+    )
 }
 
 /// Derivatives of the state with respect to `D` parameters, one column each: `dw`, `da` for `W`
@@ -797,14 +730,15 @@ pub(crate) struct Segment {
 }
 
 impl Segment {
-    fn new(e: &Expansion, start: f64, length: f64) -> Self {
-        let n = e.order;
+    /// The segment of the series with the coefficients `qs`, `ws` (from the start).
+    fn new(qs: &[Quaternion<f64>], ws: &[Vector3<f64>], start: f64, length: f64) -> Self {
+        let n = qs.len() - 1;
         let mut q = [Vector4::zeros(); ORDER + 1];
         let mut w = [Vector3::zeros(); ORDER + 1];
         let mut scale = 1.0;
         for k in 0..=n {
-            q[n - k] = e.q[k].coords * scale;
-            w[n - k] = e.w[k] * scale;
+            q[n - k] = qs[k].coords * scale;
+            w[n - k] = ws[k] * scale;
             scale *= length;
         }
         Self {
@@ -818,11 +752,21 @@ impl Segment {
         }
     }
 
-    /// The segment of an expansion that steps from `start` by both `length` and `-length`.
-    fn both_ways(e: &Expansion, start: f64, length: f64) -> Self {
+    /// The segment of a series that steps from `start` by both `length` and `-length`.
+    fn both_ways(q: &[Quaternion<f64>], w: &[Vector3<f64>], start: f64, length: f64) -> Self {
         Self {
             both_ways: true,
-            ..Self::new(e, start, length)
+            ..Self::new(q, w, start, length)
+        }
+    }
+
+    /// The segment of the expansion `e` from `start` by `length` (both ways if `both_ways`).
+    fn of(e: &Expansion, start: f64, length: f64, both_ways: bool) -> Self {
+        let n = e.order;
+        if both_ways {
+            Self::both_ways(&e.q[..=n], &e.w[..=n], start, length)
+        } else {
+            Self::new(&e.q[..=n], &e.w[..=n], start, length)
         }
     }
 
@@ -1054,20 +998,26 @@ pub(crate) fn flow_both_ways_with_variation<const D: usize>(
 }
 
 /// A knot interval's solution as the one expansion at its midpoint that covers the scaled time
-/// `[0, 1]` both ways, for Newton corrections added to the series as its first variation
+/// `[0, 1]` both ways, for Newton corrections added to the series as their first variation
 /// ([`Self::correct`]) rather than integrated again: the flow from the corrected midpoint
 /// state differs from the corrected series by terms of the order of the correction squared.
+/// The coefficients alone (1.2 kB), without the products' layout.
+#[derive(Clone, Debug)]
 pub(crate) struct MidpointSeries {
-    expansion: Expansion,
+    order: usize,
+    q: [Quaternion<f64>; ORDER + 1],
+    w: [Vector3<f64>; ORDER + 1],
     velocity_scale: f64,
     tolerance: f64,
 }
 
 impl MidpointSeries {
-    /// Room for a series, which [`Self::expand`] fills in place (it is 3 kB, moved at a cost).
+    /// Room for a series, which [`Self::expand`] fills in place.
     pub fn empty() -> Self {
         Self {
-            expansion: Expansion::empty(),
+            order: 0,
+            q: [Quaternion::new(0.0, 0.0, 0.0, 0.0); ORDER + 1],
+            w: [Vector3::zeros(); ORDER + 1],
             velocity_scale: 1.0,
             tolerance: 0.0,
         }
@@ -1076,29 +1026,108 @@ impl MidpointSeries {
     /// The expansion at `mid` over `[-1/2, 1/2]` ([`flow_both_ways`] with `half = 1/2`);
     /// false if one step does not cover both halves.
     pub fn expand(&mut self, mid: &State, c: &Vector3<f64>, accuracy: Accuracy) -> bool {
+        let mut e = Expansion::empty();
         self.velocity_scale = velocity_scale(mid, c);
         self.tolerance = accuracy.tolerance;
-        let step = self
-            .expansion
-            .expand(mid, c, 0.5, self.velocity_scale, accuracy);
+        let step = e.expand(mid, c, 0.5, self.velocity_scale, accuracy);
+        self.order = e.order;
+        let n = e.order;
+        self.q[..=n].copy_from_slice(&e.q[..=n]);
+        self.w[..=n].copy_from_slice(&e.w[..=n]);
         step >= 0.5
     }
 
     /// The states at `s = 0` and `s = 1`, the quaternions renormalised.
     pub fn ends(&self) -> (State, State) {
-        self.expansion.states_both_ways(0.5)
+        let n = self.order;
+        states_both_ways(&self.q[..=n], &self.w[..=n], 0.5)
     }
 
-    /// Adds the first variation along the change `(dW, dW', dC)` of the midpoint state.
+    /// Adds the first variation along the change `(dW, dW', dC)` of the midpoint state, the
+    /// rotation there held fixed, to the order where its terms at the ends fall within the
+    /// tolerance (at most the series' own). Corrections added one after another are each
+    /// linearised at the series as it stands, which differs from the expansion by the earlier
+    /// corrections: the difference is of their product, below the rounding of the terms.
     pub fn correct(&mut self, change: [&Vector3<f64>; 3]) {
-        self.expansion
-            .add_variation(change, 0.5, self.velocity_scale, self.tolerance);
+        #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+        if std::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU has AVX.
+            return unsafe { self.correct_avx(change) };
+        }
+        self.correct_in::<F64x2x2>(change)
+    }
+
+    /// [`Self::correct`] compiled with AVX enabled.
+    ///
+    /// # Safety
+    /// The CPU must have AVX.
+    #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+    #[target_feature(enable = "avx")]
+    unsafe fn correct_avx(&mut self, change: [&Vector3<f64>; 3]) {
+        self.correct_in::<F64x4>(change)
+    }
+
+    /// [`Self::correct`] in lanes `V`: the recursion of [`Expansion::expand_in`]
+    /// differentiated, `dq' = (dq (0, W) + q (0, dW)) / 2` and `dW'' = dW' x W + W' x dW + dC`.
+    #[inline(always)]
+    fn correct_in<V: Lanes>(&mut self, [dw, da, dc]: [&Vector3<f64>; 3]) {
+        const HALF: f64 = 0.5;
+        let n = self.order;
+        // The series laid out for the products, order by order as they are read: the
+        // variation usually stops well below the series' order.
+        let mut series = Convolution::zeros();
+        series.set_q(0, &self.q[0]);
+        series.set_w(0, &self.w[0]);
+        series.set_w(1, &self.w[1]);
+        let mut variation = Convolution::zeros();
+        let mut q = [Quaternion::new(0.0, 0.0, 0.0, 0.0); ORDER + 1];
+        let mut w = [Vector3::zeros(); ORDER + 1];
+        (w[0], w[1]) = (*dw, *da);
+        variation.set_w(0, dw);
+        variation.set_w(1, da);
+        let larger = |a: f64, b: f64| if b > a { b } else { a };
+        let size = |q: &Quaternion<f64>, w: &Vector3<f64>| {
+            let q = q.coords.iter().fold(0.0, |m, x| larger(m, x.abs()));
+            w.iter()
+                .fold(q, |m, x| larger(m, x.abs() / self.velocity_scale))
+        };
+        let mut last = n;
+        // HALF^(order - 1) and HALF^order.
+        let mut powers = (1.0, 1.0);
+        for k in 0..n {
+            if k > 0 {
+                series.set_q(k, &self.q[k]);
+                if k < n {
+                    series.set_w(k + 1, &self.w[k + 1]);
+                }
+            }
+            let products = Convolution::summed_products::<V, 2>(
+                [(&series, &variation), (&variation, &series)],
+                k,
+            );
+            variation.next_orders(k, products, dc, n, (&mut q, &mut w));
+            let order = k + 1;
+            powers = (powers.1, powers.1 * HALF);
+            if order >= MIN_ORDER
+                && size(&q[order - 1], &w[order - 1]) * powers.0 <= self.tolerance
+                && size(&q[order], &w[order]) * powers.1 <= self.tolerance
+            {
+                last = order;
+                break;
+            }
+        }
+        // The variation's coefficients up to its last order (and `W`'s one beyond).
+        for m in 0..=(last + 1).min(n) {
+            self.q[m] += q[m];
+            self.w[m] += w[m];
+        }
     }
 
     /// The dense output, as [`record_both_ways`] gives it.
     pub fn segments(&self, g: impl FnOnce(&State) -> Quaternion<f64>) -> Vec<Segment> {
         let (start, _) = self.ends();
-        let mut segment = Segment::both_ways(&self.expansion, 0.5, 0.5);
+        let n = self.order;
+        let mut segment = Segment::both_ways(&self.q[..=n], &self.w[..=n], 0.5, 0.5);
         segment.rotate(&g(&start));
         vec![segment]
     }
@@ -1116,11 +1145,7 @@ pub(crate) fn record_both_ways(
     // Usually the one segment of the expansion at the midpoint.
     let mut segments = Vec::with_capacity(1);
     let (start, end) = flow_both_ways(mid, c, 0.5, accuracy, |e, s, h, both_ways| {
-        segments.push(if both_ways {
-            Segment::both_ways(e, 0.5 + s, h)
-        } else {
-            Segment::new(e, 0.5 + s, h)
-        });
+        segments.push(Segment::of(e, 0.5 + s, h, both_ways));
     })?;
     let g = g(&start);
     for segment in &mut segments {
@@ -1145,7 +1170,7 @@ pub(crate) fn record(
     // growing from one would copy it.
     let mut segments = Vec::with_capacity(2);
     let end = flow(start, c, span, accuracy, |e, s, h| {
-        segments.push(Segment::new(e, s, h))
+        segments.push(Segment::of(e, s, h, false))
     })?;
     Some((end, segments))
 }
@@ -1314,12 +1339,26 @@ mod tests {
                 assert_eq!(x.to_bits(), y.to_bits());
                 assert_eq!(sse2.order, avx.order);
                 assert_eq!(bits(&sse2), bits(&avx));
-                // And the variations added to them.
+                // And the corrections added to their series.
                 let change = [1e-6 * seed, -2e-7, 3e-7].map(|x| Vector3::new(x, -x, 0.5 * x));
                 let change = [&change[0], &change[1], &change[2]];
-                sse2.add_variation_in::<F64x2x2>(change, target, 2.0, accuracy.tolerance);
+                let series = |e: &Expansion| MidpointSeries {
+                    order: e.order,
+                    q: e.q,
+                    w: e.w,
+                    velocity_scale: 2.0,
+                    tolerance: accuracy.tolerance,
+                };
+                let (mut sse2, mut avx) = (series(&sse2), series(&avx));
+                sse2.correct_in::<F64x2x2>(change);
                 // SAFETY: the CPU has AVX (checked above).
-                unsafe { avx.add_variation_avx(change, target, 2.0, accuracy.tolerance) };
+                unsafe { avx.correct_avx(change) };
+                let bits = |s: &MidpointSeries| -> Vec<u64> {
+                    let q = s.q.iter().flat_map(|q| q.coords.iter().copied());
+                    q.chain(s.w.iter().flat_map(|w| w.iter().copied()))
+                        .map(f64::to_bits)
+                        .collect()
+                };
                 assert_eq!(bits(&sse2), bits(&avx));
             }
         }
