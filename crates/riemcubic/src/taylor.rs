@@ -72,13 +72,12 @@ pub(crate) const FIRST_SHOT: Accuracy = Accuracy {
 /// For Newton on one Hermite problem when only the solution is kept. From the fourth-order
 /// first guess (residuals of 1e-5 to 2e-4 on smooth data) one rough shot usually suffices,
 /// and its Jacobian also serves the accurate corrections. Measured on the benchmark's 1e4
-/// smooth intervals: after a shot to 1e-9 with variations to 1e-5, one accurate expansion
-/// with one correction in its series ends 93 % of the solves and with two 5 %; shots to 1e-8
-/// (variations to 1e-5 or 1e-4, order 16) were no faster.
+/// smooth intervals: after this shot, one accurate expansion with one correction in its
+/// series ends 90 % of the solves and with two 6 % (2.4 % need more than one expansion, 1.1 %
+/// more than linear corrections), for 1.8 % fewer instructions than after a shot to 1e-9 with
+/// variations to 1e-5; variations to 1e-3, or a flow to 1e-7, took more.
 pub(crate) const ROUGH_HERMITE: Accuracy = Accuracy {
-    tolerance: 1e-9,
-    variation_tolerance: 1e-5,
-    max_order: 18,
+    variation_tolerance: 1e-4,
     ..ROUGH
 };
 /// For moving a first guess to the interval's midpoint, whose own error is 1e-5 or more: the
