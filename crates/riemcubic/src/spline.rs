@@ -14,7 +14,7 @@ use crate::midpoint::{self, Unknowns};
 use crate::piece::Piece;
 use crate::right_division::right_divide_into;
 use crate::so3;
-use crate::taylor::{Accuracy, MidpointSeries, Segment, FIRST_SHOT, ROUGH};
+use crate::taylor::{Accuracy, MidpointSeries, Segment, ROUGH};
 use crate::validate;
 use rayon::prelude::*;
 use std::sync::OnceLock;
@@ -80,7 +80,7 @@ const ROUGH_C2_TARGET: f64 = 1e-5;
 /// this: Newton's step then lands at about `e^2 / 100` and each accurate sweep with the
 /// shot's derivatives gains a factor of about `e / 50`, so the polish converges in three
 /// sweeps (four from 1e-2). Measured on the benchmark's splines, whose first C2 residual is
-/// 2.2e-3, 3.2e-3 and 5.2e-3 at N = 1e2, 1e4 and 1e5: at 1e4, 1.3e-7, 2.2e-11 and 2.1e-15.
+/// 2.2e-3, 3.2e-3 and 5.2e-3 at N = 1e2, 1e4 and 1e5: at 1e4, 1.3e-7, 2.2e-11 and 2.0e-15.
 const DIRECT_C2_TARGET: f64 = 1e-2;
 /// Newton steps after the accurate sweep of the joint iteration, with the last rough derivatives.
 const POLISH_ITERATIONS: usize = 4;
@@ -744,7 +744,7 @@ impl C2Problem<'_> {
             None => self.first_guesses(&v)?,
         };
         let mut intervals = Sweep::new();
-        if !self.rough(&v, &guesses, FIRST_SHOT, &mut intervals) {
+        if !self.rough(&v, &guesses, ROUGH, &mut intervals) {
             return None;
         }
         let mut m = self.measure(&intervals);

@@ -52,22 +52,16 @@ pub(crate) const ACCURATE_LONG: Accuracy = Accuracy {
 /// The order may go up to 16: a step then often spans the whole interval, and the series of
 /// the variations stops by its own tolerance, usually well below that order. From residuals of
 /// 1e-5 (where the C2 iteration's rough phase ends) the Jacobian is needed to about 1e-5: it
-/// then differs from the solution's by no more than it would anyway at that distance.
+/// then differs from the solution's by no more than it would anyway at that distance. Also
+/// the C2 iteration's first shot, from the fourth-order model's guess (residuals `e` of 1e-3
+/// to 1e-2), whose step lands at about `e^2 / 100`: a shot to 1e-7 with variations to 1e-4
+/// took 2 % fewer instructions on the benchmark's splines with the same residuals after it,
+/// but one case fewer of the slow natural property's 300 converged (seed 7: 50, against 51).
 pub(crate) const ROUGH: Accuracy = Accuracy {
     tolerance: 1e-8,
     variation_tolerance: 1e-5,
     max_order: 16,
     max_steps: 500,
-};
-/// For the C2 iteration's first shot, from the fourth-order model's guess (residuals `e` of
-/// 1e-3 to 1e-2): its step lands at about `e^2 / 100`, which this resolves. Measured on the
-/// benchmark's splines at 1e4 (and 1e5): the accurate sweeps after it see the same residuals
-/// as after a shot of [`ROUGH`] (1.3e-7, 2.2e-11, 2.1e-15), for 2 % fewer instructions;
-/// variations to 1e-3 saved 1.5 % more but left the last residual at 9.5e-15 at 1e5.
-pub(crate) const FIRST_SHOT: Accuracy = Accuracy {
-    tolerance: 1e-7,
-    variation_tolerance: 1e-4,
-    ..ROUGH
 };
 /// For Newton on one Hermite problem when only the solution is kept. From the fourth-order
 /// first guess (residuals of 1e-5 to 2e-4 on smooth data) one rough shot usually suffices,
