@@ -237,7 +237,7 @@ pub(crate) fn correct(series: &mut MidpointSeries, d: &Unknowns) {
 
 /// The dense output of a series, moved onto `x(0) = x0`.
 pub(crate) fn segments_of(x0: &UnitQuaternion<f64>, series: &MidpointSeries) -> Vec<Segment> {
-    series.segments(|start| x0.quaternion() * start.q.conjugate())
+    series.segments(|start| x0.quaternion() * start.conjugate())
 }
 
 /// The first guess of the unknowns: [`HermiteData::first_guess`] moved to the midpoint.

@@ -1116,12 +1116,16 @@ impl MidpointSeries {
         }
     }
 
-    /// The dense output, as [`record_both_ways`] gives it.
-    pub fn segments(&self, g: impl FnOnce(&State) -> Quaternion<f64>) -> Vec<Segment> {
-        let (start, _) = self.ends();
+    /// The dense output, as [`record_both_ways`] gives it: the rotation left-multiplied by
+    /// `g(x(0))`, with `x(0)` the series' (normalised) rotation at `s = 0`.
+    pub fn segments(&self, g: impl FnOnce(&Quaternion<f64>) -> Quaternion<f64>) -> Vec<Segment> {
         let n = self.order;
+        let mut start = self.q[n];
+        for q in self.q[..n].iter().rev() {
+            start = start * -0.5 + q;
+        }
         let mut segment = Segment::both_ways(&self.q[..=n], &self.w[..=n], 0.5, 0.5);
-        segment.rotate(&g(&start));
+        segment.rotate(&g(&(start / start.norm())));
         vec![segment]
     }
 }
