@@ -340,7 +340,7 @@ struct Interval {
     dense: Dense,
 }
 
-/// An interval's dense output: none for rough shots and unrecorded flows; a flow's segments;
+/// An interval's dense output: none for rough shots; an accurate flow's segments;
 /// or the series of its one expansion, which the Newton corrections that follow can still
 /// move ([`MidpointSeries::correct`]), with the unknowns it was expanded at.
 enum Dense {
@@ -632,45 +632,30 @@ impl C2Problem<'_> {
     }
 
     /// Every interval of the filled `sweep` integrated accurately from `unknowns`, with the
-    /// derivatives of its last rough fill; false if any flow fails. With `record`, each keeps
-    /// its dense output.
-    fn accurate(
-        &self,
-        v: &[Vector3<f64>],
-        unknowns: &[Unknowns],
-        record: bool,
-        sweep: &mut Sweep,
-    ) -> bool {
-        sweep.fill_accurate(|k, response, _| self.flow(v, k, &unknowns[k], record, response))
+    /// derivatives of its last rough fill, each keeping its dense output; false if any flow
+    /// fails.
+    fn accurate(&self, v: &[Vector3<f64>], unknowns: &[Unknowns], sweep: &mut Sweep) -> bool {
+        sweep.fill_accurate(|k, response, _| self.flow(v, k, &unknowns[k], response))
     }
 
-    /// Interval `k` integrated accurately from `unknowns`, linearised with `response`; with
-    /// `record`, keeping its series where one expansion covers it, else its segments.
+    /// Interval `k` integrated accurately from `unknowns`, linearised with `response`, keeping
+    /// its series where one expansion covers it, else its segments.
     fn flow(
         &self,
         v: &[Vector3<f64>],
         k: usize,
         unknowns: &Unknowns,
-        record: bool,
         response: &Response,
     ) -> Option<Interval> {
         let data = self.data(v, k);
-        let series = record
-            .then(|| midpoint::accurate_series(&data, unknowns))
-            .flatten();
-        let (residual, accelerations, dense) = match series {
+        let (residual, accelerations, dense) = match midpoint::accurate_series(&data, unknowns) {
             Some((residual, accelerations, series)) => {
                 (residual, accelerations, Dense::Series(series, *unknowns))
             }
             None => {
                 let (residual, accelerations, segments) =
-                    midpoint::accurate(&data, unknowns, record)?;
-                let dense = if record {
-                    Dense::Segments(segments)
-                } else {
-                    Dense::Unrecorded
-                };
-                (residual, accelerations, dense)
+                    midpoint::accurate(&data, unknowns, true)?;
+                (residual, accelerations, Dense::Segments(segments))
             }
         };
         Interval::new(
@@ -723,7 +708,7 @@ impl C2Problem<'_> {
                     );
                 }
             }
-            self.flow(v, k, &unknowns[k], true, response)
+            self.flow(v, k, &unknowns[k], response)
         })
     }
 
@@ -799,7 +784,7 @@ impl C2Problem<'_> {
         v.iter_mut().zip(&step).for_each(|(v, s)| *v += s);
         // The accurate sweep keeps each interval's series (or, where one expansion does not
         // cover it, its segments); the Newton steps after it are added to the series.
-        if !self.accurate(&v, &unknowns, true, &mut intervals) {
+        if !self.accurate(&v, &unknowns, &mut intervals) {
             return None;
         }
         m = self.measure(&intervals);
