@@ -96,12 +96,15 @@ impl HermiteData {
     /// exact by five-point Gauss-Legendre, `N` being of degree six) then solves to fourth order,
     /// with `W'(0) = phi''(0)` and `C` those of the cubic (`P` starts with `N(0) s^3 / 6`).
     pub fn first_guess(&self) -> Unknowns {
-        let (a0, c, _) = self.fourth_order(self.chord());
+        let (a0, c, _, _) = self.fourth_order(self.chord());
         unknowns(&a0, &c)
     }
 
-    /// [`Self::first_guess`] as `(W'(0), C, int N)`, `r` the [`chord`](Self::chord).
-    fn fourth_order(&self, r: Vector3<f64>) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+    /// [`Self::first_guess`] as `(W'(0), C, int N, phi'(1))`, `r` the [`chord`](Self::chord).
+    fn fourth_order(
+        &self,
+        r: Vector3<f64>,
+    ) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>) {
         // Gauss-Legendre nodes and weights on [0, 1].
         const GAUSS: [(f64, f64); 5] = [
             (0.046_910_077_030_668_004, 0.118_463_442_528_094_54),
@@ -131,7 +134,7 @@ impl HermiteData {
         let half_turn = 0.5 * r.cross(&self.w1);
         let w1 = self.w1 + half_turn + r.cross(&half_turn) / 6.0;
         let (a0, c) = self.cubic(r - shift, w1 - slope_shift);
-        (a0, c, integral)
+        (a0, c, integral, w1)
     }
 
     /// `W'(0)` and `W'(1)` of the fourth-order solution ([`Self::first_guess`]), `r` the
@@ -140,9 +143,7 @@ impl HermiteData {
     /// `s = 1` with `phi = r`, `phi' = J_r^-1(r) W1` and `phi'' = A0 + C + int N` (the
     /// shifted cubic's, plus `P''(1)`).
     pub fn fourth_order_accelerations(&self, r: Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
-        let (a0, c, integral) = self.fourth_order(r);
-        let half_turn = 0.5 * r.cross(&self.w1);
-        let d1 = self.w1 + half_turn + r.cross(&half_turn) / 6.0;
+        let (a0, c, integral, d1) = self.fourth_order(r);
         let d2 = a0 + c + integral;
         let end =
             d2 - 0.5 * r.cross(&d2) + (d1.cross(&r.cross(&d1)) + r.cross(&r.cross(&d2))) / 6.0;

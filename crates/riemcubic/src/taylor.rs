@@ -368,11 +368,7 @@ impl Expansion {
         series.set_q(0, &q[0]);
         series.set_w(0, &w[0]);
         series.set_w(1, &w[1]);
-        let larger = |a: f64, b: f64| if b > a { b } else { a };
-        let size = |q: &Quaternion<f64>, w: &Vector3<f64>| {
-            let q = q.coords.iter().fold(0.0, |m, x| larger(m, x.abs()));
-            w.iter().fold(q, |m, x| larger(m, x.abs() / velocity_scale))
-        };
+        let size = |q: &Quaternion<f64>, w: &Vector3<f64>| coefficient_size(q, w, velocity_scale);
         // target^(order - 1) and target^order.
         let mut powers = (1.0, 1.0);
         for k in 0..accuracy.max_order {
@@ -428,8 +424,17 @@ impl Expansion {
     }
 }
 
+/// The largest entry of the coefficients `q` and `w` of one order, `w`'s relative to
+/// `velocity_scale`: what the truncation tolerances measure. NaN entries are passed over.
+fn coefficient_size(q: &Quaternion<f64>, w: &Vector3<f64>, velocity_scale: f64) -> f64 {
+    let larger = |a: f64, b: f64| if b > a { b } else { a };
+    let q = q.coords.iter().fold(0.0, |m, x| larger(m, x.abs()));
+    w.iter().fold(q, |m, x| larger(m, x.abs() / velocity_scale))
+}
+
 /// The states at `-h` and `h` of the series with the coefficients `q`, `w` (the quaternions
-/// renormalised), from the even and odd parts of the series by Horner's rule in `h^2`: each coefficient used once for both.
+/// renormalised), from the even and odd parts of the series by Horner's rule in `h^2`: each
+/// coefficient used once for both.
 fn states_both_ways(q: &[Quaternion<f64>], w: &[Vector3<f64>], h: f64) -> (State, State) {
     let h2 = h * h;
     let zero = Vector3::zeros();
@@ -1078,21 +1083,15 @@ impl MidpointSeries {
         (w[0], w[1]) = (*dw, *da);
         variation.set_w(0, dw);
         variation.set_w(1, da);
-        let larger = |a: f64, b: f64| if b > a { b } else { a };
-        let size = |q: &Quaternion<f64>, w: &Vector3<f64>| {
-            let q = q.coords.iter().fold(0.0, |m, x| larger(m, x.abs()));
-            w.iter()
-                .fold(q, |m, x| larger(m, x.abs() / self.velocity_scale))
-        };
+        let scale = self.velocity_scale;
+        let size = |q: &Quaternion<f64>, w: &Vector3<f64>| coefficient_size(q, w, scale);
         let mut last = n;
         // HALF^(order - 1) and HALF^order.
         let mut powers = (1.0, 1.0);
         for k in 0..n {
             if k > 0 {
                 series.set_q(k, &self.q[k]);
-                if k < n {
-                    series.set_w(k + 1, &self.w[k + 1]);
-                }
+                series.set_w(k + 1, &self.w[k + 1]);
             }
             let products = Convolution::summed_products::<V, 2>(
                 [(&series, &variation), (&variation, &series)],
