@@ -21,7 +21,7 @@ use crate::hermite::{self, finite, HermiteData, ACCEPT, TARGET};
 use crate::newton;
 use crate::right_division::right_divide;
 use crate::so3;
-use crate::symmetries;
+use crate::symmetries::{self, EndResponses};
 use crate::taylor::{
     self, Accuracy, MidpointSeries, Segment, State, ACCURATE, COARSE, ROUGH_HERMITE,
 };
@@ -105,33 +105,39 @@ fn inverse_jacobian(shot: &Shot) -> Option<SMatrix<f64, 9, 9>> {
     right_divide::<9, 18>(&shot.basis, &shot.along_basis)
 }
 
-/// The flow from `p` with the responses of both ends along its basis.
-#[allow(clippy::type_complexity)]
-#[inline(always)]
-fn flow_with_responses(
-    p: &Unknowns,
-    accuracy: Accuracy,
-) -> Option<([State; 2], SMatrix<f64, 9, 9>, [[SVector<f64, 9>; 9]; 2])> {
-    let (mid, c) = midpoint(p);
-    symmetries::flow_both_ways_with_responses(&mid, &c, accuracy)
+impl Shot {
+    /// Room for a shot, which [`shoot_into`] fills.
+    pub fn zeros() -> Self {
+        Self {
+            residual: Residual::zeros(),
+            along_basis: SMatrix::zeros(),
+            basis: SMatrix::zeros(),
+        }
+    }
 }
 
-/// The shot with the ends `[back, forward]` and their responses `y` along `basis`.
+/// The shot from `p` written into `shot` (in place: its 1.4 kB, returned, were copied several
+/// times), with the responses of both ends along its basis into `y`. Returns the ends, or
+/// `None` if the flow fails or the shot is not finite.
 #[inline(always)]
-fn shot(
+fn shoot_into(
     data: &HermiteData,
-    [back, forward]: &[State; 2],
-    basis: SMatrix<f64, 9, 9>,
-    [y_back, y_forward]: &[[SVector<f64, 9>; 9]; 2],
-) -> Option<Shot> {
+    p: &Unknowns,
+    accuracy: Accuracy,
+    shot: &mut Shot,
+    y: &mut EndResponses,
+) -> Option<[State; 2]> {
+    let (mid, c) = midpoint(p);
+    let ends = symmetries::flow_both_ways_with_responses(&mid, &c, accuracy, &mut shot.basis, y)?;
+    let [back, forward] = &ends;
+    let [y_back, y_forward] = &*y;
     let (residual, e, relative) = self::residual(data, back, forward);
     // x(0) -> x(0) exp(xi_0) and x(1) -> x(1) exp(xi_1) move y = x(1)^-1 x(0) x0^-1 x1 to
     // exp(R xi_0 - xi_1) y, R the rotation `relative`, and e = log(y) by J_l^-1(e) times that.
     let inverse = so3::left_jacobian_inverse(&e);
     let turn = inverse * relative.to_rotation_matrix();
-    let mut along_basis = SMatrix::<f64, 9, 9>::zeros();
     for (j, (b, f)) in y_back.iter().zip(y_forward).enumerate() {
-        let mut column = along_basis.column_mut(j);
+        let mut column = shot.along_basis.column_mut(j);
         column
             .fixed_rows_mut::<3>(0)
             .copy_from(&b.fixed_rows::<3>(0));
@@ -142,32 +148,32 @@ fn shot(
             .fixed_rows_mut::<3>(6)
             .copy_from(&(turn * b.fixed_rows::<3>(6) - inverse * f.fixed_rows::<3>(6)));
     }
-    (finite(&residual) && finite(&along_basis)).then_some(Shot {
-        residual,
-        along_basis,
-        basis,
-    })
+    shot.residual = residual;
+    (finite(&shot.residual) && finite(&shot.along_basis)).then_some(ends)
 }
 
-fn shoot(data: &HermiteData, p: &Unknowns, accuracy: Accuracy) -> Option<Shot> {
-    let (ends, basis, y) = flow_with_responses(p, accuracy)?;
-    shot(data, &ends, basis, &y)
+/// The shot from `p`, boxed: Newton moves it about.
+fn shoot(data: &HermiteData, p: &Unknowns, accuracy: Accuracy) -> Option<Box<Shot>> {
+    let mut shot = Box::new(Shot::zeros());
+    let mut y = [[SVector::zeros(); 9]; 2];
+    shoot_into(data, p, accuracy, &mut shot, &mut y)?;
+    Some(shot)
 }
 
-/// [`shoot`] with the [`Accelerations`] at the ends.
+/// The shot from `p` into `shot`, and the [`Accelerations`] at its ends.
 pub(crate) fn shoot_with_accelerations(
     data: &HermiteData,
     p: &Unknowns,
     accuracy: Accuracy,
-) -> Option<(Shot, Accelerations)> {
-    let (ends, basis, y) = flow_with_responses(p, accuracy)?;
+    shot: &mut Shot,
+) -> Option<Accelerations> {
+    let mut y = [[SVector::zeros(); 9]; 2];
+    let ends = shoot_into(data, p, accuracy, shot, &mut y)?;
     // Rows 3..6 of each response are those of W'.
-    let along_basis = SMatrix::<f64, 6, 9>::from_fn(|i, j| y[i / 3][j][3 + i % 3]);
-    let accelerations = Accelerations {
+    Some(Accelerations {
         values: [ends[0].a, ends[1].a],
-        along_basis,
-    };
-    Some((shot(data, &ends, basis, &y)?, accelerations))
+        along_basis: SMatrix::<f64, 6, 9>::from_fn(|i, j| y[i / 3][j][3 + i % 3]),
+    })
 }
 
 /// The accurate flow from `p`: its residual, `W'(0)` and `W'(1)`, and, with `record`, the
@@ -252,7 +258,7 @@ fn damped_newton(
     p: Unknowns,
     accuracy: Accuracy,
     target: f64,
-) -> Result<(Unknowns, Shot, bool), f64> {
+) -> Result<(Unknowns, Box<Shot>, bool), f64> {
     newton::damped(
         p,
         target,

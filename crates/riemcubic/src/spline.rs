@@ -614,8 +614,9 @@ impl C2Problem<'_> {
     ) -> bool {
         sweep.fill_rough(self.h.len(), |k, response| {
             let data = self.data(v, k);
-            let (shot, accelerations) =
-                midpoint::shoot_with_accelerations(&data, &unknowns[k], accuracy)?;
+            let mut shot = midpoint::Shot::zeros();
+            let accelerations =
+                midpoint::shoot_with_accelerations(&data, &unknowns[k], accuracy, &mut shot)?;
             if !response.fill(&shot, &accelerations) {
                 return None;
             }

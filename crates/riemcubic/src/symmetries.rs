@@ -178,16 +178,24 @@ fn unit_variation<const F: usize>(free: &[usize]) -> (Variation<F>, SMatrix<f64,
     (variation, unit(6))
 }
 
-/// The columns of a variation as responses.
-fn responses<const F: usize>(v: &Variation<F>) -> [Nine; 9] {
-    let mut all = [Nine::zeros(); 9];
-    for (j, response) in all.iter_mut().take(F).enumerate() {
+/// The responses at either end of a flow both ways, `[s = -1/2, s = 1/2]`, each by columns.
+pub(crate) type EndResponses = [[Nine; 9]; 2];
+
+/// The columns of a variation as the first `F` responses of `out`.
+fn write_responses<const F: usize>(v: &Variation<F>, out: &mut [Nine; 9]) {
+    for (j, response) in out.iter_mut().take(F).enumerate() {
         *response = stack(
             &v.dw.column(j).into(),
             &v.da.column(j).into(),
             &v.xi.column(j).into(),
         );
     }
+}
+
+/// The columns of a variation as responses, the others zero.
+fn responses<const F: usize>(v: &Variation<F>) -> [Nine; 9] {
+    let mut all = [Nine::zeros(); 9];
+    write_responses(v, &mut all);
     all
 }
 
@@ -203,19 +211,21 @@ fn integrated<const F: usize>(
     Some((end, responses(&v)))
 }
 
-/// The flow both ways over `s` in `[-1/2, 1/2]`, and the responses at either end to the unit
-/// directions of `free`.
-#[allow(clippy::type_complexity)]
+/// The flow both ways over `s` in `[-1/2, 1/2]`, with the responses at either end to the unit
+/// directions of `free` written as the first `F` of `responses`.
 fn integrated_both_ways<const F: usize>(
     mid: &State,
     c: &Vector3<f64>,
     accuracy: Accuracy,
     free: &[usize],
-) -> Option<([State; 2], [[Nine; 9]; 2])> {
+    responses: &mut EndResponses,
+) -> Option<[State; 2]> {
     let (variation, dc) = unit_variation::<F>(free);
     let (back, forward, v_back, v_forward) =
         taylor::flow_both_ways_with_variation(mid, c, 0.5, accuracy, variation, &dc)?;
-    Some(([back, forward], [responses(&v_back), responses(&v_forward)]))
+    write_responses(&v_back, &mut responses[0]);
+    write_responses(&v_forward, &mut responses[1]);
+    Some([back, forward])
 }
 
 /// The Jacobian of the response with respect to `(W(0), W'(0), C)` from the responses to the
@@ -295,26 +305,29 @@ pub(crate) fn flow_with_jacobian<const D: usize>(
 /// integrated unit directions, then the independent symmetry directions), and the responses
 /// of the states at `-1/2` and `1/2` to each (`xi` with the rotation at `mid` fixed). A Newton
 /// step solves with the residual's derivative along `B`, formed from the responses like a
-/// Jacobian, and maps back by `B`, so the Jacobian itself is never formed.
-#[allow(clippy::type_complexity)]
+/// Jacobian, and maps back by `B`, so the Jacobian itself is never formed. `B` and the
+/// responses are written in place, every entry (returned, their 2 kB were copied several
+/// times on their way to the shot).
 #[inline(always)]
 pub(crate) fn flow_both_ways_with_responses(
     mid: &State,
     c: &Vector3<f64>,
     accuracy: Accuracy,
-) -> Option<([State; 2], SMatrix<f64, 9, 9>, [[Nine; 9]; 2])> {
+    basis: &mut SMatrix<f64, 9, 9>,
+    responses: &mut EndResponses,
+) -> Option<[State; 2]> {
     let directions = directions(mid, c);
     let mut split = Split::new(&directions);
     let free = &split.free[..split.integrated];
-    let (ends, mut responses) = match split.integrated {
-        4 => integrated_both_ways::<4>(mid, c, accuracy, free)?,
-        5 => integrated_both_ways::<5>(mid, c, accuracy, free)?,
+    let ends = match split.integrated {
+        4 => integrated_both_ways::<4>(mid, c, accuracy, free, responses)?,
+        5 => integrated_both_ways::<5>(mid, c, accuracy, free, responses)?,
         _ => {
             split = Split::none();
-            integrated_both_ways::<9>(mid, c, accuracy, &split.free)?
+            integrated_both_ways::<9>(mid, c, accuracy, &split.free, responses)?
         }
     };
-    let mut basis = SMatrix::<f64, 9, 9>::zeros();
+    basis.fill(0.0);
     for (j, &r) in split.free[..split.integrated].iter().enumerate() {
         basis[(r, j)] = 1.0;
     }
@@ -327,7 +340,7 @@ pub(crate) fn flow_both_ways_with_responses(
             responses[end][split.integrated + j] = known[column];
         }
     }
-    Some((ends, basis, responses))
+    Some(ends)
 }
 
 #[cfg(test)]
@@ -405,8 +418,11 @@ mod tests {
                 Vector3::new(-25.0, 35.0, 20.0),
             ),
         ] {
-            let (ends, basis, fast) = flow_both_ways_with_responses(&mid, &c, ACCURATE).unwrap();
-            let (full_ends, full) = integrated_both_ways::<9>(&mid, &c, ACCURATE, &all).unwrap();
+            let (mut basis, mut fast) = (SMatrix::zeros(), [[Nine::zeros(); 9]; 2]);
+            let ends =
+                flow_both_ways_with_responses(&mid, &c, ACCURATE, &mut basis, &mut fast).unwrap();
+            let mut full = [[Nine::zeros(); 9]; 2];
+            let full_ends = integrated_both_ways::<9>(&mid, &c, ACCURATE, &all, &mut full).unwrap();
             let inverse = basis.try_inverse().unwrap();
             for end in 0..2 {
                 assert_eq!(ends[end], full_ends[end]);
