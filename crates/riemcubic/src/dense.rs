@@ -4,8 +4,8 @@
 
 use nalgebra::{Quaternion, SVector, Vector3, Vector4};
 
-use crate::piece::Piece;
-use crate::taylor::ORDER;
+use crate::piece::Solved;
+use crate::taylor::{lower_end, MidpointSeries, ORDER};
 
 /// `k (k - 1) ... (k - n + 1)` for `n` = 0, 1, 2, at `ORDER - m` for `m` in `0..=ORDER`
 /// (highest power first, as the coefficients): the factors by which differentiating `n`
@@ -165,40 +165,68 @@ pub(crate) struct PackedSegments {
 
 impl PackedSegments {
     /// Packs the pieces, freeing each once packed.
-    pub fn new(pieces: Vec<Piece>) -> Self {
-        let segments = pieces.iter().map(|p| p.segments().len()).sum();
-        let coefficients = pieces
-            .iter()
-            .flat_map(Piece::segments)
-            .map(|s| s.polynomials().w.len())
-            .sum();
+    pub fn new(solved: Vec<Solved>) -> Self {
+        let (mut segments, mut coefficients) = (0, 0);
+        for s in &solved {
+            match s {
+                Solved::Piece(piece) => {
+                    segments += piece.segments().len();
+                    coefficients += piece
+                        .segments()
+                        .iter()
+                        .map(|s| s.polynomials().w.len())
+                        .sum::<usize>();
+                }
+                Solved::Series(series, _) => {
+                    segments += 1;
+                    coefficients += series.order() + 1;
+                }
+            }
+        }
         let mut packed = Self {
-            first: Vec::with_capacity(pieces.len() + 1),
+            first: Vec::with_capacity(solved.len() + 1),
             headers: Vec::with_capacity(segments),
             q: Vec::with_capacity(coefficients),
             w: Vec::with_capacity(coefficients),
         };
         packed.first.push(0);
-        for piece in pieces {
-            for segment in piece.segments() {
-                let p = segment.polynomials();
-                packed.headers.push(Header {
-                    lower: segment.lower(),
-                    start: segment.start,
-                    inverse_length: p.inverse_length,
-                    both_ways: p.both_ways,
-                    offset: packed.w.len(),
-                    len: p.w.len(),
-                });
-                packed.q.extend_from_slice(p.q);
-                packed.w.extend_from_slice(p.w);
+        for s in solved {
+            match s {
+                Solved::Piece(piece) => {
+                    for segment in piece.segments() {
+                        let p = segment.polynomials();
+                        packed.push_header(segment.start, segment.length, p.both_ways, p.w.len());
+                        packed.q.extend_from_slice(p.q);
+                        packed.w.extend_from_slice(p.w);
+                    }
+                }
+                Solved::Series(series, x0) => {
+                    packed.push_header(
+                        MidpointSeries::SEGMENT_START,
+                        MidpointSeries::SEGMENT_LENGTH,
+                        true,
+                        series.order() + 1,
+                    );
+                    series.append_segment(Solved::onto(&x0), &mut packed.q, &mut packed.w);
+                }
             }
             packed.first.push(packed.headers.len());
         }
         packed
     }
 
-    /// The polynomials of the segments of interval `k`, in the order of `s`.
+    /// The header of a segment whose `len` coefficients are appended next.
+    fn push_header(&mut self, start: f64, length: f64, both_ways: bool, len: usize) {
+        self.headers.push(Header {
+            lower: lower_end(start, length, both_ways),
+            start,
+            inverse_length: 1.0 / length,
+            both_ways,
+            offset: self.w.len(),
+            len,
+        });
+    }
+
     pub fn segments(&self, k: usize) -> impl Iterator<Item = Polynomials<'_>> {
         self.headers[self.first[k]..self.first[k + 1]]
             .iter()
@@ -327,6 +355,56 @@ mod tests {
             assert!(
                 (energy - expected).abs() < 1e-10 * expected,
                 "{energy} against {expected}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_series_packs_as_its_segment() {
+        // Packed straight from a midpoint series, beside a piece of two segments: the same
+        // headers and coefficients, to the last bit, as its segment built and packed.
+        use crate::piece::Piece;
+        use crate::taylor::MidpointSeries;
+        use nalgebra::UnitQuaternion;
+        let mid = State {
+            q: Quaternion::identity(),
+            w: Vector3::new(0.4, -0.3, 0.2),
+            a: Vector3::new(0.1, 0.25, -0.2),
+        };
+        let c = Vector3::new(-0.3, 0.2, 0.15);
+        let mut series = Box::new(MidpointSeries::empty());
+        assert!(series.expand(&mid, &c, ACCURATE));
+        let x0 = UnitQuaternion::from_euler_angles(0.3, -1.1, 2.0);
+        let built = Piece::new(series.segments(Solved::onto(&x0)));
+        let (_, other) = record(&mid, &(c * 30.0), 1.0, ACCURATE).unwrap();
+        assert!(other.len() >= 2);
+        let direct = PackedSegments::new(vec![
+            Solved::Piece(Piece::new(other.clone())),
+            Solved::Series(series, x0),
+        ]);
+        let reference =
+            PackedSegments::new(vec![Solved::Piece(Piece::new(other)), Solved::Piece(built)]);
+        assert_eq!(direct.first, reference.first);
+        assert_eq!(direct.q, reference.q);
+        assert_eq!(direct.w, reference.w);
+        for (a, b) in direct.headers.iter().zip(&reference.headers) {
+            assert_eq!(
+                (
+                    a.lower,
+                    a.start,
+                    a.inverse_length,
+                    a.both_ways,
+                    a.offset,
+                    a.len
+                ),
+                (
+                    b.lower,
+                    b.start,
+                    b.inverse_length,
+                    b.both_ways,
+                    b.offset,
+                    b.len
+                )
             );
         }
     }

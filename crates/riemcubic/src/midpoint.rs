@@ -19,6 +19,7 @@ use nalgebra::{Quaternion, SMatrix, SVector, UnitQuaternion, Vector3};
 use crate::continuation;
 use crate::hermite::{self, finite, HermiteData, ACCEPT, TARGET};
 use crate::newton;
+use crate::piece::{Piece, Solved};
 use crate::right_division::right_divide;
 use crate::so3;
 use crate::symmetries::{self, EndResponses};
@@ -241,11 +242,6 @@ pub(crate) fn correct(series: &mut MidpointSeries, d: &Unknowns) {
     ]);
 }
 
-/// The dense output of a series, moved onto `x(0) = x0`.
-pub(crate) fn segments_of(x0: &UnitQuaternion<f64>, series: &MidpointSeries) -> Vec<Segment> {
-    series.segments(|start| x0.quaternion() * start.conjugate())
-}
-
 /// The first guess of the unknowns: [`HermiteData::first_guess`] moved to the midpoint.
 pub(crate) fn first_guess(data: &HermiteData) -> Option<Unknowns> {
     moved_to_midpoint(data, &data.first_guess())
@@ -272,7 +268,7 @@ fn damped_newton(
 /// accurate expansion corrected in its series, or else accurate residuals with the rough
 /// Jacobian; if that stalls, accurate Newton. Returns the unknowns and the dense output; `Err`
 /// carries the smallest residual reached.
-fn newton(data: &HermiteData, guess: Unknowns) -> Result<(Unknowns, Vec<Segment>), f64> {
+fn newton(data: &HermiteData, guess: Unknowns) -> Result<(Unknowns, Solved), f64> {
     let scale = data.velocity_scale();
     let (p, rough, reached) = damped_newton(data, guess, ROUGH_HERMITE, ROUGH_TARGET * scale)?;
     // The Newton step from the last rough shot lands within about 1e-9 of the solution.
@@ -303,9 +299,10 @@ fn newton(data: &HermiteData, guess: Unknowns) -> Result<(Unknowns, Vec<Segment>
     };
     // The dense output of the flow at the solution, recorded again if that flow was not.
     if segments.is_empty() {
-        return Ok((p, accurate(data, &p, true).ok_or(f64::INFINITY)?.2));
+        let segments = accurate(data, &p, true).ok_or(f64::INFINITY)?.2;
+        return Ok((p, Solved::Piece(Piece::new(segments))));
     }
-    Ok((p, segments))
+    Ok((p, Solved::Piece(Piece::new(segments))))
 }
 
 /// The solution one accurate expansion after the rough phase, which ended at `p` with the
@@ -322,16 +319,16 @@ fn corrected_in_series(
     p: Unknowns,
     blind: &Unknowns,
     step: impl Fn(&Residual) -> Option<Unknowns>,
-) -> Option<(Unknowns, Vec<Segment>)> {
+) -> Option<(Unknowns, Solved)> {
     let target = TARGET * data.velocity_scale();
     let p = p + blind;
-    let mut series = MidpointSeries::empty();
+    let mut series = Box::new(MidpointSeries::empty());
     let (mut r, _) = expand_series(data, &p, &mut series)?;
     let kappa = r.amax() / blind.amax().powi(2);
     let mut total = Unknowns::zeros();
     for corrections in 0..=CORRECTIONS {
         if r.amax() <= target {
-            return Some((p + total, segments_of(&data.x0, &series)));
+            return Some((p + total, Solved::Series(series, data.x0)));
         }
         if corrections == CORRECTIONS {
             break;
@@ -349,17 +346,17 @@ fn corrected_in_series(
 }
 
 /// Newton from the guess `p` of [`crate::hermite`]'s unknowns, moved to the midpoint.
-fn newton_from(data: &HermiteData, p: &hermite::Unknowns) -> Result<(Unknowns, Vec<Segment>), f64> {
+fn newton_from(data: &HermiteData, p: &hermite::Unknowns) -> Result<(Unknowns, Solved), f64> {
     newton(data, moved_to_midpoint(data, p).ok_or(f64::INFINITY)?)
 }
 
 /// Continuation in the data from the trivial problem (rest at `x0`), each solve from the
 /// extrapolated previous solutions, the first from the second-order guess.
-fn continued(data: &HermiteData) -> Result<Vec<Segment>, f64> {
+fn continued(data: &HermiteData) -> Result<Solved, f64> {
     let chord = data.chord();
     continuation::from_rest(
         Unknowns::zeros(),
-        |s: &(Unknowns, Vec<Segment>)| &s.0,
+        |s: &(Unknowns, Solved)| &s.0,
         |lambda, guess| {
             let scaled = data.scaled(&chord, lambda);
             match guess {
@@ -368,19 +365,19 @@ fn continued(data: &HermiteData) -> Result<Vec<Segment>, f64> {
             }
         },
     )
-    .map(|(_, segments)| segments)
+    .map(|(_, solved)| solved)
 }
 
 /// Solves the Hermite problem from the fourth-order guess, or where Newton fails from it
 /// (large data, beyond the reach of the series), from the second-order cubic, or else by
 /// continuation. Returns the dense output over `s` in `[0, 1]`; `Err` carries the smallest
 /// residual reached.
-pub(crate) fn solve(data: &HermiteData) -> Result<Vec<Segment>, f64> {
+pub(crate) fn solve(data: &HermiteData) -> Result<Solved, f64> {
     newton_from(data, &data.first_guess())
         .or_else(|first| {
             newton_from(data, &data.second_order_guess()).map_err(|second| first.min(second))
         })
-        .map(|(_, segments)| segments)
+        .map(|(_, solved)| solved)
         .or_else(|first| continued(data).map_err(|second| first.min(second)))
 }
 
@@ -388,7 +385,6 @@ pub(crate) fn solve(data: &HermiteData) -> Result<Vec<Segment>, f64> {
 mod tests {
     use super::*;
     use crate::hermite::tests::random_data;
-    use crate::piece::Piece;
 
     /// The largest error of the dense output against the data at both ends (rotation angle,
     /// velocity relative to the velocity scale), and the largest change of `C = W'' - W' x W`
@@ -424,7 +420,7 @@ mod tests {
             let data = random_data(seed, 3.1, 2.0 * std::f64::consts::PI * 0.999);
             let segments =
                 solve(&data).unwrap_or_else(|r| panic!("seed {seed}: residual {r:e}, {data:?}"));
-            let (ends, drift) = errors(&data, &Piece::new(segments));
+            let (ends, drift) = errors(&data, &segments.into_piece());
             assert!(ends < 1e-12, "seed {seed}: error at the ends {ends:e}");
             assert!(drift < 1e-10, "seed {seed}: C drifts by {drift:e}");
         }
@@ -436,7 +432,7 @@ mod tests {
         // every size: the two formulations share no code beyond the integrator.
         for (seed, angle, speed) in [(1, 0.5, 0.4), (2, 1.5, 1.0), (3, 3.0, 5.0), (4, 0.01, 0.02)] {
             let data = random_data(seed, angle, speed);
-            let piece = Piece::new(solve(&data).unwrap());
+            let piece = solve(&data).unwrap().into_piece();
             let start = hermite::solve::<9>(&data, None).unwrap().unknowns;
             let a0 = piece.velocity_derivative(0.0, 1);
             let w = piece.velocity_derivative(0.0, 0);
@@ -479,7 +475,7 @@ mod tests {
                 residual.amax() <= TARGET * scale,
                 "seed {seed}: {residual:e}"
             );
-            let (corrected, flown) = (Piece::new(segments), Piece::new(flown));
+            let (corrected, flown) = (segments.into_piece(), Piece::new(flown));
             for s in [0.0, 0.15, 0.5, 0.7, 1.0] {
                 let angle = corrected.rotation(s).angle_to(&flown.rotation(s));
                 assert!(angle < 1e-15, "seed {seed}, s = {s}: {angle:e} rad");

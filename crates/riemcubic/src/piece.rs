@@ -1,8 +1,8 @@
 //! One solved knot interval: its dense output over the scaled time `s` in `[0, 1]`.
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
-use crate::taylor::Segment;
+use crate::taylor::{MidpointSeries, Segment};
 
 /// The Riemannian cubic on one knot interval, stored as Taylor segments.
 #[derive(Clone, Debug)]
@@ -40,5 +40,30 @@ impl Piece {
     /// The Taylor segments, in the order of `s`.
     pub fn segments(&self) -> &[Segment] {
         &self.segments
+    }
+}
+
+/// A solved knot interval's dense output as the spline packs it
+/// ([`crate::dense::PackedSegments`]): its segments, or the one expansion at its midpoint that
+/// covers it, with the interval's start rotation `x0` that it is moved onto. Packed straight
+/// from the series, whose segment is then never built.
+pub(crate) enum Solved {
+    Piece(Piece),
+    Series(Box<MidpointSeries>, UnitQuaternion<f64>),
+}
+
+impl Solved {
+    /// The left-multiplication that moves a series' start rotation onto `x0`.
+    pub fn onto(x0: &UnitQuaternion<f64>) -> impl Fn(&Quaternion<f64>) -> Quaternion<f64> + '_ {
+        move |start| x0.quaternion() * start.conjugate()
+    }
+
+    /// As a [`Piece`], for evaluation.
+    #[cfg(test)]
+    pub fn into_piece(self) -> Piece {
+        match self {
+            Solved::Piece(piece) => piece,
+            Solved::Series(series, x0) => Piece::new(series.segments(Self::onto(&x0))),
+        }
     }
 }

@@ -11,7 +11,7 @@ use crate::dense::{PackedSegments, Polynomials};
 use crate::error::{Error, Result};
 use crate::hermite::{self, HermiteData};
 use crate::midpoint::{self, Unknowns};
-use crate::piece::Piece;
+use crate::piece::{Piece, Solved};
 use crate::right_division::right_divide_into;
 use crate::so3;
 use crate::taylor::{Accuracy, MidpointSeries, Segment, ROUGH};
@@ -350,11 +350,11 @@ enum Dense {
 }
 
 impl Dense {
-    /// The segments of a recorded interval that starts at the rotation `x0`.
-    fn into_segments(self, x0: &UnitQuaternion<f64>) -> Vec<Segment> {
+    /// The dense output of a recorded interval that starts at the rotation `x0`.
+    fn into_solved(self, x0: &UnitQuaternion<f64>) -> Solved {
         match self {
-            Dense::Segments(segments) => segments,
-            Dense::Series(series, _) => midpoint::segments_of(x0, &series),
+            Dense::Segments(segments) => Solved::Piece(Piece::new(segments)),
+            Dense::Series(series, _) => Solved::Series(series, *x0),
             Dense::Unrecorded => unreachable!("the last sweep records every interval"),
         }
     }
@@ -948,7 +948,7 @@ impl C2Problem<'_> {
     }
 
     /// The dense output of every interval of a solution.
-    fn pieces(&self, v: &[Vector3<f64>], unknowns: &[hermite::Unknowns]) -> Result<Vec<Piece>> {
+    fn pieces(&self, v: &[Vector3<f64>], unknowns: &[hermite::Unknowns]) -> Result<Vec<Solved>> {
         map_intervals(unknowns.len(), |k| {
             let (_, _, segments) = hermite::accurate(&self.data(v, k), &unknowns[k], true).ok_or(
                 Error::HermiteFailed {
@@ -956,7 +956,7 @@ impl C2Problem<'_> {
                     residual: f64::NAN,
                 },
             )?;
-            Ok(Piece::new(segments))
+            Ok(Solved::Piece(Piece::new(segments)))
         })
     }
 }
@@ -1125,8 +1125,7 @@ impl RotationSpline {
         validate::vectors("angular_velocities", angular_velocities, times.len())?;
         let pieces = map_intervals(times.len() - 1, |k| {
             let data = interval_data(times, rotations, angular_velocities, k);
-            let segments = midpoint::solve(&data).map_err(hermite_failure(k))?;
-            Ok(Piece::new(segments))
+            midpoint::solve(&data).map_err(hermite_failure(k))
         })?;
         Ok(Self::assemble(times, angular_velocities.to_vec(), pieces))
     }
@@ -1183,7 +1182,7 @@ impl RotationSpline {
                 intervals
                     .into_intervals()
                     .zip(rotations)
-                    .map(|(i, x0)| Piece::new(i.dense.into_segments(x0)))
+                    .map(|(i, x0)| i.dense.into_solved(x0))
                     .collect(),
             ),
             None => {
@@ -1195,7 +1194,7 @@ impl RotationSpline {
         Ok(Self::assemble(times, velocities, pieces))
     }
 
-    fn assemble(times: &[f64], knot_velocities: Vec<Vector3<f64>>, pieces: Vec<Piece>) -> Self {
+    fn assemble(times: &[f64], knot_velocities: Vec<Vector3<f64>>, pieces: Vec<Solved>) -> Self {
         let inverse_lengths = times.windows(2).map(|w| 1.0 / (w[1] - w[0])).collect();
         Self {
             times: times.to_vec(),

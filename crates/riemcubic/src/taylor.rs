@@ -727,62 +727,79 @@ pub(crate) struct Segment {
     w: [Vector3<f64>; ORDER + 1],
 }
 
+/// The coefficients `qs`, `ws` of a series in powers of the time from its start, as those of a
+/// segment of `length` in its local variable, highest power first, into `q` and `w`.
+fn write_segment_coefficients(
+    qs: &[Quaternion<f64>],
+    ws: &[Vector3<f64>],
+    length: f64,
+    q: &mut [Vector4<f64>],
+    w: &mut [Vector3<f64>],
+) {
+    let n = qs.len() - 1;
+    let mut scale = 1.0;
+    for k in 0..=n {
+        q[n - k] = qs[k].coords * scale;
+        w[n - k] = ws[k] * scale;
+        scale *= length;
+    }
+}
+
+/// Left-multiplies the rotation of the quaternion coefficients `q` by `g`: `x(s) -> g x(s)`.
+fn rotate_coefficients(q: &mut [Vector4<f64>], g: &Quaternion<f64>) {
+    for c in q {
+        *c = (g * Quaternion::from(*c)).coords;
+    }
+}
+
+/// The lower end of the span in `s` that a segment from `start` by `length` covers (its start,
+/// or its end if it runs backwards or both ways).
+pub(crate) fn lower_end(start: f64, length: f64, both_ways: bool) -> f64 {
+    if both_ways {
+        start - length.abs()
+    } else {
+        start.min(start + length)
+    }
+}
+
 impl Segment {
-    /// The segment of the series with the coefficients `qs`, `ws` (from the start).
-    fn new(qs: &[Quaternion<f64>], ws: &[Vector3<f64>], start: f64, length: f64) -> Self {
+    /// The segment of the series with the coefficients `qs`, `ws` (from the start), stepping
+    /// from `start` by `length` (and by `-length` too if `both_ways`).
+    fn new(
+        qs: &[Quaternion<f64>],
+        ws: &[Vector3<f64>],
+        start: f64,
+        length: f64,
+        both_ways: bool,
+    ) -> Self {
         let n = qs.len() - 1;
-        let mut q = [Vector4::zeros(); ORDER + 1];
-        let mut w = [Vector3::zeros(); ORDER + 1];
-        let mut scale = 1.0;
-        for k in 0..=n {
-            q[n - k] = qs[k].coords * scale;
-            w[n - k] = ws[k] * scale;
-            scale *= length;
-        }
-        Self {
+        let mut segment = Self {
             start,
             length,
             inverse_length: 1.0 / length,
-            both_ways: false,
+            both_ways,
             order: n,
-            q,
-            w,
-        }
-    }
-
-    /// The segment of a series that steps from `start` by both `length` and `-length`.
-    fn both_ways(q: &[Quaternion<f64>], w: &[Vector3<f64>], start: f64, length: f64) -> Self {
-        Self {
-            both_ways: true,
-            ..Self::new(q, w, start, length)
-        }
+            q: [Vector4::zeros(); ORDER + 1],
+            w: [Vector3::zeros(); ORDER + 1],
+        };
+        write_segment_coefficients(qs, ws, length, &mut segment.q[..=n], &mut segment.w[..=n]);
+        segment
     }
 
     /// The segment of the expansion `e` from `start` by `length` (both ways if `both_ways`).
     fn of(e: &Expansion, start: f64, length: f64, both_ways: bool) -> Self {
         let n = e.order;
-        if both_ways {
-            Self::both_ways(&e.q[..=n], &e.w[..=n], start, length)
-        } else {
-            Self::new(&e.q[..=n], &e.w[..=n], start, length)
-        }
+        Self::new(&e.q[..=n], &e.w[..=n], start, length, both_ways)
     }
 
-    /// The lower end of the span in `s` that the segment covers (its start, or its end if it
-    /// runs backwards or both ways).
+    /// The lower end of the span in `s` that the segment covers ([`lower_end`]).
     pub fn lower(&self) -> f64 {
-        if self.both_ways {
-            self.start - self.length.abs()
-        } else {
-            self.start.min(self.start + self.length)
-        }
+        lower_end(self.start, self.length, self.both_ways)
     }
 
     /// Left-multiplies the rotation by `g`: `x(s) -> g x(s)`.
     fn rotate(&mut self, g: &Quaternion<f64>) {
-        for c in &mut self.q[..=self.order] {
-            *c = (g * Quaternion::from(*c)).coords;
-        }
+        rotate_coefficients(&mut self.q[..=self.order], g);
     }
 
     /// The segment's polynomials.
@@ -1115,17 +1132,66 @@ impl MidpointSeries {
         }
     }
 
-    /// The dense output, as [`record_both_ways`] gives it: the rotation left-multiplied by
-    /// `g(x(0))`, with `x(0)` the series' (normalised) rotation at `s = 0`.
-    pub fn segments(&self, g: impl FnOnce(&Quaternion<f64>) -> Quaternion<f64>) -> Vec<Segment> {
+    /// The highest order of its coefficients.
+    pub fn order(&self) -> usize {
+        self.order
+    }
+
+    /// The series' rotation at `s = 0`, normalised.
+    fn start_rotation(&self) -> Quaternion<f64> {
         let n = self.order;
         let mut start = self.q[n];
         for q in self.q[..n].iter().rev() {
             start = start * -0.5 + q;
         }
-        let mut segment = Segment::both_ways(&self.q[..=n], &self.w[..=n], 0.5, 0.5);
-        segment.rotate(&g(&(start / start.norm())));
+        start / start.norm()
+    }
+
+    /// The dense output, as [`record_both_ways`] gives it: the rotation left-multiplied by
+    /// `g(x(0))`, with `x(0)` the series' (normalised) rotation at `s = 0`. One segment, from
+    /// [`Self::SEGMENT_START`] by [`Self::SEGMENT_LENGTH`] both ways. The spline packs the
+    /// coefficients straight from the series instead ([`Self::append_segment`]); this is their
+    /// reference.
+    #[cfg(test)]
+    pub fn segments(&self, g: impl FnOnce(&Quaternion<f64>) -> Quaternion<f64>) -> Vec<Segment> {
+        let n = self.order;
+        let mut segment = Segment::new(
+            &self.q[..=n],
+            &self.w[..=n],
+            Self::SEGMENT_START,
+            Self::SEGMENT_LENGTH,
+            true,
+        );
+        segment.rotate(&g(&self.start_rotation()));
         vec![segment]
+    }
+
+    /// The start of the segment of [`Self::segments`]: the interval's midpoint.
+    pub const SEGMENT_START: f64 = 0.5;
+    /// Its length, both ways.
+    pub const SEGMENT_LENGTH: f64 = 0.5;
+
+    /// The coefficients of the one segment of [`Self::segments`], highest power first,
+    /// appended to `q` and `w` without building the segment.
+    pub fn append_segment(
+        &self,
+        g: impl FnOnce(&Quaternion<f64>) -> Quaternion<f64>,
+        q: &mut Vec<Vector4<f64>>,
+        w: &mut Vec<Vector3<f64>>,
+    ) {
+        let n = self.order;
+        let (q_start, w_start) = (q.len(), w.len());
+        q.resize(q_start + n + 1, Vector4::zeros());
+        w.resize(w_start + n + 1, Vector3::zeros());
+        let q_new = &mut q[q_start..];
+        write_segment_coefficients(
+            &self.q[..=n],
+            &self.w[..=n],
+            Self::SEGMENT_LENGTH,
+            q_new,
+            &mut w[w_start..],
+        );
+        rotate_coefficients(q_new, &g(&self.start_rotation()));
     }
 }
 
