@@ -295,27 +295,17 @@ impl Sweep {
             .map(|slot| slot.interval.expect("a filled sweep"))
     }
 
-    /// Interval `k`'s unknowns after a Newton step of `(dv0, dv1)` in the knot velocities at
-    /// its ends.
-    fn stepped(&self, k: usize, dv: (&Vector3<f64>, &Vector3<f64>), h: f64) -> Unknowns {
-        let (unknowns, step) = self.step_of(k, dv, h);
-        unknowns + step
-    }
-
-    /// Interval `k`'s unknowns and their Newton step for the step `(dv0, dv1)` in the knot
-    /// velocities at its ends.
+    /// Interval `k`'s unknowns and their Newton step for the step `dv` in the knot velocities
+    /// at its ends.
     fn step_of(
         &self,
         k: usize,
-        (dv0, dv1): (&Vector3<f64>, &Vector3<f64>),
+        dv: (&Vector3<f64>, &Vector3<f64>),
         h: f64,
     ) -> (Unknowns, Unknowns) {
         let Slot { interval, response } = &self.0[k];
         let interval = interval.as_ref().expect("a filled sweep");
-        let step = interval.correction
-            + response.unknowns_per_velocity(0, &(dv0 * h))
-            + response.unknowns_per_velocity(1, &(dv1 * h));
-        (interval.unknowns, step)
+        (interval.unknowns, interval.step(response, dv, h))
     }
 }
 
@@ -361,6 +351,19 @@ impl Dense {
 }
 
 impl Interval {
+    /// The Newton step of the unknowns, with the `response` of its slot, for the step
+    /// `(dv0, dv1)` in the knot velocities at its ends.
+    fn step(
+        &self,
+        response: &Response,
+        (dv0, dv1): (&Vector3<f64>, &Vector3<f64>),
+        h: f64,
+    ) -> Unknowns {
+        self.correction
+            + response.unknowns_per_velocity(0, &(dv0 * h))
+            + response.unknowns_per_velocity(1, &(dv1 * h))
+    }
+
     /// The linearisation at `unknowns` from the residual `F` and the scaled `W'` at the ends
     /// there, and the `response` of a nearby shot.
     fn new(
@@ -524,6 +527,14 @@ impl Measure {
     }
 }
 
+/// What [`C2Problem::measure`] reads of an [`Interval`].
+struct Measured {
+    current: [Vector3<f64>; 2],
+    corrected: [Vector3<f64>; 2],
+    scale: f64,
+    hermite_residual: f64,
+}
+
 /// The C2 conditions of one spline, with the data it needs.
 struct C2Problem<'a> {
     times: &'a [f64],
@@ -548,7 +559,19 @@ impl C2Problem<'_> {
 
     /// The residuals at `intervals`.
     fn measure(&self, intervals: &Sweep) -> Measure {
-        let each: Vec<&Interval> = intervals.iter().collect();
+        // The few fields read here, gathered in one pass: the slots are about 900 B apart, and
+        // on a long spline every pass over them waits on memory (measured at N = 1e5, with
+        // five passes each measure took 13-19 ms of the natural spline's 0.8 s, with one 9-11;
+        // at 1e4, 0.5-0.8 ms of 61 either way).
+        let each: Vec<Measured> = intervals
+            .iter()
+            .map(|i| Measured {
+                current: i.current,
+                corrected: i.corrected,
+                scale: i.scale,
+                hermite_residual: i.hermite_residual,
+            })
+            .collect();
         let shared = &self.layout.shared;
         let (residuals, _) = shared.residuals_of(
             |k| {
@@ -570,14 +593,8 @@ impl C2Problem<'_> {
             .zip(&scales)
             .map(|(r, s)| r / s)
             .fold(0.0, f64::max);
-        let hermite = intervals
-            .iter()
-            .map(|i| i.hermite_residual)
-            .fold(0.0, f64::max);
-        let hermite_squares = intervals
-            .iter()
-            .map(|i| i.hermite_residual.powi(2))
-            .sum::<f64>();
+        let hermite = each.iter().map(|i| i.hermite_residual).fold(0.0, f64::max);
+        let hermite_squares = each.iter().map(|i| i.hermite_residual.powi(2)).sum::<f64>();
         Measure {
             residuals,
             sizes,
@@ -670,9 +687,11 @@ impl C2Problem<'_> {
         )
     }
 
-    /// The filled `sweep` moved to `unknowns` and the knot velocities `v` by Newton steps:
-    /// each interval whose series was recorded gets the step added to it, when the quadratic
-    /// error `kappa |d|^2` of the corrections since its expansion stays below
+    /// The filled `sweep` moved by the Newton step `step` in the knot velocities (to `v`) and the
+    /// step of each interval's unknowns that follows, taken in the same pass over the sweep
+    /// (a pass of its own cost 10-12 ms of the natural spline at N = 1e5): each interval whose
+    /// series was recorded gets the step added to it, when the quadratic error `kappa |d|^2` of
+    /// the corrections since its expansion stays below
     /// [`midpoint::LINEARISATION`] times the Hermite target (`kappa` is the interval's landing
     /// from the last rough step, `landings[k]`, over that step squared, `steps[k]`: Newton's
     /// quadratic term or more; the same curvature is taken to bound the linearised
@@ -680,26 +699,27 @@ impl C2Problem<'_> {
     /// False if any flow fails.
     fn corrected(
         &self,
-        v: &[Vector3<f64>],
-        unknowns: &[Unknowns],
+        (v, step): (&[Vector3<f64>], &[Vector3<f64>]),
         (landings, steps): (&[f64], &[f64]),
         sweep: &mut Sweep,
     ) -> bool {
         sweep.fill_accurate(|k, response, old| {
-            if let Some(Interval {
+            let old = old?;
+            let unknowns = old.unknowns + old.step(response, (&step[k], &step[k + 1]), self.h[k]);
+            if let Interval {
                 unknowns: current,
                 dense: Dense::Series(mut series, expanded),
                 ..
-            }) = old
+            } = old
             {
                 let data = self.data(v, k);
                 let kappa = landings[k] / (steps[k] * steps[k]);
-                let total = (unknowns[k] - expanded).amax() / data.velocity_scale();
+                let total = (unknowns - expanded).amax() / data.velocity_scale();
                 if kappa * total * total <= midpoint::LINEARISATION * hermite::TARGET {
-                    midpoint::correct(&mut series, &(unknowns[k] - current));
+                    midpoint::correct(&mut series, &(unknowns - current));
                     let (residual, accelerations) = midpoint::series_residual(&data, &series)?;
                     return Interval::new(
-                        unknowns[k],
+                        unknowns,
                         &residual,
                         &accelerations,
                         response,
@@ -709,7 +729,7 @@ impl C2Problem<'_> {
                     );
                 }
             }
-            self.flow(v, k, &unknowns[k], response)
+            self.flow(v, k, &unknowns, response)
         })
     }
 
@@ -772,7 +792,7 @@ impl C2Problem<'_> {
         // first shot at about the square of its residuals over 100. Each interval's step,
         // relative to its velocity scale, bounds the quadratic error of the corrections below.
         let step = self.newton_step(&m, &intervals)?;
-        let (mut unknowns, steps): (Vec<Unknowns>, Vec<f64>) = (0..n)
+        let (unknowns, steps): (Vec<Unknowns>, Vec<f64>) = (0..n)
             .map(|k| {
                 let (unknowns, change) = intervals.step_of(k, (&step[k], &step[k + 1]), self.h[k]);
                 let velocities = (step[k] * self.h[k])
@@ -793,11 +813,8 @@ impl C2Problem<'_> {
         let mut polished = 0;
         while !(m.hermite <= hermite::TARGET && m.c2 <= C2_TARGET) && polished < POLISH_ITERATIONS {
             let step = self.newton_step(&m, &intervals)?;
-            unknowns = (0..n)
-                .map(|k| intervals.stepped(k, (&step[k], &step[k + 1]), self.h[k]))
-                .collect();
             v.iter_mut().zip(&step).for_each(|(v, s)| *v += s);
-            if !self.corrected(&v, &unknowns, (&landings, &steps), &mut intervals) {
+            if !self.corrected((&v, &step), (&landings, &steps), &mut intervals) {
                 return None;
             }
             m = self.measure(&intervals);
