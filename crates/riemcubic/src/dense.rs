@@ -140,7 +140,7 @@ impl Polynomials<'_> {
 }
 
 /// Where one segment's coefficients lie in [`PackedSegments`].
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 struct Header {
     /// The lower end of the segment's span in the interval's scaled time `s`.
     lower: f64,
@@ -164,7 +164,7 @@ pub(crate) struct PackedSegments {
 }
 
 impl PackedSegments {
-    /// Packs the pieces, freeing each once packed.
+    /// Packs the solved intervals, freeing each once packed.
     pub fn new(solved: Vec<Solved>) -> Self {
         let (mut segments, mut coefficients) = (0, 0);
         for s in &solved {
@@ -227,6 +227,7 @@ impl PackedSegments {
         });
     }
 
+    /// The polynomials of the segments of interval `k`, in the order of `s`.
     pub fn segments(&self, k: usize) -> impl Iterator<Item = Polynomials<'_>> {
         self.headers[self.first[k]..self.first[k + 1]]
             .iter()
@@ -387,25 +388,6 @@ mod tests {
         assert_eq!(direct.first, reference.first);
         assert_eq!(direct.q, reference.q);
         assert_eq!(direct.w, reference.w);
-        for (a, b) in direct.headers.iter().zip(&reference.headers) {
-            assert_eq!(
-                (
-                    a.lower,
-                    a.start,
-                    a.inverse_length,
-                    a.both_ways,
-                    a.offset,
-                    a.len
-                ),
-                (
-                    b.lower,
-                    b.start,
-                    b.inverse_length,
-                    b.both_ways,
-                    b.offset,
-                    b.len
-                )
-            );
-        }
+        assert_eq!(direct.headers, reference.headers);
     }
 }

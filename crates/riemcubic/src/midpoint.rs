@@ -298,10 +298,11 @@ fn newton(data: &HermiteData, guess: Unknowns) -> Result<(Unknowns, Solved), f64
         (p, segments)
     };
     // The dense output of the flow at the solution, recorded again if that flow was not.
-    if segments.is_empty() {
-        let segments = accurate(data, &p, true).ok_or(f64::INFINITY)?.2;
-        return Ok((p, Solved::Piece(Piece::new(segments))));
-    }
+    let segments = if segments.is_empty() {
+        accurate(data, &p, true).ok_or(f64::INFINITY)?.2
+    } else {
+        segments
+    };
     Ok((p, Solved::Piece(Piece::new(segments))))
 }
 
