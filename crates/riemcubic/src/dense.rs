@@ -1,7 +1,6 @@
 //! Evaluation of the dense output: the Taylor polynomials of the integration steps, and all
-//! those of a rotation spline in time order (each interval that one expansion covers keeps its
-//! series' storage, allocated in the order of the intervals; the others are packed into
-//! contiguous arrays), so that evaluating sorted times touches only the coefficients it needs.
+//! those of a rotation spline packed in time order into contiguous arrays, so that evaluating
+//! sorted times streams through memory and touches only the coefficients it needs.
 
 use nalgebra::{Quaternion, SVector, Vector3, Vector4};
 
