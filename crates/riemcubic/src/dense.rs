@@ -5,7 +5,7 @@
 use nalgebra::{Quaternion, SVector, Vector3, Vector4};
 
 use crate::piece::Solved;
-use crate::taylor::{lower_end, MidpointSeries, SeriesSegment, ORDER};
+use crate::taylor::{lower_end, MidpointSeries, ORDER};
 
 /// `k (k - 1) ... (k - n + 1)` for `n` = 0, 1, 2, at `ORDER - m` for `m` in `0..=ORDER`
 /// (highest power first, as the coefficients): the factors by which differentiating `n`
@@ -140,7 +140,7 @@ impl Polynomials<'_> {
 }
 
 /// Where one segment's coefficients lie in [`PackedSegments`].
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 struct Header {
     /// The lower end of the segment's span in the interval's scaled time `s`.
     lower: f64,
@@ -148,21 +148,12 @@ struct Header {
     start: f64,
     inverse_length: f64,
     both_ways: bool,
-    coefficients: Coefficients,
+    /// Index of the segment's highest coefficient, and their number.
+    offset: usize,
+    len: usize,
 }
 
-/// Where a segment's coefficients are.
-#[derive(Clone, Copy, Debug)]
-enum Coefficients {
-    /// `len` of them from index `offset` of the packed arrays.
-    Packed { offset: usize, len: usize },
-    /// Those of one of the series segments.
-    Series(usize),
-}
-
-/// The dense output of every knot interval of a spline, in time order: the segments of the
-/// intervals that one expansion at the midpoint covers where their series lie, the others'
-/// packed into contiguous arrays.
+/// The dense output of every knot interval of a spline, packed in time order.
 #[derive(Clone, Debug)]
 pub(crate) struct PackedSegments {
     /// The segments of interval `k` are `first[k]..first[k + 1]`.
@@ -170,13 +161,12 @@ pub(crate) struct PackedSegments {
     headers: Vec<Header>,
     q: Vec<Vector4<f64>>,
     w: Vec<Vector3<f64>>,
-    series: Vec<SeriesSegment>,
 }
 
 impl PackedSegments {
-    /// Packs the solved intervals, freeing each piece once packed.
+    /// Packs the solved intervals, freeing each once packed.
     pub fn new(solved: Vec<Solved>) -> Self {
-        let (mut segments, mut coefficients, mut series) = (0, 0, 0);
+        let (mut segments, mut coefficients) = (0, 0);
         for s in &solved {
             match s {
                 Solved::Piece(piece) => {
@@ -187,9 +177,9 @@ impl PackedSegments {
                         .map(|s| s.polynomials().w.len())
                         .sum::<usize>();
                 }
-                Solved::Series(..) => {
+                Solved::Series(series, _) => {
                     segments += 1;
-                    series += 1;
+                    coefficients += series.order() + 1;
                 }
             }
         }
@@ -198,7 +188,6 @@ impl PackedSegments {
             headers: Vec::with_capacity(segments),
             q: Vec::with_capacity(coefficients),
             w: Vec::with_capacity(coefficients),
-            series: Vec::with_capacity(series),
         };
         packed.first.push(0);
         for s in solved {
@@ -206,29 +195,19 @@ impl PackedSegments {
                 Solved::Piece(piece) => {
                     for segment in piece.segments() {
                         let p = segment.polynomials();
-                        let coefficients = Coefficients::Packed {
-                            offset: packed.w.len(),
-                            len: p.w.len(),
-                        };
-                        packed.push_header(
-                            segment.start,
-                            segment.length,
-                            p.both_ways,
-                            coefficients,
-                        );
+                        packed.push_header(segment.start, segment.length, p.both_ways, p.w.len());
                         packed.q.extend_from_slice(p.q);
                         packed.w.extend_from_slice(p.w);
                     }
                 }
                 Solved::Series(series, x0) => {
-                    let coefficients = Coefficients::Series(packed.series.len());
                     packed.push_header(
                         MidpointSeries::SEGMENT_START,
                         MidpointSeries::SEGMENT_LENGTH,
                         true,
-                        coefficients,
+                        series.order() + 1,
                     );
-                    packed.series.push(series.into_segment(Solved::onto(&x0)));
+                    series.append_segment(Solved::onto(&x0), &mut packed.q, &mut packed.w);
                 }
             }
             packed.first.push(packed.headers.len());
@@ -236,20 +215,15 @@ impl PackedSegments {
         packed
     }
 
-    /// The header of a segment from `start` by `length`.
-    fn push_header(
-        &mut self,
-        start: f64,
-        length: f64,
-        both_ways: bool,
-        coefficients: Coefficients,
-    ) {
+    /// The header of a segment whose `len` coefficients are appended next.
+    fn push_header(&mut self, start: f64, length: f64, both_ways: bool, len: usize) {
         self.headers.push(Header {
             lower: lower_end(start, length, both_ways),
             start,
             inverse_length: 1.0 / length,
             both_ways,
-            coefficients,
+            offset: self.w.len(),
+            len,
         });
     }
 
@@ -260,13 +234,8 @@ impl PackedSegments {
             .map(|h| self.polynomials(h))
     }
 
-    #[inline(always)]
     fn polynomials(&self, h: &Header) -> Polynomials<'_> {
-        let (offset, len) = match h.coefficients {
-            Coefficients::Packed { offset, len } => (offset, len),
-            Coefficients::Series(k) => return self.series[k].polynomials(),
-        };
-        let range = offset..offset + len;
+        let range = h.offset..h.offset + h.len;
         Polynomials {
             q: &self.q[range.clone()],
             w: &self.w[range],
@@ -392,9 +361,9 @@ mod tests {
     }
 
     #[test]
-    fn a_series_segment_is_the_series_segment_built() {
-        // Made a segment where it lies, beside a piece of two segments: the same spans and
-        // coefficients, to the last bit, as its segment built and packed.
+    fn a_series_packs_as_its_segment() {
+        // Packed straight from a midpoint series, beside a piece of two segments: the same
+        // headers and coefficients, to the last bit, as its segment built and packed.
         use crate::piece::Piece;
         use crate::taylor::MidpointSeries;
         use nalgebra::UnitQuaternion;
@@ -417,22 +386,8 @@ mod tests {
         let reference =
             PackedSegments::new(vec![Solved::Piece(Piece::new(other)), Solved::Piece(built)]);
         assert_eq!(direct.first, reference.first);
-        for k in 0..2 {
-            let spans = |p: &PackedSegments| -> Vec<(f64, f64)> {
-                p.headers[p.first[k]..p.first[k + 1]]
-                    .iter()
-                    .map(|h| (h.lower, h.start))
-                    .collect()
-            };
-            assert_eq!(spans(&direct), spans(&reference));
-            for (d, r) in direct.segments(k).zip(reference.segments(k)) {
-                assert_eq!(
-                    (d.q, d.w, d.inverse_length, d.both_ways),
-                    (r.q, r.w, r.inverse_length, r.both_ways)
-                );
-            }
-        }
-        // The series is kept where it lay, the piece packed.
-        assert_eq!((direct.series.len(), reference.series.len()), (1, 0));
+        assert_eq!(direct.q, reference.q);
+        assert_eq!(direct.w, reference.w);
+        assert_eq!(direct.headers, reference.headers);
     }
 }

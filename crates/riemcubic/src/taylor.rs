@@ -435,11 +435,7 @@ fn coefficient_size(q: &Quaternion<f64>, w: &Vector3<f64>, velocity_scale: f64) 
 /// The states at `-h` and `h` of the series with the coefficients `q`, `w` (the quaternions
 /// renormalised), from the even and odd parts of the series by Horner's rule in `h^2`: each
 /// coefficient used once for both.
-fn states_both_ways<Q: Copy + Into<Quaternion<f64>>>(
-    q: &[Q],
-    w: &[Vector3<f64>],
-    h: f64,
-) -> (State, State) {
+fn states_both_ways(q: &[Quaternion<f64>], w: &[Vector3<f64>], h: f64) -> (State, State) {
     let h2 = h * h;
     let zero = Vector3::zeros();
     let (mut q_even, mut q_odd) = (
@@ -450,7 +446,7 @@ fn states_both_ways<Q: Copy + Into<Quaternion<f64>>>(
     // W' = sum of k w_k s^(k-1): odd k give the even powers of s.
     let (mut a_even, mut a_odd) = (zero, zero);
     for k in (0..q.len()).rev() {
-        let (q, w): (Quaternion<f64>, _) = (q[k].into(), w[k]);
+        let (q, w) = (q[k], w[k]);
         if k % 2 == 0 {
             q_even = q_even * h2 + q;
             w_even = w_even * h2 + w;
@@ -733,8 +729,8 @@ pub(crate) struct Segment {
 
 /// The coefficients `qs`, `ws` of a series in powers of the time from its start, as those of a
 /// segment of `length` in its local variable, highest power first, into `q` and `w`.
-fn write_segment_coefficients<Q: Copy + Into<Quaternion<f64>>>(
-    qs: &[Q],
+fn write_segment_coefficients(
+    qs: &[Quaternion<f64>],
     ws: &[Vector3<f64>],
     length: f64,
     q: &mut [Vector4<f64>],
@@ -743,7 +739,7 @@ fn write_segment_coefficients<Q: Copy + Into<Quaternion<f64>>>(
     let n = qs.len() - 1;
     let mut scale = 1.0;
     for k in 0..=n {
-        q[n - k] = qs[k].into().coords * scale;
+        q[n - k] = qs[k].coords * scale;
         w[n - k] = ws[k] * scale;
         scale *= length;
     }
@@ -769,8 +765,8 @@ pub(crate) fn lower_end(start: f64, length: f64, both_ways: bool) -> f64 {
 impl Segment {
     /// The segment of the series with the coefficients `qs`, `ws` (from the start), stepping
     /// from `start` by `length` (and by `-length` too if `both_ways`).
-    fn new<Q: Copy + Into<Quaternion<f64>>>(
-        qs: &[Q],
+    fn new(
+        qs: &[Quaternion<f64>],
         ws: &[Vector3<f64>],
         start: f64,
         length: f64,
@@ -1020,13 +1016,11 @@ pub(crate) fn flow_both_ways_with_variation<const D: usize>(
 /// `[0, 1]` both ways, for Newton corrections added to the series as their first variation
 /// ([`Self::correct`]) rather than integrated again: the flow from the corrected midpoint
 /// state differs from the corrected series by terms of the order of the correction squared.
-/// The coefficients alone (1.2 kB), without the products' layout; the quaternions' as
-/// `(x, y, z, w)`, as a segment keeps them, so that the series can become the dense output's
-/// segment where it lies ([`Self::into_segment`]).
+/// The coefficients alone (1.2 kB), without the products' layout.
 #[derive(Clone, Debug)]
 pub(crate) struct MidpointSeries {
     order: usize,
-    q: [Vector4<f64>; ORDER + 1],
+    q: [Quaternion<f64>; ORDER + 1],
     w: [Vector3<f64>; ORDER + 1],
     velocity_scale: f64,
     tolerance: f64,
@@ -1037,7 +1031,7 @@ impl MidpointSeries {
     pub fn empty() -> Self {
         Self {
             order: 0,
-            q: [Vector4::zeros(); ORDER + 1],
+            q: [Quaternion::new(0.0, 0.0, 0.0, 0.0); ORDER + 1],
             w: [Vector3::zeros(); ORDER + 1],
             velocity_scale: 1.0,
             tolerance: 0.0,
@@ -1053,9 +1047,7 @@ impl MidpointSeries {
         let step = e.expand(mid, c, 0.5, self.velocity_scale, accuracy);
         self.order = e.order;
         let n = e.order;
-        for (q, e) in self.q.iter_mut().zip(&e.q[..=n]) {
-            *q = e.coords;
-        }
+        self.q[..=n].copy_from_slice(&e.q[..=n]);
         self.w[..=n].copy_from_slice(&e.w[..=n]);
         step >= 0.5
     }
@@ -1099,7 +1091,7 @@ impl MidpointSeries {
         // The series laid out for the products, order by order as they are read: the
         // variation usually stops well below the series' order.
         let mut series = Convolution::zeros();
-        series.set_q(0, &Quaternion::from(self.q[0]));
+        series.set_q(0, &self.q[0]);
         series.set_w(0, &self.w[0]);
         series.set_w(1, &self.w[1]);
         let mut variation = Convolution::zeros();
@@ -1115,7 +1107,7 @@ impl MidpointSeries {
         let mut powers = (1.0, 1.0);
         for k in 0..n {
             if k > 0 {
-                series.set_q(k, &Quaternion::from(self.q[k]));
+                series.set_q(k, &self.q[k]);
                 series.set_w(k + 1, &self.w[k + 1]);
             }
             let products = Convolution::summed_products::<V, 2>(
@@ -1135,17 +1127,22 @@ impl MidpointSeries {
         }
         // The variation's coefficients up to its last order (and `W`'s one beyond).
         for m in 0..=(last + 1).min(n) {
-            self.q[m] += q[m].coords;
+            self.q[m] += q[m];
             self.w[m] += w[m];
         }
+    }
+
+    /// The highest order of its coefficients.
+    pub fn order(&self) -> usize {
+        self.order
     }
 
     /// The series' rotation at `s = 0`, normalised.
     fn start_rotation(&self) -> Quaternion<f64> {
         let n = self.order;
-        let mut start = Quaternion::from(self.q[n]);
+        let mut start = self.q[n];
         for q in self.q[..n].iter().rev() {
-            start = start * -0.5 + Quaternion::from(*q);
+            start = start * -0.5 + q;
         }
         start / start.norm()
     }
@@ -1174,45 +1171,27 @@ impl MidpointSeries {
     /// Its length, both ways.
     pub const SEGMENT_LENGTH: f64 = 0.5;
 
-    /// The one segment of [`Self::segments`], its coefficients written over the series' own:
-    /// the dense output keeps the series' 1.2 kB where they lie, rather than copying them into
-    /// storage of its own (measured at N = 1e5: peak memory of the Hermite spline 268 -> 172
-    /// MiB, of the natural one 370 -> 304, and the system time of first touching those pages
-    /// about halved).
-    pub fn into_segment(
-        mut self: Box<Self>,
+    /// The coefficients of the one segment of [`Self::segments`], highest power first,
+    /// appended to `q` and `w` without building the segment.
+    pub fn append_segment(
+        &self,
         g: impl FnOnce(&Quaternion<f64>) -> Quaternion<f64>,
-    ) -> SeriesSegment {
+        q: &mut Vec<Vector4<f64>>,
+        w: &mut Vec<Vector3<f64>>,
+    ) {
         let n = self.order;
-        let g = g(&self.start_rotation());
-        let (q, w) = (self.q, self.w);
+        let (q_start, w_start) = (q.len(), w.len());
+        q.resize(q_start + n + 1, Vector4::zeros());
+        w.resize(w_start + n + 1, Vector3::zeros());
+        let q_new = &mut q[q_start..];
         write_segment_coefficients(
-            &q[..=n],
-            &w[..=n],
+            &self.q[..=n],
+            &self.w[..=n],
             Self::SEGMENT_LENGTH,
-            &mut self.q[..=n],
-            &mut self.w[..=n],
+            q_new,
+            &mut w[w_start..],
         );
-        rotate_coefficients(&mut self.q[..=n], &g);
-        SeriesSegment(self)
-    }
-}
-
-/// The segment of a [`MidpointSeries`] that [`MidpointSeries::into_segment`] made of it, from
-/// [`MidpointSeries::SEGMENT_START`] by [`MidpointSeries::SEGMENT_LENGTH`] both ways.
-#[derive(Clone, Debug)]
-pub(crate) struct SeriesSegment(Box<MidpointSeries>);
-
-impl SeriesSegment {
-    /// The segment's polynomials.
-    pub fn polynomials(&self) -> Polynomials<'_> {
-        let n = self.0.order;
-        Polynomials {
-            q: &self.0.q[..=n],
-            w: &self.0.w[..=n],
-            inverse_length: 1.0 / MidpointSeries::SEGMENT_LENGTH,
-            both_ways: true,
-        }
+        rotate_coefficients(q_new, &g(&self.start_rotation()));
     }
 }
 
@@ -1427,7 +1406,7 @@ mod tests {
                 let change = [&change[0], &change[1], &change[2]];
                 let series = |e: &Expansion| MidpointSeries {
                     order: e.order,
-                    q: e.q.map(|q| q.coords),
+                    q: e.q,
                     w: e.w,
                     velocity_scale: 2.0,
                     tolerance: accuracy.tolerance,
@@ -1437,7 +1416,7 @@ mod tests {
                 // SAFETY: the CPU has AVX (checked above).
                 unsafe { avx.correct_avx(change) };
                 let bits = |s: &MidpointSeries| -> Vec<u64> {
-                    let q = s.q.iter().flat_map(|q| q.iter().copied());
+                    let q = s.q.iter().flat_map(|q| q.coords.iter().copied());
                     q.chain(s.w.iter().flat_map(|w| w.iter().copied()))
                         .map(f64::to_bits)
                         .collect()
