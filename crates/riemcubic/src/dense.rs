@@ -244,6 +244,17 @@ impl PackedSegments {
         }
     }
 
+    /// The polynomials of interval `k`'s segment, with its start and `1 / length`, if it has
+    /// only one.
+    #[inline(always)]
+    pub fn only(&self, k: usize) -> Option<(Polynomials<'_>, f64, f64)> {
+        let (j, end) = (self.first[k], self.first[k + 1]);
+        (end == j + 1).then(|| {
+            let h = &self.headers[j];
+            (self.polynomials(h), h.start, h.inverse_length)
+        })
+    }
+
     /// The polynomials of the segment of interval `k` that holds the scaled time `s`, and
     /// the local variable there.
     #[inline(always)]
