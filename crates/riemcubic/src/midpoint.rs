@@ -188,9 +188,8 @@ pub(crate) fn accurate(
 ) -> Option<(Residual, [Vector3<f64>; 2], Vec<Segment>)> {
     let (mid, c) = midpoint(p);
     let (back, forward, segments) = if record {
-        taylor::record_both_ways(&mid, &c, ACCURATE, |start| {
-            data.x0.quaternion() * start.q.conjugate()
-        })?
+        let onto = Solved::onto(&data.x0);
+        taylor::record_both_ways(&mid, &c, ACCURATE, |start| onto(&start.q))?
     } else {
         let (back, forward) = taylor::flow_both_ways(&mid, &c, 0.5, ACCURATE, |_, _, _, _| {})?;
         (back, forward, Vec::new())
