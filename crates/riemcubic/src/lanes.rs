@@ -1,11 +1,15 @@
 //! Lane-wise `f64` arithmetic for the Taylor code's hot loops: two lanes in SSE2 registers on
 //! x86-64 (part of its baseline, so no run-time dispatch), a plain pair elsewhere; four lanes
-//! in AVX registers where the CPU has them, else as two pairs ([`F64x2x2`]).
+//! in AVX registers where the CPU has AVX and FMA, else as two pairs ([`F64x2x2`]).
 //!
-//! Every operation is one IEEE operation per lane, in the order written, with no fused
-//! multiply-add and no mixing of lanes except in the sums of the lanes, whose order is fixed: the
-//! results are the same on every machine and with either implementation (tested below; build
-//! with `RUSTFLAGS="--cfg riemcubic_portable"` to run everything on the portable one).
+//! Every operation is one IEEE operation per lane, in the order written, with no mixing of
+//! lanes except in the sums of the lanes, whose order is fixed. [`Lanes::mul_add`] rounds once
+//! (a fused multiply-add) in the AVX and the portable implementations, so their results are
+//! the same on every machine (tested below; build with `RUSTFLAGS="--cfg riemcubic_portable"`
+//! to run everything on the portable one). The SSE2 implementation serves only x86-64 CPUs
+//! without FMA, where a fused multiply-add in software would cost about ten times the Taylor
+//! code's time (measured): it rounds the product first, so its results may differ in the last
+//! bits.
 
 #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
 pub(crate) use sse2::F64x2;
@@ -48,90 +52,110 @@ pub(crate) trait Lanes:
     /// The sum of the lanes, in an order fixed by the number of lanes: `l0 + l1`, or
     /// `(l0 + l2) + (l1 + l3)`.
     fn total(self) -> f64;
+    /// `self * a + b`, rounded once (twice in SSE2, see the module's documentation).
+    fn mul_add(self, a: Self, b: Self) -> Self;
+    /// `b - self * a`, rounded as [`Self::mul_add`].
+    fn neg_mul_add(self, a: Self, b: Self) -> Self;
 }
 
-impl Lanes for F64x2 {
-    const PAIRS: usize = 1;
-    #[inline(always)]
-    fn zero() -> Self {
-        F64x2::zero()
-    }
-    #[inline(always)]
-    fn splat(x: f64) -> Self {
-        F64x2::splat(x)
-    }
-    #[inline(always)]
-    fn load_pairs(pairs: &[[f64; 2]]) -> Self {
-        F64x2::load(&pairs[0])
-    }
-    #[inline(always)]
-    fn store_pairs(self, pairs: &mut [[f64; 2]]) {
-        self.store(&mut pairs[0])
-    }
-    #[inline(always)]
-    fn larger(self, other: Self) -> Self {
-        F64x2::larger(self, other)
-    }
-    #[inline(always)]
-    fn abs(self) -> Self {
-        F64x2::abs(self)
-    }
-    #[inline(always)]
-    fn largest(self) -> f64 {
-        let mut both = [0.0; 2];
-        self.store(&mut both);
-        if both[1] > both[0] {
-            both[1]
-        } else {
-            both[0]
+/// [`Lanes`] for a type of two lanes with the same methods of its own.
+macro_rules! pair_lanes {
+    ($pair:ty) => {
+        impl Lanes for $pair {
+            const PAIRS: usize = 1;
+            #[inline(always)]
+            fn zero() -> Self {
+                <$pair>::zero()
+            }
+            #[inline(always)]
+            fn splat(x: f64) -> Self {
+                <$pair>::splat(x)
+            }
+            #[inline(always)]
+            fn load_pairs(pairs: &[[f64; 2]]) -> Self {
+                <$pair>::load(&pairs[0])
+            }
+            #[inline(always)]
+            fn store_pairs(self, pairs: &mut [[f64; 2]]) {
+                self.store(&mut pairs[0])
+            }
+            #[inline(always)]
+            fn larger(self, other: Self) -> Self {
+                <$pair>::larger(self, other)
+            }
+            #[inline(always)]
+            fn abs(self) -> Self {
+                <$pair>::abs(self)
+            }
+            #[inline(always)]
+            fn largest(self) -> f64 {
+                let mut both = [0.0; 2];
+                self.store(&mut both);
+                if both[1] > both[0] {
+                    both[1]
+                } else {
+                    both[0]
+                }
+            }
+            #[inline(always)]
+            fn load(values: &[f64]) -> Self {
+                <$pair>::load(values[..2].try_into().expect("two values"))
+            }
+            #[inline(always)]
+            fn total(self) -> f64 {
+                self.sum()
+            }
+            #[inline(always)]
+            fn mul_add(self, a: Self, b: Self) -> Self {
+                <$pair>::mul_add(self, a, b)
+            }
+            #[inline(always)]
+            fn neg_mul_add(self, a: Self, b: Self) -> Self {
+                <$pair>::neg_mul_add(self, a, b)
+            }
         }
-    }
-    #[inline(always)]
-    fn load(values: &[f64]) -> Self {
-        F64x2::load(values[..2].try_into().expect("two values"))
-    }
-    #[inline(always)]
-    fn total(self) -> f64 {
-        self.sum()
-    }
+    };
 }
+pair_lanes!(F64x2);
+#[cfg(all(test, target_arch = "x86_64", not(riemcubic_portable)))]
+pair_lanes!(portable::F64x2);
 
-/// Four lanes as two [`F64x2`]: the arithmetic of `F64x4` where AVX is missing, lane for lane
-/// and in the same order, so that code written for four lanes gives the same results on every
-/// machine.
+/// Four lanes as two pairs ([`F64x2`] unless a test says otherwise): the arithmetic of
+/// `F64x4` where AVX and FMA are missing, lane for lane and in the same order, so that code
+/// written for four lanes gives the same results as on four.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct F64x2x2 {
-    low: F64x2,
-    high: F64x2,
+pub(crate) struct F64x2x2<P = F64x2> {
+    low: P,
+    high: P,
 }
 
-impl Lanes for F64x2x2 {
+impl<P: Lanes> Lanes for F64x2x2<P> {
     const PAIRS: usize = 2;
     #[inline(always)]
     fn zero() -> Self {
         Self {
-            low: F64x2::zero(),
-            high: F64x2::zero(),
+            low: P::zero(),
+            high: P::zero(),
         }
     }
     #[inline(always)]
     fn splat(x: f64) -> Self {
         Self {
-            low: F64x2::splat(x),
-            high: F64x2::splat(x),
+            low: P::splat(x),
+            high: P::splat(x),
         }
     }
     #[inline(always)]
     fn load_pairs(pairs: &[[f64; 2]]) -> Self {
         Self {
-            low: F64x2::load(&pairs[0]),
-            high: F64x2::load(&pairs[1]),
+            low: P::load_pairs(&pairs[..1]),
+            high: P::load_pairs(&pairs[1..2]),
         }
     }
     #[inline(always)]
     fn store_pairs(self, pairs: &mut [[f64; 2]]) {
-        self.low.store(&mut pairs[0]);
-        self.high.store(&mut pairs[1]);
+        self.low.store_pairs(&mut pairs[..1]);
+        self.high.store_pairs(&mut pairs[1..2]);
     }
     #[inline(always)]
     fn larger(self, other: Self) -> Self {
@@ -149,7 +173,7 @@ impl Lanes for F64x2x2 {
     }
     #[inline(always)]
     fn largest(self) -> f64 {
-        let (low, high) = (Lanes::largest(self.low), Lanes::largest(self.high));
+        let (low, high) = (self.low.largest(), self.high.largest());
         if high > low {
             high
         } else {
@@ -159,19 +183,33 @@ impl Lanes for F64x2x2 {
     #[inline(always)]
     fn load(values: &[f64]) -> Self {
         Self {
-            low: <F64x2 as Lanes>::load(&values[..2]),
-            high: <F64x2 as Lanes>::load(&values[2..4]),
+            low: P::load(&values[..2]),
+            high: P::load(&values[2..4]),
         }
     }
     #[inline(always)]
     fn total(self) -> f64 {
-        (self.low + self.high).sum()
+        (self.low + self.high).total()
+    }
+    #[inline(always)]
+    fn mul_add(self, a: Self, b: Self) -> Self {
+        Self {
+            low: self.low.mul_add(a.low, b.low),
+            high: self.high.mul_add(a.high, b.high),
+        }
+    }
+    #[inline(always)]
+    fn neg_mul_add(self, a: Self, b: Self) -> Self {
+        Self {
+            low: self.low.neg_mul_add(a.low, b.low),
+            high: self.high.neg_mul_add(a.high, b.high),
+        }
     }
 }
 
 macro_rules! lane_pair_wise {
     ($trait:ident, $method:ident, $assign:ident, $assign_method:ident) => {
-        impl $trait for F64x2x2 {
+        impl<P: Lanes> $trait for F64x2x2<P> {
             type Output = Self;
             #[inline(always)]
             fn $method(self, other: Self) -> Self {
@@ -181,7 +219,7 @@ macro_rules! lane_pair_wise {
                 }
             }
         }
-        impl $assign for F64x2x2 {
+        impl<P: Lanes> $assign for F64x2x2<P> {
             #[inline(always)]
             fn $assign_method(&mut self, other: Self) {
                 *self = $trait::$method(*self, other);
@@ -273,6 +311,18 @@ mod sse2 {
         pub fn sum(self) -> f64 {
             unsafe { _mm_cvtsd_f64(self.0) + _mm_cvtsd_f64(_mm_unpackhi_pd(self.0, self.0)) }
         }
+
+        /// `self * a + b`, the product rounded first: this type serves CPUs without FMA.
+        #[inline(always)]
+        pub fn mul_add(self, a: Self, b: Self) -> Self {
+            self * a + b
+        }
+
+        /// `b - self * a`, the product rounded first.
+        #[inline(always)]
+        pub fn neg_mul_add(self, a: Self, b: Self) -> Self {
+            b - self * a
+        }
     }
 
     intrinsic_lane_wise!(F64x2, Add, add, AddAssign, add_assign, _mm_add_pd);
@@ -282,23 +332,23 @@ mod sse2 {
     use core::ops::{DivAssign, MulAssign};
 }
 
-/// Four lanes in one AVX register: used only inside functions compiled with AVX enabled and
-/// called after `is_x86_feature_detected!("avx")`, where these wrappers inline into plain
+/// Four lanes in one AVX register: used only inside functions compiled with AVX and FMA
+/// enabled and called after detecting both, where these wrappers inline into plain
 /// AVX instructions.
 #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
 mod avx {
     use core::arch::x86_64::{
         __m256d, _mm256_add_pd, _mm256_andnot_pd, _mm256_castpd256_pd128, _mm256_div_pd,
-        _mm256_extractf128_pd, _mm256_loadu_pd, _mm256_max_pd, _mm256_mul_pd, _mm256_set1_pd,
-        _mm256_setzero_pd, _mm256_storeu_pd, _mm256_sub_pd, _mm_add_pd, _mm_add_sd, _mm_cvtsd_f64,
-        _mm_unpackhi_pd,
+        _mm256_extractf128_pd, _mm256_fmadd_pd, _mm256_fnmadd_pd, _mm256_loadu_pd, _mm256_max_pd,
+        _mm256_mul_pd, _mm256_set1_pd, _mm256_setzero_pd, _mm256_storeu_pd, _mm256_sub_pd,
+        _mm_add_pd, _mm_add_sd, _mm_cvtsd_f64, _mm_unpackhi_pd,
     };
     use core::ops::{Add, AddAssign, Div, Mul, Sub, SubAssign};
 
     #[derive(Clone, Copy, Debug)]
     pub(crate) struct F64x4(__m256d);
 
-    // SAFETY (every `unsafe` block below): values of this type exist only on CPUs with AVX
+    // SAFETY (every `unsafe` block below): values of this type exist only on CPUs with AVX and FMA
     // (see the module's documentation); the loads and stores go through arrays of four.
     impl super::Lanes for F64x4 {
         const PAIRS: usize = 2;
@@ -355,6 +405,14 @@ mod avx {
                 _mm_cvtsd_f64(_mm_add_sd(halves, _mm_unpackhi_pd(halves, halves)))
             }
         }
+        #[inline(always)]
+        fn mul_add(self, a: Self, b: Self) -> Self {
+            Self(unsafe { _mm256_fmadd_pd(self.0, a.0, b.0) })
+        }
+        #[inline(always)]
+        fn neg_mul_add(self, a: Self, b: Self) -> Self {
+            Self(unsafe { _mm256_fnmadd_pd(self.0, a.0, b.0) })
+        }
     }
 
     intrinsic_lane_wise!(F64x4, Add, add, AddAssign, add_assign, _mm256_add_pd);
@@ -365,7 +423,7 @@ mod avx {
 }
 
 #[cfg(any(test, not(target_arch = "x86_64"), riemcubic_portable))]
-mod portable {
+pub(crate) mod portable {
     use core::ops::{Add, AddAssign, Div, DivAssign, Mul, MulAssign, Sub, SubAssign};
 
     /// Two lanes as a plain pair.
@@ -416,6 +474,18 @@ mod portable {
         #[inline(always)]
         pub fn sum(self) -> f64 {
             self.0[0] + self.0[1]
+        }
+
+        /// Lane-wise `self * a + b`, rounded once.
+        #[inline(always)]
+        pub fn mul_add(self, a: Self, b: Self) -> Self {
+            Self([0, 1].map(|l| self.0[l].mul_add(a.0[l], b.0[l])))
+        }
+
+        /// Lane-wise `b - self * a`, rounded once.
+        #[inline(always)]
+        pub fn neg_mul_add(self, a: Self, b: Self) -> Self {
+            Self([0, 1].map(|l| (-self.0[l]).mul_add(a.0[l], b.0[l])))
         }
     }
 
@@ -520,5 +590,41 @@ mod tests {
                 assert!(x.is_nan() && y.is_nan() || bits(x) == bits(y));
             }
         }
+    }
+
+    #[test]
+    fn multiply_adds_round_once_except_in_sse2() {
+        // 1 + 2^-30 squared is 1 + 2^-29 + 2^-60, whose last term only a fused multiply-add
+        // keeps: (1 + 2^-30)^2 - (1 + 2^-29) is 2^-60 fused and 0 rounded twice.
+        let x = 1.0 + 2f64.powi(-30);
+        let y = -(1.0 + 2f64.powi(-29));
+        let unpack = |store: &dyn Fn(&mut [f64; 2])| {
+            let mut out = [0.0; 2];
+            store(&mut out);
+            out
+        };
+        let (a, b) = ([x, 3.0], [y, 0.5]);
+        let (sx, sy) = (sse2::F64x2::load(&[x, x]), sse2::F64x2::load(&a));
+        let (px, py) = (portable::F64x2::load(&[x, x]), portable::F64x2::load(&a));
+        let (sb, pb) = (sse2::F64x2::load(&b), portable::F64x2::load(&b));
+        let fused = [x.mul_add(x, y), x.mul_add(3.0, 0.5)];
+        assert_eq!(fused[0], 2f64.powi(-60));
+        assert_eq!(unpack(&|o| px.mul_add(py, pb).store(o)), fused);
+        assert_eq!(
+            unpack(&|o| sx.mul_add(sy, sb).store(o)),
+            [0.0, x * 3.0 + 0.5]
+        );
+        // b - x a: with b = -y and a = x, 1 + 2^-29 - (1 + 2^-30)^2 = -2^-60 fused.
+        let (sb, pb) = (
+            sse2::F64x2::load(&[-y, 0.5]),
+            portable::F64x2::load(&[-y, 0.5]),
+        );
+        let fused = [(-x).mul_add(x, -y), (-x).mul_add(3.0, 0.5)];
+        assert_eq!(fused[0], -(2f64.powi(-60)));
+        assert_eq!(unpack(&|o| px.neg_mul_add(py, pb).store(o)), fused);
+        assert_eq!(
+            unpack(&|o| sx.neg_mul_add(sy, sb).store(o)),
+            [0.0, 0.5 - x * 3.0]
+        );
     }
 }

@@ -36,30 +36,36 @@ pub(crate) fn right_divide_into<const R: usize, const S: usize>(
         m(j, &mut column[N..]);
     }
     #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
-    if std::is_x86_feature_detected!("avx") {
-        // SAFETY: the CPU has AVX.
-        return unsafe { eliminate_avx::<R, S>(&mut columns, x) };
+    {
+        if std::is_x86_feature_detected!("avx") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU has AVX and FMA.
+            return unsafe { eliminate_avx::<R, S>(&mut columns, x) };
+        }
+        // Rounded twice, as the SSE2 lanes on CPUs without FMA (see `crate::lanes`).
+        eliminate::<R, S, false>(&mut columns, x)
     }
-    eliminate::<R, S>(&mut columns, x)
+    #[cfg(any(not(target_arch = "x86_64"), riemcubic_portable))]
+    eliminate::<R, S, true>(&mut columns, x)
 }
 
-/// [`eliminate`] compiled with AVX enabled: the same operations on each entry (no fused
-/// multiply-add), so the same results.
+/// [`eliminate`] compiled with AVX and FMA enabled: the same operations on each entry as the
+/// portable code, so the same results.
 ///
 /// # Safety
-/// The CPU must have AVX.
+/// The CPU must have AVX and FMA.
 #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
-#[target_feature(enable = "avx")]
+#[target_feature(enable = "avx,fma")]
 unsafe fn eliminate_avx<const R: usize, const S: usize>(
     columns: &mut [[f64; S]; N],
     x: &mut SMatrix<f64, R, N>,
 ) -> bool {
-    eliminate::<R, S>(columns, x)
+    eliminate::<R, S, true>(columns, x)
 }
 
-/// The elimination on the stacked columns `[Z; M]`, the result into `x`.
+/// The elimination on the stacked columns `[Z; M]`, the result into `x`; with `FUSED` the
+/// updates are fused multiply-adds.
 #[inline(always)]
-fn eliminate<const R: usize, const S: usize>(
+fn eliminate<const R: usize, const S: usize, const FUSED: bool>(
     columns: &mut [[f64; S]; N],
     x: &mut SMatrix<f64, R, N>,
 ) -> bool {
@@ -85,7 +91,13 @@ fn eliminate<const R: usize, const S: usize>(
         for (c, column) in columns.iter_mut().enumerate() {
             if c != p {
                 let f = column[k];
-                column.iter_mut().zip(&pivot).for_each(|(x, y)| *x -= f * y);
+                column.iter_mut().zip(&pivot).for_each(|(x, y)| {
+                    *x = if FUSED {
+                        (-f).mul_add(*y, *x)
+                    } else {
+                        *x - f * y
+                    }
+                });
             }
         }
     }
@@ -100,15 +112,41 @@ mod tests {
     use super::right_divide;
     use nalgebra::SMatrix;
 
+    fn uniform(seed: &mut u64) -> f64 {
+        *seed = seed
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        (*seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    }
+
+    #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+    #[test]
+    fn avx_equals_the_portable_elimination_bit_for_bit() {
+        use super::{eliminate, eliminate_avx, N};
+        if !(std::is_x86_feature_detected!("avx") && std::is_x86_feature_detected!("fma")) {
+            return;
+        }
+        let mut seed = 5_u64;
+        for _ in 0..20 {
+            let columns: [[f64; 24]; N] =
+                std::array::from_fn(|_| std::array::from_fn(|_| uniform(&mut seed)));
+            let (mut avx, mut fused, mut rounded) = (columns, columns, columns);
+            let mut x = [SMatrix::<f64, 15, N>::zeros(); 3];
+            // SAFETY: the CPU has AVX and FMA (checked above).
+            assert!(unsafe { eliminate_avx::<15, 24>(&mut avx, &mut x[0]) });
+            assert!(eliminate::<15, 24, true>(&mut fused, &mut x[1]));
+            assert!(eliminate::<15, 24, false>(&mut rounded, &mut x[2]));
+            let bits = |m: &SMatrix<f64, 15, N>| m.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&x[0]), bits(&x[1]));
+            // Rounded twice, the same to rounding.
+            assert!((x[2] - x[1]).amax() < 1e-12 * x[1].amax());
+        }
+    }
+
     #[test]
     fn agrees_with_the_inverse() {
         let mut seed = 11_u64;
-        let mut uniform = move || {
-            seed = seed
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut uniform = move || uniform(&mut seed);
         for _ in 0..50 {
             let z = SMatrix::<f64, 9, 9>::from_fn(|_, _| uniform());
             let m = SMatrix::<f64, 15, 9>::from_fn(|_, _| uniform());

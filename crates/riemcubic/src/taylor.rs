@@ -170,7 +170,7 @@ fn splat<V: Lanes>(v: &Vector3<f64>) -> Chunk<V> {
 }
 
 /// Lanes of the Cauchy products in [`Expansion::expand`]: partial sums per convolution, in one
-/// `F64x4` each where the CPU has AVX, else in an [`F64x2x2`]. The summation order is fixed by
+/// `F64x4` each where the CPU has AVX and FMA, else in an [`F64x2x2`]. The summation order is fixed by
 /// the code, not by the instruction set, so results are the same on every machine.
 const LANES: usize = 4;
 /// Length of the coefficient arrays of [`Convolution`]: every order, plus room for the last
@@ -271,10 +271,10 @@ impl Convolution {
                 let [s, x, y, z] = [0, 1, 2, 3].map(|i| lane(&left.q[i], j));
                 let [wx, wy, wz] = [0, 1, 2].map(|i| lane(&right.reversed[i], offset + j));
                 // (s, v) (0, w) = (-v.w, s w + v x w).
-                q[0] += x * wx + y * wy + z * wz;
-                q[1] += s * wx + (y * wz - z * wy);
-                q[2] += s * wy + (z * wx - x * wz);
-                q[3] += s * wz + (x * wy - y * wx);
+                q[0] = z.mul_add(wz, y.mul_add(wy, x.mul_add(wx, q[0])));
+                q[1] = z.neg_mul_add(wy, y.mul_add(wz, s.mul_add(wx, q[1])));
+                q[2] = x.neg_mul_add(wz, z.mul_add(wx, s.mul_add(wy, q[2])));
+                q[3] = y.neg_mul_add(wx, x.mul_add(wy, s.mul_add(wz, q[3])));
             }
         }
         let mut a = [V::zero(); 3];
@@ -283,9 +283,9 @@ impl Convolution {
             for (left, right) in pairs {
                 let [ax, ay, az] = [0, 1, 2].map(|i| lane(&left.a[i], j));
                 let [wx, wy, wz] = [0, 1, 2].map(|i| lane(&right.reversed[i], offset + j));
-                a[0] += ay * wz - az * wy;
-                a[1] += az * wx - ax * wz;
-                a[2] += ax * wy - ay * wx;
+                a[0] = az.neg_mul_add(wy, ay.mul_add(wz, a[0]));
+                a[1] = ax.neg_mul_add(wz, az.mul_add(wx, a[1]));
+                a[2] = ay.neg_mul_add(wx, ax.mul_add(wy, a[2]));
             }
         }
         let [s, x, y, z] = q.map(V::total);
@@ -310,8 +310,8 @@ impl Expansion {
     /// step of `target` within the tolerance (at most [`ORDER`]); returns the step length that
     /// order allows (at most `target`).
     ///
-    /// On x86-64 CPUs with AVX in `F64x4` lanes, else in [`F64x2x2`]: the same arithmetic
-    /// either way, so the same results.
+    /// On x86-64 CPUs with AVX and FMA in `F64x4` lanes, else in [`F64x2x2`]: the same
+    /// arithmetic either way (see [`crate::lanes`]).
     fn expand(
         &mut self,
         start: &State,
@@ -321,19 +321,19 @@ impl Expansion {
         accuracy: Accuracy,
     ) -> f64 {
         #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
-        if std::is_x86_feature_detected!("avx") {
-            // SAFETY: the CPU has AVX.
+        if std::is_x86_feature_detected!("avx") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU has AVX and FMA.
             return unsafe { self.expand_avx(start, c, target, velocity_scale, accuracy) };
         }
         self.expand_in::<F64x2x2>(start, c, target, velocity_scale, accuracy)
     }
 
-    /// [`Self::expand`] compiled with AVX enabled.
+    /// [`Self::expand`] compiled with AVX and FMA enabled.
     ///
     /// # Safety
-    /// The CPU must have AVX.
+    /// The CPU must have AVX and FMA.
     #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
-    #[target_feature(enable = "avx")]
+    #[target_feature(enable = "avx,fma")]
     unsafe fn expand_avx(
         &mut self,
         start: &State,
@@ -497,24 +497,24 @@ impl<const D: usize> Variation<D> {
     /// The variational equations are `dW'' = dW' x W + W' x dW + dC` and `xi' = xi x W + dW`;
     /// their series stops once two successive terms fall below the variation tolerance.
     ///
-    /// On x86-64 CPUs with AVX in chunks of four parameters, else of two: the same arithmetic
-    /// on each parameter either way, so the same results. With [`Step::both_ways`] the series
+    /// On x86-64 CPUs with AVX and FMA in chunks of four parameters, else of two: the same
+    /// arithmetic on each parameter either way (see [`crate::lanes`]). With [`Step::both_ways`] the series
     /// is also summed at `-h`, the second result.
     fn advance(&self, step: &Step<D>, work: &mut VariationWork) -> (Self, Option<Self>) {
         #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
-        if std::is_x86_feature_detected!("avx") {
-            // SAFETY: the CPU has AVX.
+        if std::is_x86_feature_detected!("avx") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU has AVX and FMA.
             return unsafe { self.advance_avx(step, work) };
         }
         self.advance_in::<F64x2>(step, work)
     }
 
-    /// [`Self::advance`] compiled with AVX enabled, in chunks of four.
+    /// [`Self::advance`] compiled with AVX and FMA enabled, in chunks of four.
     ///
     /// # Safety
-    /// The CPU must have AVX.
+    /// The CPU must have AVX and FMA.
     #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
-    #[target_feature(enable = "avx")]
+    #[target_feature(enable = "avx,fma")]
     unsafe fn advance_avx(&self, step: &Step<D>, work: &mut VariationWork) -> (Self, Option<Self>) {
         self.advance_in::<F64x4>(step, work)
     }
@@ -569,9 +569,9 @@ impl<const D: usize> Variation<D> {
                 let mut sum = chunk::<V>(&dw[k], at);
                 for (v, xi_j) in w[..=k].iter().rev().zip(known.iter()) {
                     let (v, m) = (splat::<V>(v), chunk::<V>(xi_j, at));
-                    sum[0] -= v[1] * m[2] - v[2] * m[1];
-                    sum[1] -= v[2] * m[0] - v[0] * m[2];
-                    sum[2] -= v[0] * m[1] - v[1] * m[0];
+                    sum[0] = v[2].mul_add(m[1], v[1].neg_mul_add(m[2], sum[0]));
+                    sum[1] = v[0].mul_add(m[2], v[2].neg_mul_add(m[0], sum[1]));
+                    sum[2] = v[1].mul_add(m[0], v[0].neg_mul_add(m[1], sum[2]));
                 }
                 let divisor = V::splat((k + 1) as f64);
                 store(&mut next[0], at, sum.map(|x| x / divisor));
@@ -598,9 +598,18 @@ impl<const D: usize> Variation<D> {
                 for ((u, d), (v, x)) in terms {
                     let (u, v) = (splat::<V>(u), splat::<V>(v));
                     let (x, d) = (chunk::<V>(x, at), chunk::<V>(d, at));
-                    sum[0] += (u[1] * x[2] - u[2] * x[1]) - (v[1] * d[2] - v[2] * d[1]);
-                    sum[1] += (u[2] * x[0] - u[0] * x[2]) - (v[2] * d[0] - v[0] * d[2]);
-                    sum[2] += (u[0] * x[1] - u[1] * x[0]) - (v[0] * d[1] - v[1] * d[0]);
+                    sum[0] = v[2].mul_add(
+                        d[1],
+                        v[1].neg_mul_add(d[2], u[2].neg_mul_add(x[1], u[1].mul_add(x[2], sum[0]))),
+                    );
+                    sum[1] = v[0].mul_add(
+                        d[2],
+                        v[2].neg_mul_add(d[0], u[0].neg_mul_add(x[2], u[2].mul_add(x[0], sum[1]))),
+                    );
+                    sum[2] = v[1].mul_add(
+                        d[0],
+                        v[0].neg_mul_add(d[1], u[1].neg_mul_add(x[0], u[0].mul_add(x[1], sum[2]))),
+                    );
                 }
                 let next = sum.map(|x| x / divisor);
                 store(&mut next_w[0], at, next);
@@ -649,15 +658,17 @@ impl<const D: usize> Variation<D> {
         let highest = V::splat(order_w as f64);
         combine::<V>(&mut out_a, &dw[order_w], chunks, |_, y| y * highest);
         for k in (0..order_w).rev() {
-            combine::<V>(&mut out_w, &dw[k], chunks, |x, y| x * step + y);
+            combine::<V>(&mut out_w, &dw[k], chunks, |x, y| x.mul_add(step, y));
             if k > 0 {
                 let order = V::splat(k as f64);
-                combine::<V>(&mut out_a, &dw[k], chunks, |x, y| x * step + y * order);
+                combine::<V>(&mut out_a, &dw[k], chunks, |x, y| {
+                    y.mul_add(order, x * step)
+                });
             }
         }
         let mut out_xi = xi[order_xi];
         for k in (0..order_xi).rev() {
-            combine::<V>(&mut out_xi, &xi[k], chunks, |x, y| x * step + y);
+            combine::<V>(&mut out_xi, &xi[k], chunks, |x, y| x.mul_add(step, y));
         }
         Self {
             dw: from_columns(&out_w),
@@ -1065,19 +1076,19 @@ impl MidpointSeries {
     /// corrections: the difference is of their product, below the rounding of the terms.
     pub fn correct(&mut self, change: [&Vector3<f64>; 3]) {
         #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
-        if std::is_x86_feature_detected!("avx") {
-            // SAFETY: the CPU has AVX.
+        if std::is_x86_feature_detected!("avx") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU has AVX and FMA.
             return unsafe { self.correct_avx(change) };
         }
         self.correct_in::<F64x2x2>(change)
     }
 
-    /// [`Self::correct`] compiled with AVX enabled.
+    /// [`Self::correct`] compiled with AVX and FMA enabled.
     ///
     /// # Safety
-    /// The CPU must have AVX.
+    /// The CPU must have AVX and FMA.
     #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
-    #[target_feature(enable = "avx")]
+    #[target_feature(enable = "avx,fma")]
     unsafe fn correct_avx(&mut self, change: [&Vector3<f64>; 3]) {
         self.correct_in::<F64x4>(change)
     }
@@ -1379,8 +1390,10 @@ mod tests {
 
     #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
     #[test]
-    fn expansion_in_avx_equals_expansion_in_sse2_bit_for_bit() {
-        if !std::is_x86_feature_detected!("avx") {
+    fn expansion_in_avx_equals_expansion_in_portable_lanes_bit_for_bit() {
+        // Four lanes of the portable pairs, whose multiply-adds are fused as in AVX with FMA.
+        type Portable = crate::lanes::F64x2x2<crate::lanes::portable::F64x2>;
+        if !(std::is_x86_feature_detected!("avx") && std::is_x86_feature_detected!("fma")) {
             return;
         }
         let bits = |e: &Expansion| -> Vec<u64> {
@@ -1394,13 +1407,13 @@ mod tests {
             let s = start([0.5 * seed, -0.3, 1.2], [2.0, 1.0 * seed, -1.0]);
             let c = Vector3::new(3.0, -2.0 * seed, 0.5);
             for accuracy in [COARSE, ROUGH, ACCURATE] {
-                let (mut sse2, mut avx) = (Expansion::empty(), Expansion::empty());
-                let x = sse2.expand_in::<F64x2x2>(&s, &c, target, 2.0, accuracy);
-                // SAFETY: the CPU has AVX (checked above).
+                let (mut portable_lanes, mut avx) = (Expansion::empty(), Expansion::empty());
+                let x = portable_lanes.expand_in::<Portable>(&s, &c, target, 2.0, accuracy);
+                // SAFETY: the CPU has AVX and FMA (checked above).
                 let y = unsafe { avx.expand_avx(&s, &c, target, 2.0, accuracy) };
                 assert_eq!(x.to_bits(), y.to_bits());
-                assert_eq!(sse2.order, avx.order);
-                assert_eq!(bits(&sse2), bits(&avx));
+                assert_eq!(portable_lanes.order, avx.order);
+                assert_eq!(bits(&portable_lanes), bits(&avx));
                 // And the corrections added to their series.
                 let change = [1e-6 * seed, -2e-7, 3e-7].map(|x| Vector3::new(x, -x, 0.5 * x));
                 let change = [&change[0], &change[1], &change[2]];
@@ -1411,9 +1424,9 @@ mod tests {
                     velocity_scale: 2.0,
                     tolerance: accuracy.tolerance,
                 };
-                let (mut sse2, mut avx) = (series(&sse2), series(&avx));
-                sse2.correct_in::<F64x2x2>(change);
-                // SAFETY: the CPU has AVX (checked above).
+                let (mut portable_lanes, mut avx) = (series(&portable_lanes), series(&avx));
+                portable_lanes.correct_in::<Portable>(change);
+                // SAFETY: the CPU has AVX and FMA (checked above).
                 unsafe { avx.correct_avx(change) };
                 let bits = |s: &MidpointSeries| -> Vec<u64> {
                     let q = s.q.iter().flat_map(|q| q.coords.iter().copied());
@@ -1421,15 +1434,15 @@ mod tests {
                         .map(f64::to_bits)
                         .collect()
                 };
-                assert_eq!(bits(&sse2), bits(&avx));
+                assert_eq!(bits(&portable_lanes), bits(&avx));
             }
         }
     }
 
     #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
     #[test]
-    fn variation_in_avx_equals_variation_in_sse2_bit_for_bit() {
-        if !std::is_x86_feature_detected!("avx") {
+    fn variation_in_avx_equals_variation_in_portable_lanes_bit_for_bit() {
+        if !(std::is_x86_feature_detected!("avx") && std::is_x86_feature_detected!("fma")) {
             return;
         }
         fn check<const D: usize>(seed: f64) {
@@ -1442,7 +1455,7 @@ mod tests {
                 xi: SMatrix::from_fn(|i, j| entry(i + 6, j)),
             };
             let dc = SMatrix::<f64, 3, D>::from_fn(|i, j| entry(i + 9, j));
-            let (mut sse2, mut avx) = (VariationWork::zeros(), VariationWork::zeros());
+            let (mut portable_lanes, mut avx) = (VariationWork::zeros(), VariationWork::zeros());
             let mut steps = 0;
             for accuracy in [ROUGH, ACCURATE] {
                 flow(&s, &c, 1.0, accuracy, |e, _, h| {
@@ -1453,8 +1466,9 @@ mod tests {
                         tolerance: accuracy.variation_tolerance,
                         both_ways: true,
                     };
-                    let (x, x_back) = v.advance_in::<F64x2>(&step, &mut sse2);
-                    // SAFETY: the CPU has AVX (checked above).
+                    let (x, x_back) =
+                        v.advance_in::<crate::lanes::portable::F64x2>(&step, &mut portable_lanes);
+                    // SAFETY: the CPU has AVX and FMA (checked above).
                     let (y, y_back) = unsafe { v.advance_avx(&step, &mut avx) };
                     let (x_back, y_back) = (x_back.unwrap(), y_back.unwrap());
                     for (a, b) in [
