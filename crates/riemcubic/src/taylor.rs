@@ -436,6 +436,60 @@ fn coefficient_size(q: &Quaternion<f64>, w: &Vector3<f64>, velocity_scale: f64) 
 /// renormalised), from the even and odd parts of the series by Horner's rule in `h^2`: each
 /// coefficient used once for both.
 fn states_both_ways(q: &[Quaternion<f64>], w: &[Vector3<f64>], h: f64) -> (State, State) {
+    #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+    {
+        if std::is_x86_feature_detected!("avx") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU has AVX and FMA.
+            return unsafe { states_both_ways_avx(q, w, h) };
+        }
+        states_both_ways_in::<false>(q, w, h)
+    }
+    #[cfg(any(not(target_arch = "x86_64"), riemcubic_portable))]
+    states_both_ways_in::<true>(q, w, h)
+}
+
+/// [`states_both_ways`] compiled with AVX and FMA enabled.
+///
+/// # Safety
+/// The CPU must have AVX and FMA.
+#[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+#[target_feature(enable = "avx,fma")]
+unsafe fn states_both_ways_avx(
+    q: &[Quaternion<f64>],
+    w: &[Vector3<f64>],
+    h: f64,
+) -> (State, State) {
+    states_both_ways_in::<true>(q, w, h)
+}
+
+/// [`states_both_ways`], with fused multiply-adds if `FUSED`.
+#[inline(always)]
+fn states_both_ways_in<const FUSED: bool>(
+    q: &[Quaternion<f64>],
+    w: &[Vector3<f64>],
+    h: f64,
+) -> (State, State) {
+    // x -> x h^2 + m y entry by entry, fused where the CPU has FMA (see `crate::lanes`).
+    #[inline(always)]
+    fn step<const FUSED: bool>(x: f64, h2: f64, y: f64) -> f64 {
+        if FUSED {
+            x.mul_add(h2, y)
+        } else {
+            x * h2 + y
+        }
+    }
+    #[inline(always)]
+    fn quaternion<const FUSED: bool>(x: &mut Quaternion<f64>, h2: f64, y: &Quaternion<f64>) {
+        for (x, y) in x.coords.iter_mut().zip(y.coords.iter()) {
+            *x = step::<FUSED>(*x, h2, *y);
+        }
+    }
+    #[inline(always)]
+    fn vector<const FUSED: bool>(x: &mut Vector3<f64>, h2: f64, y: &Vector3<f64>, m: f64) {
+        for (x, y) in x.iter_mut().zip(y.iter()) {
+            *x = step::<FUSED>(*x, h2, m * y);
+        }
+    }
     let h2 = h * h;
     let zero = Vector3::zeros();
     let (mut q_even, mut q_odd) = (
@@ -448,15 +502,15 @@ fn states_both_ways(q: &[Quaternion<f64>], w: &[Vector3<f64>], h: f64) -> (State
     for k in (0..q.len()).rev() {
         let (q, w) = (q[k], w[k]);
         if k % 2 == 0 {
-            q_even = q_even * h2 + q;
-            w_even = w_even * h2 + w;
+            quaternion::<FUSED>(&mut q_even, h2, &q);
+            vector::<FUSED>(&mut w_even, h2, &w, 1.0);
             if k > 0 {
-                a_odd = a_odd * h2 + w * k as f64;
+                vector::<FUSED>(&mut a_odd, h2, &w, k as f64);
             }
         } else {
-            q_odd = q_odd * h2 + q;
-            w_odd = w_odd * h2 + w;
-            a_even = a_even * h2 + w * k as f64;
+            quaternion::<FUSED>(&mut q_odd, h2, &q);
+            vector::<FUSED>(&mut w_odd, h2, &w, 1.0);
+            vector::<FUSED>(&mut a_even, h2, &w, k as f64);
         }
     }
     let (q_odd, w_odd, a_odd) = (q_odd * h, w_odd * h, a_odd * h);
@@ -1414,6 +1468,11 @@ mod tests {
                 assert_eq!(x.to_bits(), y.to_bits());
                 assert_eq!(portable_lanes.order, avx.order);
                 assert_eq!(bits(&portable_lanes), bits(&avx));
+                // And the states both ways summed from its series.
+                let (q, w) = (&avx.q[..=avx.order], &avx.w[..=avx.order]);
+                // SAFETY: the CPU has AVX and FMA (checked above).
+                let fused = unsafe { states_both_ways_avx(q, w, target) };
+                assert_eq!(fused, states_both_ways_in::<true>(q, w, target));
                 // And the corrections added to their series.
                 let change = [1e-6 * seed, -2e-7, 3e-7].map(|x| Vector3::new(x, -x, 0.5 * x));
                 let change = [&change[0], &change[1], &change[2]];
