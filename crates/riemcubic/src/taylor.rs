@@ -1245,18 +1245,17 @@ impl MidpointSeries {
         w: &mut Vec<Vector3<f64>>,
     ) {
         let n = self.order;
-        let (q_start, w_start) = (q.len(), w.len());
-        q.resize(q_start + n + 1, Vector4::zeros());
-        w.resize(w_start + n + 1, Vector3::zeros());
-        let q_new = &mut q[q_start..];
-        write_segment_coefficients(
-            &self.q[..=n],
-            &self.w[..=n],
-            Self::SEGMENT_LENGTH,
-            q_new,
-            &mut w[w_start..],
-        );
-        rotate_coefficients(q_new, &g(&self.start_rotation()));
+        let g = g(&self.start_rotation());
+        // In one pass each, rotated after scaling where the segment rotates the scaled
+        // coefficients: the scales are powers of two, by which products and sums scale exactly,
+        // so the coefficients are the same to the bit (tested against the segment's).
+        const { assert!(Self::SEGMENT_LENGTH == 0.5, "a power of two") };
+        let mut scales = [1.0; ORDER + 1];
+        for k in 1..=n {
+            scales[k] = scales[k - 1] * Self::SEGMENT_LENGTH;
+        }
+        q.extend((0..=n).rev().map(|k| (g * self.q[k]).coords * scales[k]));
+        w.extend((0..=n).rev().map(|k| self.w[k] * scales[k]));
     }
 }
 
