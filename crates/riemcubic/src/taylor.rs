@@ -170,8 +170,8 @@ fn splat<V: Lanes>(v: &Vector3<f64>) -> Chunk<V> {
 }
 
 /// Lanes of the Cauchy products in [`Expansion::expand`]: partial sums per convolution, in one
-/// `F64x4` each where the CPU has AVX and FMA, else in an [`F64x2x2`]. The summation order is fixed by
-/// the code, not by the instruction set, so results are the same on every machine.
+/// `F64x4` each where the CPU has AVX and FMA, else in an [`F64x2x2`]. The summation order is
+/// fixed by the code, not by the instruction set (see [`crate::lanes`] for the rounding).
 const LANES: usize = 4;
 /// Length of the coefficient arrays of [`Convolution`]: every order, plus room for the last
 /// chunk of lanes to read zeros past either end.
