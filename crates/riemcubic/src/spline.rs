@@ -186,18 +186,24 @@ impl Response {
         combination(&self.stacked[3 * knot..3 * knot + 3], dv.as_slice())
     }
 
-    /// The derivative of `w'` at the start (`end = 0`) or end (`1`) with respect to the knot
-    /// velocity at the start (`knot = 0`) or end (`1`), in unscaled units.
-    fn acceleration_derivative(&self, end: usize, knot: usize, h: f64) -> Matrix3<f64> {
-        let columns = &self.stacked[3 * knot..3 * knot + 3];
-        let mut derivative = Matrix3::zeros();
-        for (out, column) in derivative.data.0.iter_mut().zip(columns) {
-            for (d, x) in out.iter_mut().zip(&column[9 + 3 * end..12 + 3 * end]) {
-                *d = f64::from(*x) / h;
-            }
-        }
-        derivative
+    /// The derivatives of the scaled `W'` at the start (`end = 0`) and the end (`1`) with
+    /// respect to the scaled knot velocities at the start (`knot = 0`) and the end (`1`),
+    /// `[end][knot]`, each 3 x 3 by columns.
+    fn acceleration_blocks(&self) -> AccelerationBlocks {
+        std::array::from_fn(|end| {
+            std::array::from_fn(|knot| {
+                std::array::from_fn(|i| self.stacked[3 * knot + i / 3][9 + 3 * end + i % 3])
+            })
+        })
     }
+}
+
+/// [`Response::acceleration_blocks`].
+type AccelerationBlocks = [[[f32; 9]; 2]; 2];
+
+/// One of the [`AccelerationBlocks`] in unscaled units, for an interval of length `h`.
+fn acceleration_derivative(block: &[f32; 9], h: f64) -> Matrix3<f64> {
+    Matrix3::from_column_slice(&block.map(|x| f64::from(x) / h))
 }
 
 /// The first `R` rows of the single-precision `columns` combined with the coefficients `x`, in
@@ -216,7 +222,16 @@ fn combination<const R: usize>(columns: &[[f32; 15]], x: &[f64]) -> SVector<f64,
 /// reuses: on a long spline, an array of them (about 2 kB each) allocated afresh for every
 /// sweep is mapped and page-faulted in every time (measured at N = 1e5: 315k page faults and
 /// 0.5 s of system time per natural spline).
-struct Sweep(Vec<Slot>);
+///
+/// Beside the slots, in order, what the serial passes read of each interval: its [`Measured`]
+/// fields for the measures, and its response's [`Response::acceleration_blocks`] for the Newton
+/// systems. Read from slots about 900 B apart, every such pass waited on memory (measured at
+/// N = 1e5: each measure took 9-11 ms and each Newton step 18-19; at 1e4, 0.5 and 1.2 ms).
+struct Sweep {
+    slots: Vec<Slot>,
+    measured: Vec<Measured>,
+    blocks: Vec<AccelerationBlocks>,
+}
 
 /// One interval of a sweep, with the derivatives of the sweep's last rough fill, which the
 /// accurate fills keep and read in place.
@@ -227,7 +242,11 @@ struct Slot {
 
 impl Sweep {
     fn new() -> Self {
-        Self(Vec::new())
+        Self {
+            slots: Vec::new(),
+            measured: Vec::new(),
+            blocks: Vec::new(),
+        }
     }
 
     /// Fills the sweep with rough shots `f` over the intervals `0..n` on the current rayon
@@ -238,22 +257,38 @@ impl Sweep {
         n: usize,
         f: impl Fn(usize, &mut Response) -> Option<Interval> + Sync + Send,
     ) -> bool {
-        if self.0.len() == n {
-            self.0
-                .par_iter_mut()
-                .enumerate()
-                .for_each(|(k, slot)| slot.interval = f(k, &mut slot.response));
-        } else {
+        if self.slots.len() != n {
             // Each slot written once: filling the storage with empty slots first would write
             // it twice (16 MB at N = 1e4).
-            self.0.clear();
-            self.0.par_extend((0..n).into_par_iter().map(|k| {
-                let mut response = Response::zeros();
-                let interval = f(k, &mut response);
-                Slot { interval, response }
-            }));
+            let (slots, (measured, blocks)): (Vec<Slot>, (Vec<_>, Vec<_>)) = (0..n)
+                .into_par_iter()
+                .map(|k| {
+                    let mut response = Response::zeros();
+                    let interval = f(k, &mut response);
+                    let measured = interval.as_ref().map(Measured::of);
+                    let blocks = response.acceleration_blocks();
+                    (Slot { interval, response }, (measured, blocks))
+                })
+                .unzip();
+            let Some(measured) = measured.into_iter().collect() else {
+                return false;
+            };
+            (self.slots, self.measured, self.blocks) = (slots, measured, blocks);
+            return true;
         }
-        self.0.iter().all(|slot| slot.interval.is_some())
+        self.slots
+            .par_iter_mut()
+            .zip(self.measured.par_iter_mut())
+            .zip(self.blocks.par_iter_mut())
+            .enumerate()
+            .for_each(|(k, ((slot, measured), blocks))| {
+                slot.interval = f(k, &mut slot.response);
+                if let Some(interval) = &slot.interval {
+                    *measured = Measured::of(interval);
+                }
+                *blocks = slot.response.acceleration_blocks();
+            });
+        self.slots.iter().all(|slot| slot.interval.is_some())
     }
 
     /// Refills a filled sweep with accurate flows `f` over its intervals, each given its
@@ -262,27 +297,39 @@ impl Sweep {
         &mut self,
         f: impl Fn(usize, &Response, Option<Interval>) -> Option<Interval> + Sync + Send,
     ) -> bool {
-        self.0.par_iter_mut().enumerate().for_each(|(k, slot)| {
-            slot.interval = f(k, &slot.response, slot.interval.take());
-        });
-        self.0.iter().all(|slot| slot.interval.is_some())
+        self.slots
+            .par_iter_mut()
+            .zip(self.measured.par_iter_mut())
+            .enumerate()
+            .for_each(|(k, (slot, measured))| {
+                slot.interval = f(k, &slot.response, slot.interval.take());
+                if let Some(interval) = &slot.interval {
+                    *measured = Measured::of(interval);
+                }
+            });
+        self.slots.iter().all(|slot| slot.interval.is_some())
     }
 
     /// The intervals of a filled sweep.
     fn iter(&self) -> impl Iterator<Item = &Interval> {
-        self.0
+        self.slots
             .iter()
             .map(|slot| slot.interval.as_ref().expect("a filled sweep"))
     }
 
-    /// The response of interval `k` of a filled sweep.
-    fn response(&self, k: usize) -> &Response {
-        &self.0[k].response
+    /// The [`Measured`] fields of a filled sweep's intervals.
+    fn measured(&self) -> &[Measured] {
+        &self.measured
+    }
+
+    /// The [`Response::acceleration_blocks`] of a filled sweep's intervals.
+    fn blocks(&self) -> &[AccelerationBlocks] {
+        &self.blocks
     }
 
     /// The velocity scale of interval `k` of a filled sweep.
     fn velocity_scale(&self, k: usize) -> f64 {
-        self.0[k]
+        self.slots[k]
             .interval
             .as_ref()
             .expect("a filled sweep")
@@ -290,7 +337,7 @@ impl Sweep {
     }
 
     fn into_intervals(self) -> impl Iterator<Item = Interval> {
-        self.0
+        self.slots
             .into_iter()
             .map(|slot| slot.interval.expect("a filled sweep"))
     }
@@ -303,7 +350,7 @@ impl Sweep {
         dv: (&Vector3<f64>, &Vector3<f64>),
         h: f64,
     ) -> (Unknowns, Unknowns) {
-        let Slot { interval, response } = &self.0[k];
+        let Slot { interval, response } = &self.slots[k];
         let interval = interval.as_ref().expect("a filled sweep");
         (interval.unknowns, interval.step(response, dv, h))
     }
@@ -528,11 +575,23 @@ impl Measure {
 }
 
 /// What [`C2Problem::measure`] reads of an [`Interval`].
+#[derive(Clone, Copy)]
 struct Measured {
     current: [Vector3<f64>; 2],
     corrected: [Vector3<f64>; 2],
     scale: f64,
     hermite_residual: f64,
+}
+
+impl Measured {
+    fn of(interval: &Interval) -> Self {
+        Self {
+            current: interval.current,
+            corrected: interval.corrected,
+            scale: interval.scale,
+            hermite_residual: interval.hermite_residual,
+        }
+    }
 }
 
 /// The C2 conditions of one spline, with the data it needs.
@@ -559,19 +618,7 @@ impl C2Problem<'_> {
 
     /// The residuals at `intervals`.
     fn measure(&self, intervals: &Sweep) -> Measure {
-        // The few fields read here, gathered in one pass: the slots are about 900 B apart, and
-        // on a long spline every pass over them waits on memory (measured at N = 1e5, with
-        // five passes each measure took 13-19 ms of the natural spline's 0.8 s, with one 9-11;
-        // at 1e4, 0.5-0.8 ms of 61 either way).
-        let each: Vec<Measured> = intervals
-            .iter()
-            .map(|i| Measured {
-                current: i.current,
-                corrected: i.corrected,
-                scale: i.scale,
-                hermite_residual: i.hermite_residual,
-            })
-            .collect();
+        let each = intervals.measured();
         let shared = &self.layout.shared;
         let (residuals, _) = shared.residuals_of(
             |k| {
@@ -610,11 +657,9 @@ impl C2Problem<'_> {
     /// derivatives of the current and the corrected accelerations alike); it is assembled only
     /// for the iterates a step is taken from.
     fn newton_step(&self, m: &Measure, intervals: &Sweep) -> Option<Vec<Vector3<f64>>> {
+        let blocks = intervals.blocks();
         let system = self.layout.shared.system_of(
-            |k, end| {
-                let response = intervals.response(k);
-                [0, 1].map(|knot| response.acceleration_derivative(end, knot, self.h[k]))
-            },
+            |k, end| [0, 1].map(|knot| acceleration_derivative(&blocks[k][end][knot], self.h[k])),
             U3,
         );
         self.layout.step(&system, &m.residuals)
@@ -809,7 +854,11 @@ impl C2Problem<'_> {
             return None;
         }
         m = self.measure(&intervals);
-        let landings: Vec<f64> = intervals.iter().map(|i| i.hermite_residual).collect();
+        let landings: Vec<f64> = intervals
+            .measured()
+            .iter()
+            .map(|i| i.hermite_residual)
+            .collect();
         let mut polished = 0;
         while !(m.hermite <= hermite::TARGET && m.c2 <= C2_TARGET) && polished < POLISH_ITERATIONS {
             let step = self.newton_step(&m, &intervals)?;
