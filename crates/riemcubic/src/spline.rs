@@ -327,15 +327,6 @@ impl Sweep {
         &self.blocks
     }
 
-    /// The velocity scale of interval `k` of a filled sweep.
-    fn velocity_scale(&self, k: usize) -> f64 {
-        self.slots[k]
-            .interval
-            .as_ref()
-            .expect("a filled sweep")
-            .velocity_scale
-    }
-
     fn into_intervals(self) -> impl Iterator<Item = Interval> {
         self.slots
             .into_iter()
@@ -374,6 +365,9 @@ struct Interval {
     velocity_scale: f64,
     /// The Hermite residual's max-norm relative to the data's velocity scale.
     hermite_residual: f64,
+    /// `kappa` of [`C2Problem::corrected`], set by the accurate sweep (infinite before it: no
+    /// corrections in the series).
+    curvature: f64,
     dense: Dense,
 }
 
@@ -437,6 +431,7 @@ impl Interval {
             scale: assembly::acceleration_scale(data.velocity_scale(), h),
             velocity_scale: data.velocity_scale(),
             hermite_residual: residual.amax() / data.velocity_scale(),
+            curvature: f64::INFINITY,
             dense,
         })
     }
@@ -694,11 +689,24 @@ impl C2Problem<'_> {
         })
     }
 
-    /// Every interval of the filled `sweep` integrated accurately from `unknowns`, with the
-    /// derivatives of its last rough fill, each keeping its dense output; false if any flow
-    /// fails.
-    fn accurate(&self, v: &[Vector3<f64>], unknowns: &[Unknowns], sweep: &mut Sweep) -> bool {
-        sweep.fill_accurate(|k, response, _| self.flow(v, k, &unknowns[k], response))
+    /// Every interval of the filled `sweep` integrated accurately from its unknowns moved by
+    /// the Newton step `step` in the knot velocities (to `v`), with the derivatives of its
+    /// last rough fill, each keeping its dense output and its `kappa` for [`Self::corrected`]:
+    /// its landing over the step of its unknowns and knot velocities (relative to its
+    /// velocity scale) squared, Newton's quadratic term or more. The steps are taken in the
+    /// same pass (one of their own cost 12-13 ms of the natural spline at N = 1e5). False if
+    /// any flow fails.
+    fn accurate(&self, (v, step): (&[Vector3<f64>], &[Vector3<f64>]), sweep: &mut Sweep) -> bool {
+        sweep.fill_accurate(|k, response, old| {
+            let old = old?;
+            let h = self.h[k];
+            let change = old.step(response, (&step[k], &step[k + 1]), h);
+            let velocities = (step[k] * h).amax().max((step[k + 1] * h).amax());
+            let size = change.amax().max(velocities) / old.velocity_scale;
+            let mut interval = self.flow(v, k, &(old.unknowns + change), response)?;
+            interval.curvature = interval.hermite_residual / (size * size);
+            Some(interval)
+        })
     }
 
     /// Interval `k` integrated accurately from `unknowns`, linearised with `response`, keeping
@@ -737,20 +745,15 @@ impl C2Problem<'_> {
     /// (a pass of its own cost 10-12 ms of the natural spline at N = 1e5): each interval whose
     /// series was recorded gets the step added to it, when the quadratic error `kappa |d|^2` of
     /// the corrections since its expansion stays below
-    /// [`midpoint::LINEARISATION`] times the Hermite target (`kappa` is the interval's landing
-    /// from the last rough step, `landings[k]`, over that step squared, `steps[k]`: Newton's
-    /// quadratic term or more; the same curvature is taken to bound the linearised
-    /// accelerations, whose C2 target is ten times looser); any other is integrated again.
-    /// False if any flow fails.
-    fn corrected(
-        &self,
-        (v, step): (&[Vector3<f64>], &[Vector3<f64>]),
-        (landings, steps): (&[f64], &[f64]),
-        sweep: &mut Sweep,
-    ) -> bool {
+    /// [`midpoint::LINEARISATION`] times the Hermite target (`kappa` is the interval's
+    /// curvature from the accurate sweep, see [`Self::accurate`]; the same curvature is taken
+    /// to bound the linearised accelerations, whose C2 target is ten times looser); any other
+    /// is integrated again. False if any flow fails.
+    fn corrected(&self, (v, step): (&[Vector3<f64>], &[Vector3<f64>]), sweep: &mut Sweep) -> bool {
         sweep.fill_accurate(|k, response, old| {
             let old = old?;
             let unknowns = old.unknowns + old.step(response, (&step[k], &step[k + 1]), self.h[k]);
+            let kappa = old.curvature;
             if let Interval {
                 unknowns: current,
                 dense: Dense::Series(mut series, expanded),
@@ -758,12 +761,11 @@ impl C2Problem<'_> {
             } = old
             {
                 let data = self.data(v, k);
-                let kappa = landings[k] / (steps[k] * steps[k]);
                 let total = (unknowns - expanded).amax() / data.velocity_scale();
                 if kappa * total * total <= midpoint::LINEARISATION * hermite::TARGET {
                     midpoint::correct(&mut series, &(unknowns - current));
                     let (residual, accelerations) = midpoint::series_residual(&data, &series)?;
-                    return Interval::new(
+                    let interval = Interval::new(
                         unknowns,
                         &residual,
                         &accelerations,
@@ -771,10 +773,18 @@ impl C2Problem<'_> {
                         Dense::Series(series, expanded),
                         &data,
                         self.h[k],
-                    );
+                    )?;
+                    return Some(Interval {
+                        curvature: kappa,
+                        ..interval
+                    });
                 }
             }
-            self.flow(v, k, &unknowns, response)
+            let interval = self.flow(v, k, &unknowns, response)?;
+            Some(Interval {
+                curvature: kappa,
+                ..interval
+            })
         })
     }
 
@@ -837,33 +847,18 @@ impl C2Problem<'_> {
         // first shot at about the square of its residuals over 100. Each interval's step,
         // relative to its velocity scale, bounds the quadratic error of the corrections below.
         let step = self.newton_step(&m, &intervals)?;
-        let (unknowns, steps): (Vec<Unknowns>, Vec<f64>) = (0..n)
-            .map(|k| {
-                let (unknowns, change) = intervals.step_of(k, (&step[k], &step[k + 1]), self.h[k]);
-                let velocities = (step[k] * self.h[k])
-                    .amax()
-                    .max((step[k + 1] * self.h[k]).amax());
-                let size = change.amax().max(velocities);
-                (unknowns + change, size / intervals.velocity_scale(k))
-            })
-            .unzip();
         v.iter_mut().zip(&step).for_each(|(v, s)| *v += s);
         // The accurate sweep keeps each interval's series (or, where one expansion does not
         // cover it, its segments); the Newton steps after it are added to the series.
-        if !self.accurate(&v, &unknowns, &mut intervals) {
+        if !self.accurate((&v, &step), &mut intervals) {
             return None;
         }
         m = self.measure(&intervals);
-        let landings: Vec<f64> = intervals
-            .measured()
-            .iter()
-            .map(|i| i.hermite_residual)
-            .collect();
         let mut polished = 0;
         while !(m.hermite <= hermite::TARGET && m.c2 <= C2_TARGET) && polished < POLISH_ITERATIONS {
             let step = self.newton_step(&m, &intervals)?;
             v.iter_mut().zip(&step).for_each(|(v, s)| *v += s);
-            if !self.corrected((&v, &step), (&landings, &steps), &mut intervals) {
+            if !self.corrected((&v, &step), &mut intervals) {
                 return None;
             }
             m = self.measure(&intervals);
