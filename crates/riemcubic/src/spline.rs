@@ -754,36 +754,34 @@ impl C2Problem<'_> {
             let old = old?;
             let unknowns = old.unknowns + old.step(response, (&step[k], &step[k + 1]), self.h[k]);
             let kappa = old.curvature;
-            if let Interval {
-                unknowns: current,
-                dense: Dense::Series(mut series, expanded),
-                ..
-            } = old
-            {
-                let data = self.data(v, k);
-                let total = (unknowns - expanded).amax() / data.velocity_scale();
-                if kappa * total * total <= midpoint::LINEARISATION * hermite::TARGET {
-                    midpoint::correct(&mut series, &(unknowns - current));
-                    let (residual, accelerations) = midpoint::series_residual(&data, &series)?;
-                    let interval = Interval::new(
-                        unknowns,
-                        &residual,
-                        &accelerations,
-                        response,
-                        Dense::Series(series, expanded),
-                        &data,
-                        self.h[k],
-                    )?;
-                    return Some(Interval {
-                        curvature: kappa,
-                        ..interval
-                    });
+            let moved = || {
+                if let Interval {
+                    unknowns: current,
+                    dense: Dense::Series(mut series, expanded),
+                    ..
+                } = old
+                {
+                    let data = self.data(v, k);
+                    let total = (unknowns - expanded).amax() / data.velocity_scale();
+                    if kappa * total * total <= midpoint::LINEARISATION * hermite::TARGET {
+                        midpoint::correct(&mut series, &(unknowns - current));
+                        let (residual, accelerations) = midpoint::series_residual(&data, &series)?;
+                        return Interval::new(
+                            unknowns,
+                            &residual,
+                            &accelerations,
+                            response,
+                            Dense::Series(series, expanded),
+                            &data,
+                            self.h[k],
+                        );
+                    }
                 }
-            }
-            let interval = self.flow(v, k, &unknowns, response)?;
+                self.flow(v, k, &unknowns, response)
+            };
             Some(Interval {
                 curvature: kappa,
-                ..interval
+                ..moved()?
             })
         })
     }
