@@ -20,6 +20,14 @@ pub(crate) use portable::F64x2;
 #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
 pub(crate) use avx::F64x4;
 
+/// Whether this CPU runs the code compiled for AVX and FMA: `F64x4`, and the fused scalar code
+/// beside it.
+#[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+#[inline]
+pub(crate) fn avx_and_fma() -> bool {
+    std::is_x86_feature_detected!("avx") && std::is_x86_feature_detected!("fma")
+}
+
 use core::ops::{Add, AddAssign, Div, DivAssign, Mul, MulAssign, Sub, SubAssign};
 
 /// Lane-wise arithmetic on a whole number of pairs of lanes, for code written once for several

@@ -10,6 +10,9 @@
 
 use nalgebra::SMatrix;
 
+#[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+use crate::lanes::avx_and_fma;
+
 const N: usize = 9;
 
 /// `M Z^-1`, or `None` if `Z` is singular (or not finite). `S` must be `9 + R`.
@@ -37,7 +40,7 @@ pub(crate) fn right_divide_into<const R: usize, const S: usize>(
     }
     #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
     {
-        if std::is_x86_feature_detected!("avx") && std::is_x86_feature_detected!("fma") {
+        if avx_and_fma() {
             // SAFETY: the CPU has AVX and FMA.
             return unsafe { eliminate_avx::<R, S>(&mut columns, x) };
         }
@@ -122,8 +125,8 @@ mod tests {
     #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
     #[test]
     fn avx_equals_the_portable_elimination_bit_for_bit() {
-        use super::{eliminate, eliminate_avx, N};
-        if !(std::is_x86_feature_detected!("avx") && std::is_x86_feature_detected!("fma")) {
+        use super::{avx_and_fma, eliminate, eliminate_avx, N};
+        if !avx_and_fma() {
             return;
         }
         let mut seed = 5_u64;

@@ -13,7 +13,7 @@ use nalgebra::{Quaternion, SMatrix, Vector3, Vector4};
 use crate::dense::Polynomials;
 
 #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
-use crate::lanes::F64x4;
+use crate::lanes::{avx_and_fma, F64x4};
 use crate::lanes::{F64x2, F64x2x2, Lanes};
 
 /// Highest order of the Taylor series of a step.
@@ -321,7 +321,7 @@ impl Expansion {
         accuracy: Accuracy,
     ) -> f64 {
         #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
-        if std::is_x86_feature_detected!("avx") && std::is_x86_feature_detected!("fma") {
+        if avx_and_fma() {
             // SAFETY: the CPU has AVX and FMA.
             return unsafe { self.expand_avx(start, c, target, velocity_scale, accuracy) };
         }
@@ -438,7 +438,7 @@ fn coefficient_size(q: &Quaternion<f64>, w: &Vector3<f64>, velocity_scale: f64) 
 fn states_both_ways(q: &[Quaternion<f64>], w: &[Vector3<f64>], h: f64) -> (State, State) {
     #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
     {
-        if std::is_x86_feature_detected!("avx") && std::is_x86_feature_detected!("fma") {
+        if avx_and_fma() {
             // SAFETY: the CPU has AVX and FMA.
             return unsafe { states_both_ways_avx(q, w, h) };
         }
@@ -556,7 +556,7 @@ impl<const D: usize> Variation<D> {
     /// is also summed at `-h`, the second result.
     fn advance(&self, step: &Step<D>, work: &mut VariationWork) -> (Self, Option<Self>) {
         #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
-        if std::is_x86_feature_detected!("avx") && std::is_x86_feature_detected!("fma") {
+        if avx_and_fma() {
             // SAFETY: the CPU has AVX and FMA.
             return unsafe { self.advance_avx(step, work) };
         }
@@ -1130,7 +1130,7 @@ impl MidpointSeries {
     /// corrections: the difference is of their product, below the rounding of the terms.
     pub fn correct(&mut self, change: [&Vector3<f64>; 3]) {
         #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
-        if std::is_x86_feature_detected!("avx") && std::is_x86_feature_detected!("fma") {
+        if avx_and_fma() {
             // SAFETY: the CPU has AVX and FMA.
             return unsafe { self.correct_avx(change) };
         }
@@ -1446,7 +1446,7 @@ mod tests {
     fn expansion_in_avx_equals_expansion_in_portable_lanes_bit_for_bit() {
         // Four lanes of the portable pairs, whose multiply-adds are fused as in AVX with FMA.
         type Portable = crate::lanes::F64x2x2<crate::lanes::portable::F64x2>;
-        if !(std::is_x86_feature_detected!("avx") && std::is_x86_feature_detected!("fma")) {
+        if !avx_and_fma() {
             return;
         }
         let bits = |e: &Expansion| -> Vec<u64> {
@@ -1500,7 +1500,7 @@ mod tests {
     #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
     #[test]
     fn variation_in_avx_equals_variation_in_portable_lanes_bit_for_bit() {
-        if !(std::is_x86_feature_detected!("avx") && std::is_x86_feature_detected!("fma")) {
+        if !avx_and_fma() {
             return;
         }
         fn check<const D: usize>(seed: f64) {
