@@ -792,31 +792,6 @@ pub(crate) struct Segment {
     w: [Vector3<f64>; ORDER + 1],
 }
 
-/// The coefficients `qs`, `ws` of a series in powers of the time from its start, as those of a
-/// segment of `length` in its local variable, highest power first, into `q` and `w`.
-fn write_segment_coefficients(
-    qs: &[Quaternion<f64>],
-    ws: &[Vector3<f64>],
-    length: f64,
-    q: &mut [Vector4<f64>],
-    w: &mut [Vector3<f64>],
-) {
-    let n = qs.len() - 1;
-    let mut scale = 1.0;
-    for k in 0..=n {
-        q[n - k] = qs[k].coords * scale;
-        w[n - k] = ws[k] * scale;
-        scale *= length;
-    }
-}
-
-/// Left-multiplies the rotation of the quaternion coefficients `q` by `g`: `x(s) -> g x(s)`.
-fn rotate_coefficients(q: &mut [Vector4<f64>], g: &Quaternion<f64>) {
-    for c in q {
-        *c = (g * Quaternion::from(*c)).coords;
-    }
-}
-
 /// The lower end of the span in `s` that a segment from `start` by `length` covers (its start,
 /// or its end if it runs backwards or both ways).
 pub(crate) fn lower_end(start: f64, length: f64, both_ways: bool) -> f64 {
@@ -847,7 +822,13 @@ impl Segment {
             q: [Vector4::zeros(); ORDER + 1],
             w: [Vector3::zeros(); ORDER + 1],
         };
-        write_segment_coefficients(qs, ws, length, &mut segment.q[..=n], &mut segment.w[..=n]);
+        // In powers of the local variable, highest first.
+        let mut scale = 1.0;
+        for k in 0..=n {
+            segment.q[n - k] = qs[k].coords * scale;
+            segment.w[n - k] = ws[k] * scale;
+            scale *= length;
+        }
         segment
     }
 
@@ -864,7 +845,9 @@ impl Segment {
 
     /// Left-multiplies the rotation by `g`: `x(s) -> g x(s)`.
     fn rotate(&mut self, g: &Quaternion<f64>) {
-        rotate_coefficients(&mut self.q[..=self.order], g);
+        for c in &mut self.q[..=self.order] {
+            *c = (g * Quaternion::from(*c)).coords;
+        }
     }
 
     /// The segment's polynomials.
