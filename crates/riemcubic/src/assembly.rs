@@ -12,7 +12,7 @@ use std::borrow::Borrow;
 use nalgebra::allocator::Allocator;
 use nalgebra::{DMatrix, DVector, DefaultAllocator, Dim, DimMin, Dyn, OMatrix, OVector};
 
-use crate::block_tridiagonal::BlockTridiagonal;
+use crate::block_tridiagonal::{BlockTridiagonal, Factored};
 use crate::error::{Error, Result};
 
 /// C2 residuals relative to this (with the intervals' acceleration scales as floor) end the
@@ -306,18 +306,15 @@ impl Layout {
         (residuals, self.system(lin, d), scales)
     }
 
-    pub fn solve<D: DimMin<D, Output = D>>(
+    /// The [`system`](Self::system) factored for its solves: cyclic if periodic.
+    pub fn factor<D: DimMin<D, Output = D>>(
         &self,
         system: &BlockTridiagonal<D>,
-        rhs: &[OVector<f64, D>],
-    ) -> Option<Vec<OVector<f64, D>>>
+    ) -> Option<Factored<D>>
     where
         DefaultAllocator: Allocator<D, D> + Allocator<D>,
     {
-        match self.ends {
-            Ends::Periodic => system.solve_cyclic(rhs),
-            _ => system.solve(rhs),
-        }
+        system.factor(self.ends == Ends::Periodic)
     }
 
     /// Adds `step` (one entry per unknown knot) times `scale` to the knot velocities.
@@ -405,10 +402,13 @@ pub(crate) fn knot_velocities<I: Intervals>(
         .collect();
     let (residuals, system, _) = layout.assemble(&models.iter().collect::<Vec<_>>(), Dyn(d));
     let rhs: Vec<DVector<f64>> = residuals.iter().map(|r| -r).collect();
-    let step = layout.solve(&system, &rhs).ok_or(Error::SplineFailed {
-        knot: 0,
-        residual: f64::NAN,
-    })?;
+    let step = layout
+        .factor(&system)
+        .and_then(|system| system.solve(&rhs))
+        .ok_or(Error::SplineFailed {
+            knot: 0,
+            residual: f64::NAN,
+        })?;
     velocities = layout.apply(&velocities, &step, 1.0);
 
     let mut solved = solve_all(&velocities, None)?;
@@ -418,7 +418,10 @@ pub(crate) fn knot_velocities<I: Intervals>(
             break;
         }
         let rhs: Vec<DVector<f64>> = m.residuals.iter().map(|r| -r).collect();
-        let Some(step) = layout.solve(&m.system, &rhs) else {
+        let Some(step) = layout
+            .factor(&m.system)
+            .and_then(|system| system.solve(&rhs))
+        else {
             return Err(failure(&m));
         };
         let zeros = vec![DVector::zeros(d); n + 1];

@@ -4,7 +4,7 @@
 //! live on the stack, or dynamic (`Dyn`) for the manifolds.
 
 use nalgebra::allocator::Allocator;
-use nalgebra::{DefaultAllocator, Dim, DimMin, OMatrix, OVector};
+use nalgebra::{DefaultAllocator, Dim, DimMin, OMatrix, OVector, LU};
 
 /// Row `i` reads `lower[i] x[i-1] + diag[i] x[i] + upper[i] x[i+1] = b[i]`. In the cyclic
 /// system `x[-1]` is `x[n-1]` and `x[n]` is `x[0]`; otherwise `lower[0]` and `upper[n-1]` are
@@ -18,41 +18,118 @@ where
     pub upper: Vec<OMatrix<f64, D, D>>,
 }
 
-/// Block Thomas elimination on the rows from `offset` on, for right-hand sides with any number
-/// of columns.
-fn thomas<D: DimMin<D, Output = D>, C: Dim>(
-    system: &BlockTridiagonal<D>,
-    offset: usize,
-    rhs: &[OMatrix<f64, D, C>],
-) -> Option<Vec<OMatrix<f64, D, C>>>
+/// Block Thomas elimination of the rows from some offset on: each row's pivot block inverted
+/// and its upper block divided by the pivot, so that every solve after it costs only the
+/// products with the right-hand side (a Newton iteration takes several steps with one system).
+pub(crate) struct Elimination<D: Dim>
 where
-    DefaultAllocator: Allocator<D, D> + Allocator<D, C> + Allocator<D>,
+    DefaultAllocator: Allocator<D, D>,
 {
-    let n = rhs.len();
-    let mut upper: Vec<OMatrix<f64, D, D>> = Vec::with_capacity(n);
-    let mut x: Vec<OMatrix<f64, D, C>> = Vec::with_capacity(n);
-    for i in 0..n {
-        let row = offset + i;
-        let (pivot, right) = if i == 0 {
-            (system.diag[row].clone(), rhs[0].clone())
-        } else {
-            let l = &system.lower[row];
-            (
-                &system.diag[row] - l * &upper[i - 1],
-                &rhs[i] - l * &x[i - 1],
-            )
-        };
-        // The inverse of the pivot block: closed form up to 4 x 4 (nalgebra), which costs a
-        // fraction of an LU factorisation and its two solves on SO(3)'s 3 x 3 blocks.
-        let inverse = pivot.try_inverse()?;
-        upper.push(&inverse * &system.upper[row]);
-        x.push(&inverse * &right);
+    lower: Vec<OMatrix<f64, D, D>>,
+    inverses: Vec<OMatrix<f64, D, D>>,
+    upper: Vec<OMatrix<f64, D, D>>,
+}
+
+impl<D: DimMin<D, Output = D>> Elimination<D>
+where
+    DefaultAllocator: Allocator<D, D> + Allocator<D>,
+{
+    /// The elimination of the rows of `system` from `offset` on; `None` if a pivot block is
+    /// singular.
+    fn new(system: &BlockTridiagonal<D>, offset: usize) -> Option<Self> {
+        let n = system.len() - offset;
+        let mut inverses: Vec<OMatrix<f64, D, D>> = Vec::with_capacity(n);
+        let mut upper: Vec<OMatrix<f64, D, D>> = Vec::with_capacity(n);
+        for i in 0..n {
+            let row = offset + i;
+            let pivot = if i == 0 {
+                system.diag[row].clone()
+            } else {
+                &system.diag[row] - &system.lower[row] * &upper[i - 1]
+            };
+            // The inverse of the pivot block: closed form up to 4 x 4 (nalgebra), which costs a
+            // fraction of an LU factorisation and its two solves on SO(3)'s 3 x 3 blocks.
+            let inverse = pivot.try_inverse()?;
+            upper.push(&inverse * &system.upper[row]);
+            inverses.push(inverse);
+        }
+        Some(Self {
+            lower: system.lower[offset..].to_vec(),
+            inverses,
+            upper,
+        })
     }
-    for i in (0..n.saturating_sub(1)).rev() {
-        let next = &upper[i] * &x[i + 1];
-        x[i] -= next;
+
+    /// The solution for right-hand sides with any number of columns, one block per row.
+    fn solve<C: Dim>(&self, rhs: &[OMatrix<f64, D, C>]) -> Vec<OMatrix<f64, D, C>>
+    where
+        DefaultAllocator: Allocator<D, C>,
+    {
+        let mut x: Vec<OMatrix<f64, D, C>> = Vec::with_capacity(rhs.len());
+        for (i, right) in rhs.iter().enumerate() {
+            x.push(if i == 0 {
+                &self.inverses[0] * right
+            } else {
+                &self.inverses[i] * (right - &self.lower[i] * &x[i - 1])
+            });
+        }
+        for i in (0..rhs.len().saturating_sub(1)).rev() {
+            let next = &self.upper[i] * &x[i + 1];
+            x[i] -= next;
+        }
+        x
     }
-    Some(x)
+}
+
+/// A system factored once for solves with many right-hand sides ([`BlockTridiagonal::factor`]).
+pub(crate) enum Factored<D: DimMin<D, Output = D>>
+where
+    DefaultAllocator: Allocator<D, D> + Allocator<D>,
+{
+    /// The plain system.
+    Plain(Elimination<D>),
+    /// A cyclic system of one block row: `lower + diag + upper`.
+    Single(LU<f64, D, D>),
+    /// A cyclic system by bordering: `x[1..] = y - Z x[0]`, with `y` the plain solution of rows
+    /// `1..` and `Z` that for the couplings of row 0 (`coupling`), and `x[0]` from the
+    /// reduced first row.
+    Bordered {
+        rows: Elimination<D>,
+        coupling: Vec<OMatrix<f64, D, D>>,
+        first_upper: OMatrix<f64, D, D>,
+        first_lower: OMatrix<f64, D, D>,
+        reduced: LU<f64, D, D>,
+    },
+}
+
+impl<D: DimMin<D, Output = D>> Factored<D>
+where
+    DefaultAllocator: Allocator<D, D> + Allocator<D>,
+{
+    /// The solution for `rhs`, one vector per block row; `None` if a cyclic system's reduced
+    /// first row is singular.
+    pub fn solve(&self, rhs: &[OVector<f64, D>]) -> Option<Vec<OVector<f64, D>>> {
+        match self {
+            Factored::Plain(elimination) => Some(elimination.solve(rhs)),
+            Factored::Single(lu) => Some(vec![lu.solve(&rhs[0])?]),
+            Factored::Bordered {
+                rows,
+                coupling,
+                first_upper,
+                first_lower,
+                reduced,
+            } => {
+                let n = rhs.len();
+                let y = rows.solve(&rhs[1..]);
+                let right = &rhs[0] - first_upper * &y[0] - first_lower * &y[n - 2];
+                let x0 = reduced.solve(&right)?;
+                let mut x = Vec::with_capacity(n);
+                x.push(x0.clone());
+                x.extend(y.iter().zip(coupling).map(|(yi, zi)| yi - zi * &x0));
+                Some(x)
+            }
+        }
+    }
 }
 
 impl<D: DimMin<D, Output = D>> BlockTridiagonal<D>
@@ -73,33 +150,34 @@ where
         self.diag.len()
     }
 
-    /// Solves the plain system; `None` if a pivot block is singular.
-    pub fn solve(&self, rhs: &[OVector<f64, D>]) -> Option<Vec<OVector<f64, D>>> {
-        thomas(self, 0, rhs)
-    }
-
-    /// Solves the cyclic system by bordering: `x[1..] = y - Z x[0]` from two plain solves.
-    pub fn solve_cyclic(&self, rhs: &[OVector<f64, D>]) -> Option<Vec<OVector<f64, D>>> {
+    /// The plain or `cyclic` system factored for [`Factored::solve`]; `None` if a pivot block
+    /// is singular.
+    pub fn factor(&self, cyclic: bool) -> Option<Factored<D>> {
         let n = self.len();
-        if n == 1 {
-            let x0 = (&self.lower[0] + &self.diag[0] + &self.upper[0])
-                .lu()
-                .solve(&rhs[0])?;
-            return Some(vec![x0]);
+        if !cyclic {
+            return Some(Factored::Plain(Elimination::new(self, 0)?));
         }
-        let d = rhs[0].shape_generic().0;
-        let y = thomas(self, 1, &rhs[1..])?;
+        if n == 1 {
+            return Some(Factored::Single(
+                (&self.lower[0] + &self.diag[0] + &self.upper[0]).lu(),
+            ));
+        }
+        let rows = Elimination::new(self, 1)?;
+        let (d, _) = self.diag[0].shape_generic();
         let mut coupling = vec![OMatrix::<f64, D, D>::zeros_generic(d, d); n - 1];
         coupling[0] += &self.lower[1];
         coupling[n - 2] += &self.upper[n - 1];
-        let z = thomas(self, 1, &coupling)?;
-        let reduced = &self.diag[0] - &self.upper[0] * &z[0] - &self.lower[0] * &z[n - 2];
-        let right = &rhs[0] - &self.upper[0] * &y[0] - &self.lower[0] * &y[n - 2];
-        let x0 = reduced.lu().solve(&right)?;
-        let mut x = Vec::with_capacity(n);
-        x.push(x0.clone());
-        x.extend(y.iter().zip(&z).map(|(yi, zi)| yi - zi * &x0));
-        Some(x)
+        let coupling = rows.solve(&coupling);
+        let (first_upper, first_lower) = (self.upper[0].clone(), self.lower[0].clone());
+        let reduced =
+            (&self.diag[0] - &first_upper * &coupling[0] - &first_lower * &coupling[n - 2]).lu();
+        Some(Factored::Bordered {
+            rows,
+            coupling,
+            first_upper,
+            first_lower,
+            reduced,
+        })
     }
 }
 
@@ -173,12 +251,7 @@ mod tests {
                     .collect();
                 let flat = DVector::from_iterator(d * n, b.iter().flat_map(|v| v.iter().copied()));
                 for cyclic in [false, true] {
-                    let x = if cyclic {
-                        s.solve_cyclic(&b)
-                    } else {
-                        s.solve(&b)
-                    }
-                    .unwrap();
+                    let x = s.factor(cyclic).unwrap().solve(&b).unwrap();
                     let reference = dense(&s, d, cyclic).lu().solve(&flat).unwrap();
                     for (i, xi) in x.iter().enumerate() {
                         let err = (xi - reference.rows(d * i, d)).amax();
@@ -200,12 +273,7 @@ mod tests {
                             .iter()
                             .map(|v| Vector3::from_column_slice(v.as_slice()))
                             .collect();
-                        let x3 = if cyclic {
-                            s3.solve_cyclic(&b3)
-                        } else {
-                            s3.solve(&b3)
-                        }
-                        .unwrap();
+                        let x3 = s3.factor(cyclic).unwrap().solve(&b3).unwrap();
                         for (xi, yi) in x.iter().zip(&x3) {
                             assert!((xi - yi).amax() < 1e-12, "n = {n}, cyclic = {cyclic}");
                         }

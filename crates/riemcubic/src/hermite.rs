@@ -122,11 +122,10 @@ impl HermiteData {
             let d2 = a + s * b;
             let d1 = self.w0 + s * (a + s * b / 2.0);
             let phi = s * (self.w0 + s * (a / 2.0 + s * b / 6.0));
-            let n = 0.5 * (d2.cross(&d1) + phi.cross(&b)) - (2.0 / 3.0) * d2.cross(&phi.cross(&d1))
-                + (d1.cross(&phi.cross(&d2))
-                    - phi.cross(&d1.cross(&d2))
-                    - phi.cross(&phi.cross(&c)))
-                    / 6.0;
+            // N of the doc, in four cross products: by the Jacobi identity
+            // `d1 x (phi x d2) - phi x (d1 x d2) = d2 x (phi x d1)`.
+            let n = 0.5 * d2.cross(&(d1 - phi.cross(&d1)))
+                + phi.cross(&(0.5 * b - phi.cross(&c) / 6.0));
             shift += n * (weight * (1.0 - s) * (1.0 - s) / 2.0);
             slope_shift += n * (weight * (1.0 - s));
             integral += n * weight;

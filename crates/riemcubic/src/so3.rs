@@ -21,6 +21,12 @@ pub fn log(q: &UnitQuaternion<f64>) -> Vector3<f64> {
     if s < 1e-300 {
         return 2.0 * v;
     }
+    // Near the identity, where the solvers' residuals are, `atan(x) / x` by its series: with
+    // `x = s / w` below 1e-3 the first omitted term, `x^6 / 7`, is below 2e-19.
+    if s < 1e-3 * w {
+        let x2 = (s / w) * (s / w);
+        return v * (2.0 / w * (1.0 - x2 / 3.0 + x2 * x2 / 5.0));
+    }
     let angle = 2.0 * s.atan2(w);
     v * (angle / s)
 }
@@ -29,9 +35,13 @@ pub fn log(q: &UnitQuaternion<f64>) -> Vector3<f64> {
 pub fn left_jacobian_inverse(e: &Vector3<f64>) -> Matrix3<f64> {
     let theta = e.norm();
     let k = e.cross_matrix();
-    // 1/theta^2 - (1 + cos theta) / (2 theta sin theta), series below 1e-4.
-    let b = if theta < 1e-4 {
-        1.0 / 12.0 + theta * theta / 720.0
+    // 1/theta^2 - (1 + cos theta) / (2 theta sin theta), by its series below 0.1 (where the
+    // residuals of the solvers are, and where the closed form loses digits to cancellation):
+    // the first omitted term, 691 theta^10 / 1307674368000, is below 1e-18 of it.
+    let b = if theta < 0.1 {
+        let t2 = theta * theta;
+        1.0 / 12.0
+            + t2 * (1.0 / 720.0 + t2 * (1.0 / 30240.0 + t2 * (1.0 / 1209600.0 + t2 / 47900160.0)))
     } else {
         1.0 / (theta * theta) - (1.0 + theta.cos()) / (2.0 * theta * theta.sin())
     };
@@ -68,10 +78,28 @@ mod tests {
     fn log_inverts_exp() {
         for v in [
             Vector3::new(1e-12, -2e-12, 3e-13),
+            // Either side of the series' bound (angles of about 2e-3).
+            Vector3::new(1.9e-3, -3e-4, 1e-4),
+            Vector3::new(2.1e-3, -3e-4, 1e-4),
             Vector3::new(0.3, -0.2, 0.1),
             Vector3::new(3.0, 0.1, -0.05),
         ] {
             assert!((log(&exp(&v)) - v).norm() < 1e-15 * (1.0 + v.norm()));
+        }
+    }
+
+    #[test]
+    fn log_near_the_identity_agrees_with_the_arctangent_to_rounding() {
+        // Angles from 1e-9 to past the series' bound, against `2 atan2(s, w) / s`.
+        for k in 0..=70 {
+            let angle = 1e-9 * 10f64.powf(k as f64 / 10.0);
+            let v = Vector3::new(0.6, -0.48, 0.64) * angle;
+            let q = exp(&v);
+            let (w, imag) = (q.w, q.imag());
+            let s = imag.norm();
+            let reference = imag * (2.0 * s.atan2(w) / s);
+            let error = (log(&q) - reference).amax() / reference.amax();
+            assert!(error < 4.0 * f64::EPSILON, "angle {angle:e}: {error:e}");
         }
     }
 
@@ -102,8 +130,31 @@ mod tests {
     }
 
     #[test]
+    fn left_jacobian_inverse_series_agrees_with_the_closed_form() {
+        // About (theta, 0, 0), `J_l^-1 = I - hat(e) / 2 + b hat(e)^2` has `1 - b theta^2` on
+        // the diagonal below its first entry. Just below the series' bound, where the closed
+        // form's cancellation costs it about 1e-13 of `b` and the series' last terms weigh
+        // 1e-11 (theta^6) and 3e-15 (theta^8) of it.
+        for theta in [0.099, 0.0999] {
+            let jac = left_jacobian_inverse(&Vector3::new(theta, 0.0, 0.0));
+            let b = (1.0 - jac[(1, 1)]) / (theta * theta);
+            let closed = 1.0 / (theta * theta) - (1.0 + theta.cos()) / (2.0 * theta * theta.sin());
+            assert!(
+                (b / closed - 1.0).abs() < 1e-12,
+                "theta {theta}: {b} against {closed}"
+            );
+        }
+    }
+
+    #[test]
     fn left_jacobian_inverse_matches_finite_differences() {
-        for e in [Vector3::new(0.3, -0.7, 1.1), Vector3::new(1e-6, 2e-6, 0.0)] {
+        // Either side of the series' bound, and small.
+        for e in [
+            Vector3::new(0.3, -0.7, 1.1),
+            Vector3::new(0.06, -0.08, 0.0),
+            Vector3::new(0.06, -0.08, 0.001),
+            Vector3::new(1e-6, 2e-6, 0.0),
+        ] {
             let jac = left_jacobian_inverse(&e);
             let step = 1e-6;
             for i in 0..3 {

@@ -5,7 +5,7 @@ use nalgebra::{
 };
 
 use crate::assembly::{self, Ends, Intervals, Sensitivity};
-use crate::block_tridiagonal::BlockTridiagonal;
+use crate::block_tridiagonal::Factored;
 use crate::continuation::continuation;
 use crate::dense::{PackedSegments, Polynomials};
 use crate::error::{Error, Result};
@@ -489,14 +489,11 @@ impl Layout {
         self.shared.unknown_knots()
     }
 
-    /// The Newton step for every knot (zero at the known ones), `None` if singular.
-    fn step(
-        &self,
-        system: &BlockTridiagonal<U3>,
-        residuals: &[Vector3<f64>],
-    ) -> Option<Vec<Vector3<f64>>> {
+    /// The Newton step for every knot (zero at the known ones) with the factored `system`,
+    /// `None` if singular.
+    fn step(&self, system: &Factored<U3>, residuals: &[Vector3<f64>]) -> Option<Vec<Vector3<f64>>> {
         let rhs: Vec<Vector3<f64>> = residuals.iter().map(|r| -r).collect();
-        let step = self.shared.solve(system, &rhs)?;
+        let step = system.solve(&rhs)?;
         let zeros = vec![Vector3::zeros(); self.shared.intervals + 1];
         Some(self.shared.apply(&zeros, &step, 1.0))
     }
@@ -647,17 +644,17 @@ impl C2Problem<'_> {
         }
     }
 
-    /// The Newton step in the knot velocities (zero at the known ones) from the measure `m` of
-    /// `intervals`, `None` if singular. The system comes from the intervals' responses (the
-    /// derivatives of the current and the corrected accelerations alike); it is assembled only
-    /// for the iterates a step is taken from.
-    fn newton_step(&self, m: &Measure, intervals: &Sweep) -> Option<Vec<Vector3<f64>>> {
+    /// The Newton system in the knot velocities of `intervals`, factored; `None` if singular.
+    /// It comes from the intervals' responses (the derivatives of the current and the
+    /// corrected accelerations alike), which only the rough fills change: the accurate sweeps
+    /// after the last of them take their steps with the same factors.
+    fn system(&self, intervals: &Sweep) -> Option<Factored<U3>> {
         let blocks = intervals.blocks();
         let system = self.layout.shared.system_of(
             |k, end| [0, 1].map(|knot| acceleration_derivative(&blocks[k][end][knot], self.h[k])),
             U3,
         );
-        self.layout.step(&system, &m.residuals)
+        self.layout.shared.factor(&system)
     }
 
     /// Every interval shot roughly (with derivatives) from `unknowns`, into `sweep`; false if
@@ -814,7 +811,7 @@ impl C2Problem<'_> {
             if iterations > MAX_ITERATIONS {
                 return None;
             }
-            let step = self.newton_step(&m, &intervals)?;
+            let step = self.layout.step(&self.system(&intervals)?, &m.residuals)?;
             // Each trial refills the one sweep in place (a second one would double the
             // memory the iteration touches): what a shorter step needs is kept here.
             let steps: Vec<(Unknowns, Unknowns)> = (0..n)
@@ -844,7 +841,8 @@ impl C2Problem<'_> {
         // the rough flows' truncation error (about 1e-9) of the solution, or straight from the
         // first shot at about the square of its residuals over 100. Each interval's step,
         // relative to its velocity scale, bounds the quadratic error of the corrections below.
-        let step = self.newton_step(&m, &intervals)?;
+        let system = self.system(&intervals)?;
+        let step = self.layout.step(&system, &m.residuals)?;
         v.iter_mut().zip(&step).for_each(|(v, s)| *v += s);
         // The accurate sweep keeps each interval's series (or, where one expansion does not
         // cover it, its segments); the Newton steps after it are added to the series.
@@ -854,7 +852,7 @@ impl C2Problem<'_> {
         m = self.measure(&intervals);
         let mut polished = 0;
         while !(m.hermite <= hermite::TARGET && m.c2 <= C2_TARGET) && polished < POLISH_ITERATIONS {
-            let step = self.newton_step(&m, &intervals)?;
+            let step = self.layout.step(&system, &m.residuals)?;
             v.iter_mut().zip(&step).for_each(|(v, s)| *v += s);
             if !self.corrected((&v, &step), &mut intervals) {
                 return None;
@@ -1051,7 +1049,9 @@ fn model_guess(
     };
     let mut models: Vec<Linearisation> = (0..n).map(|k| model(velocities, k, false)).collect();
     // The same system for every iterate: the model's derivatives depend on `h` alone.
-    let system = layout.shared.system(&models.iter().collect::<Vec<_>>(), U3);
+    let system = layout
+        .shared
+        .factor(&layout.shared.system(&models.iter().collect::<Vec<_>>(), U3));
     for iteration in 0..MODEL_ITERATIONS {
         if iteration > 0 {
             for (k, m) in models.iter_mut().enumerate() {
@@ -1061,8 +1061,9 @@ fn model_guess(
         let (residuals, _) = layout
             .shared
             .residuals(&models.iter().collect::<Vec<_>>(), U3);
-        let step = layout
-            .step(&system, &residuals)
+        let step = system
+            .as_ref()
+            .and_then(|system| layout.step(system, &residuals))
             .ok_or(Error::SplineFailed {
                 knot: 0,
                 residual: f64::NAN,
