@@ -291,23 +291,31 @@ impl Sweep {
         self.slots.iter().all(|slot| slot.interval.is_some())
     }
 
-    /// Refills a filled sweep with accurate flows `f` over its intervals, each given its
-    /// response and the interval it replaces; false if any fails.
+    /// Refills a filled sweep with accurate flows `f` over its intervals, in place: each is
+    /// given its response and its interval to update (moving intervals of about 360 B in and
+    /// out of the slots cost about 2 % of the natural spline, measured). False if any fails;
+    /// the sweep then holds nothing to read.
     fn fill_accurate(
         &mut self,
-        f: impl Fn(usize, &Response, Option<Interval>) -> Option<Interval> + Sync + Send,
+        f: impl Fn(usize, &Response, &mut Interval) -> bool + Sync + Send,
     ) -> bool {
         self.slots
             .par_iter_mut()
             .zip(self.measured.par_iter_mut())
             .enumerate()
-            .for_each(|(k, (slot, measured))| {
-                slot.interval = f(k, &slot.response, slot.interval.take());
-                if let Some(interval) = &slot.interval {
+            .map(|(k, (slot, measured))| {
+                let Some(interval) = slot.interval.as_mut() else {
+                    return false;
+                };
+                let updated = f(k, &slot.response, interval);
+                if updated {
                     *measured = Measured::of(interval);
+                } else {
+                    slot.interval = None;
                 }
-            });
-        self.slots.iter().all(|slot| slot.interval.is_some())
+                updated
+            })
+            .reduce(|| true, |a, b| a && b)
     }
 
     /// The intervals of a filled sweep.
@@ -416,24 +424,46 @@ impl Interval {
         data: &HermiteData,
         h: f64,
     ) -> Option<Self> {
+        let mut interval = Self {
+            unknowns,
+            correction: Unknowns::zeros(),
+            current: [Vector3::zeros(); 2],
+            corrected: [Vector3::zeros(); 2],
+            scale: 0.0,
+            velocity_scale: 0.0,
+            hermite_residual: 0.0,
+            curvature: f64::INFINITY,
+            dense,
+        };
+        interval
+            .linearise(unknowns, residual, accelerations, response, data, h)
+            .then_some(interval)
+    }
+
+    /// [`Self::new`] in place, keeping the dense output and the curvature; false if not finite.
+    fn linearise(
+        &mut self,
+        unknowns: Unknowns,
+        residual: &SVector<f64, 9>,
+        accelerations: &[Vector3<f64>; 2],
+        response: &Response,
+        data: &HermiteData,
+        h: f64,
+    ) -> bool {
         let moved = -response.apply(residual);
         let (correction, shift) = (moved.fixed_rows::<9>(0), moved.fixed_rows::<6>(9));
         let current = [accelerations[0] / (h * h), accelerations[1] / (h * h)];
-        let corrected = [
+        self.unknowns = unknowns;
+        self.correction = correction.into();
+        self.corrected = [
             current[0] + shift.fixed_rows::<3>(0) / (h * h),
             current[1] + shift.fixed_rows::<3>(3) / (h * h),
         ];
-        hermite::finite(&moved).then_some(Self {
-            unknowns,
-            correction: correction.into(),
-            current,
-            corrected,
-            scale: assembly::acceleration_scale(data.velocity_scale(), h),
-            velocity_scale: data.velocity_scale(),
-            hermite_residual: residual.amax() / data.velocity_scale(),
-            curvature: f64::INFINITY,
-            dense,
-        })
+        self.current = current;
+        self.velocity_scale = data.velocity_scale();
+        self.scale = assembly::acceleration_scale(self.velocity_scale, h);
+        self.hermite_residual = residual.amax() / self.velocity_scale;
+        hermite::finite(&moved)
     }
 }
 
@@ -694,15 +724,17 @@ impl C2Problem<'_> {
     /// same pass (one of their own cost 12-13 ms of the natural spline at N = 1e5). False if
     /// any flow fails.
     fn accurate(&self, (v, step): (&[Vector3<f64>], &[Vector3<f64>]), sweep: &mut Sweep) -> bool {
-        sweep.fill_accurate(|k, response, old| {
-            let old = old?;
+        sweep.fill_accurate(|k, response, interval| {
             let h = self.h[k];
-            let change = old.step(response, (&step[k], &step[k + 1]), h);
+            let change = interval.step(response, (&step[k], &step[k + 1]), h);
             let velocities = (step[k] * h).amax().max((step[k + 1] * h).amax());
-            let size = change.amax().max(velocities) / old.velocity_scale;
-            let mut interval = self.flow(v, k, &(old.unknowns + change), response)?;
+            let size = change.amax().max(velocities) / interval.velocity_scale;
+            let Some(flown) = self.flow(v, k, &(interval.unknowns + change), response) else {
+                return false;
+            };
+            *interval = flown;
             interval.curvature = interval.hermite_residual / (size * size);
-            Some(interval)
+            true
         })
     }
 
@@ -747,39 +779,36 @@ impl C2Problem<'_> {
     /// to bound the linearised accelerations, whose C2 target is ten times looser); any other
     /// is integrated again. False if any flow fails.
     fn corrected(&self, (v, step): (&[Vector3<f64>], &[Vector3<f64>]), sweep: &mut Sweep) -> bool {
-        sweep.fill_accurate(|k, response, old| {
-            let old = old?;
-            let unknowns = old.unknowns + old.step(response, (&step[k], &step[k + 1]), self.h[k]);
-            let kappa = old.curvature;
-            let moved = || {
-                if let Interval {
-                    unknowns: current,
-                    dense: Dense::Series(mut series, expanded),
-                    ..
-                } = old
-                {
-                    let data = self.data(v, k);
-                    let total = (unknowns - expanded).amax() / data.velocity_scale();
-                    if kappa * total * total <= midpoint::LINEARISATION * hermite::TARGET {
-                        midpoint::correct(&mut series, &(unknowns - current));
-                        let (residual, accelerations) = midpoint::series_residual(&data, &series)?;
-                        return Interval::new(
-                            unknowns,
-                            &residual,
-                            &accelerations,
-                            response,
-                            Dense::Series(series, expanded),
-                            &data,
-                            self.h[k],
-                        );
-                    }
+        sweep.fill_accurate(|k, response, interval| {
+            let h = self.h[k];
+            let unknowns = interval.unknowns + interval.step(response, (&step[k], &step[k + 1]), h);
+            let data = self.data(v, k);
+            if let Dense::Series(series, expanded) = &mut interval.dense {
+                let total = (unknowns - *expanded).amax() / data.velocity_scale();
+                if interval.curvature * total * total <= midpoint::LINEARISATION * hermite::TARGET {
+                    midpoint::correct(series, &(unknowns - interval.unknowns));
+                    let Some((residual, accelerations)) = midpoint::series_residual(&data, series)
+                    else {
+                        return false;
+                    };
+                    return interval.linearise(
+                        unknowns,
+                        &residual,
+                        &accelerations,
+                        response,
+                        &data,
+                        h,
+                    );
                 }
-                self.flow(v, k, &unknowns, response)
+            }
+            let Some(flown) = self.flow(v, k, &unknowns, response) else {
+                return false;
             };
-            Some(Interval {
-                curvature: kappa,
-                ..moved()?
-            })
+            *interval = Interval {
+                curvature: interval.curvature,
+                ..flown
+            };
+            true
         })
     }
 
