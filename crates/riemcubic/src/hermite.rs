@@ -22,6 +22,101 @@ pub(crate) const ACCEPT: f64 = 1e-12;
 /// keeps must be this close to the solution's.
 const ROUGH_TARGET: f64 = 1e-6;
 
+/// Gauss-Legendre nodes and weights on [0, 1], five points: exact for polynomials of degree
+/// nine.
+const GAUSS: [(f64, f64); 5] = [
+    (0.046_910_077_030_668_004, 0.118_463_442_528_094_54),
+    (0.230_765_344_947_158_45, 0.239_314_335_249_683_24),
+    (0.5, 0.284_444_444_444_444_44),
+    (0.769_234_655_052_841_5, 0.239_314_335_249_683_24),
+    (0.953_089_922_969_332, 0.118_463_442_528_094_54),
+];
+
+/// The nodes `i / 6` and the weights there of the integrals of `N` ([`HermiteData::first_guess`])
+/// that its state at the midpoint needs, in the order `int_0^1 (1 - s)^2 / 2 N`,
+/// `int_0^1 (1 - s) N`, `int_0^1 N`, and the same over `[0, 1/2]` with `1/2 - s`: the integrals
+/// of the Lagrange polynomials of the nodes, in exact rational arithmetic, so exact for `N`
+/// of degree six.
+const EQUISPACED: [(f64, [f64; 6]); 7] = [
+    (
+        0.0,
+        [
+            33.0 / 1400.0,
+            41.0 / 840.0,
+            41.0 / 840.0,
+            1959.0 / 358400.0,
+            253.0 / 10752.0,
+            137.0 / 2688.0,
+        ],
+    ),
+    (
+        1.0 / 6.0,
+        [
+            33.0 / 350.0,
+            3.0 / 14.0,
+            9.0 / 35.0,
+            1599.0 / 89600.0,
+            165.0 / 1792.0,
+            27.0 / 112.0,
+        ],
+    ),
+    (
+        1.0 / 3.0,
+        [
+            -3.0 / 560.0,
+            3.0 / 140.0,
+            9.0 / 280.0,
+            -537.0 / 71680.0,
+            -267.0 / 17920.0,
+            387.0 / 4480.0,
+        ],
+    ),
+    (
+        0.5,
+        [
+            2.0 / 35.0,
+            17.0 / 105.0,
+            34.0 / 105.0,
+            1.0 / 120.0,
+            5.0 / 128.0,
+            17.0 / 105.0,
+        ],
+    ),
+    (
+        2.0 / 3.0,
+        [
+            -3.0 / 280.0,
+            3.0 / 280.0,
+            9.0 / 280.0,
+            -327.0 / 71680.0,
+            -363.0 / 17920.0,
+            -243.0 / 4480.0,
+        ],
+    ),
+    (
+        5.0 / 6.0,
+        [
+            3.0 / 350.0,
+            3.0 / 70.0,
+            9.0 / 35.0,
+            129.0 / 89600.0,
+            57.0 / 8960.0,
+            9.0 / 560.0,
+        ],
+    ),
+    (
+        1.0,
+        [
+            -1.0 / 1200.0,
+            0.0,
+            41.0 / 840.0,
+            -71.0 / 358400.0,
+            -47.0 / 53760.0,
+            -29.0 / 13440.0,
+        ],
+    ),
+];
+
 /// The data of one interval, in scaled time.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct HermiteData {
@@ -96,44 +191,91 @@ impl HermiteData {
     /// exact by five-point Gauss-Legendre, `N` being of degree six) then solves to fourth order,
     /// with `W'(0) = phi''(0)` and `C` those of the cubic (`P` starts with `N(0) s^3 / 6`).
     pub fn first_guess(&self) -> Unknowns {
-        let (a0, c, _, _) = self.fourth_order(self.chord());
+        let ((a0, c, _, _), _) = self.fourth_order(self.chord());
         unknowns(&a0, &c)
     }
 
-    /// [`Self::first_guess`] as `(W'(0), C, int N, phi'(1))`, `r` the [`chord`](Self::chord).
+    /// [`Self::first_guess`] as `(W'(0), C, int N, phi'(1))`, `r` the [`chord`](Self::chord),
+    /// with the second-order cubic `(a, b)` that `N` is evaluated on ([`Self::perturbation`]).
+    #[allow(clippy::type_complexity)]
     fn fourth_order(
         &self,
         r: Vector3<f64>,
-    ) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>) {
-        // Gauss-Legendre nodes and weights on [0, 1].
-        const GAUSS: [(f64, f64); 5] = [
-            (0.046_910_077_030_668_004, 0.118_463_442_528_094_54),
-            (0.230_765_344_947_158_45, 0.239_314_335_249_683_24),
-            (0.5, 0.284_444_444_444_444_44),
-            (0.769_234_655_052_841_5, 0.239_314_335_249_683_24),
-            (0.953_089_922_969_332, 0.118_463_442_528_094_54),
-        ];
+    ) -> (
+        (Vector3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>),
+        (Vector3<f64>, Vector3<f64>, Vector3<f64>),
+    ) {
         let (a, c, g) = self.second_order(r);
         // The second-order cubic: phi = W0 s + a s^2 / 2 + b s^3 / 6.
-        let b = c + g;
+        let second = (a, c + g, c);
         let (mut shift, mut slope_shift, mut integral) =
             (Vector3::zeros(), Vector3::zeros(), Vector3::zeros());
         for (s, weight) in GAUSS {
-            let d2 = a + s * b;
-            let d1 = self.w0 + s * (a + s * b / 2.0);
-            let phi = s * (self.w0 + s * (a / 2.0 + s * b / 6.0));
-            // N of the doc, in four cross products: by the Jacobi identity
-            // `d1 x (phi x d2) - phi x (d1 x d2) = d2 x (phi x d1)`.
-            let n = 0.5 * d2.cross(&(d1 - phi.cross(&d1)))
-                + phi.cross(&(0.5 * b - phi.cross(&c) / 6.0));
+            let n = self.perturbation(s, &second);
             shift += n * (weight * (1.0 - s) * (1.0 - s) / 2.0);
             slope_shift += n * (weight * (1.0 - s));
             integral += n * weight;
         }
+        let (a0, c, w1) = self.shifted_cubic(r, shift, slope_shift);
+        ((a0, c, integral, w1), second)
+    }
+
+    /// `(W'(0), C, phi'(1))` of the Lie-algebra cubic of the data shifted by `P(1)` and
+    /// `P'(1)` ([`Self::first_guess`]), with `phi'(1) = J_r^-1(r) W1` to fourth order.
+    fn shifted_cubic(
+        &self,
+        r: Vector3<f64>,
+        shift: Vector3<f64>,
+        slope_shift: Vector3<f64>,
+    ) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
         let half_turn = 0.5 * r.cross(&self.w1);
         let w1 = self.w1 + half_turn + r.cross(&half_turn) / 6.0;
         let (a0, c) = self.cubic(r - shift, w1 - slope_shift);
-        (a0, c, integral, w1)
+        (a0, c, w1)
+    }
+
+    /// `N(s)` of [`Self::first_guess`] on the second-order cubic
+    /// `phi = W0 s + a s^2 / 2 + b s^3 / 6` with the constant `c`, `(a, b, c)`.
+    fn perturbation(
+        &self,
+        s: f64,
+        (a, b, c): &(Vector3<f64>, Vector3<f64>, Vector3<f64>),
+    ) -> Vector3<f64> {
+        let d2 = a + s * b;
+        let d1 = self.w0 + s * (a + s * b / 2.0);
+        let phi = s * (self.w0 + s * (a / 2.0 + s * b / 6.0));
+        // In four cross products: by the Jacobi identity
+        // `d1 x (phi x d2) - phi x (d1 x d2) = d2 x (phi x d1)`.
+        0.5 * d2.cross(&(d1 - phi.cross(&d1))) + phi.cross(&(0.5 * b - phi.cross(c) / 6.0))
+    }
+
+    /// `(W, W', C)` at `s = 1/2` of the fourth-order solution ([`Self::first_guess`]): `phi`
+    /// and its derivatives there, those of the shifted cubic plus `P(1/2)`, `P'(1/2)` and
+    /// `P''(1/2)`, into `W` and `W'` as in [`Self::fourth_order_accelerations`]. The integrals
+    /// of `N` over `[0, 1]` and `[0, 1/2]` from its values at seven points ([`EQUISPACED`]),
+    /// one of them `s = 0`, where `N` is a single cross product.
+    pub fn fourth_order_midpoint(&self) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+        let r = self.chord();
+        let (a, c, g) = self.second_order(r);
+        let second = (a, c + g, c);
+        // At s = 0, where phi = 0: N = a x W0 / 2.
+        let n = 0.5 * a.cross(&self.w0);
+        let mut integrals = EQUISPACED[0].1.map(|weight| n * weight);
+        for (s, weights) in &EQUISPACED[1..] {
+            let n = self.perturbation(*s, &second);
+            for (integral, weight) in integrals.iter_mut().zip(weights) {
+                *integral += n * *weight;
+            }
+        }
+        let [shift, slope_shift, _, mid_shift, mid_slope_shift, mid_integral] = integrals;
+        let (a0, c, _) = self.shifted_cubic(r, shift, slope_shift);
+        let phi = 0.5 * (self.w0 + 0.5 * (a0 / 2.0 + 0.5 * c / 6.0)) + mid_shift;
+        let d1 = self.w0 + 0.5 * (a0 + 0.5 * c / 2.0) + mid_slope_shift;
+        let d2 = a0 + 0.5 * c + mid_integral;
+        let w = d1 - 0.5 * phi.cross(&d1) + phi.cross(&phi.cross(&d1)) / 6.0;
+        let a = d2 - 0.5 * phi.cross(&d2)
+            + (d1.cross(&phi.cross(&d1)) + phi.cross(&phi.cross(&d2))) / 6.0;
+        (w, a, c)
     }
 
     /// `W'(0)` and `W'(1)` of the fourth-order solution ([`Self::first_guess`]), `r` the
@@ -142,7 +284,7 @@ impl HermiteData {
     /// `s = 1` with `phi = r`, `phi' = J_r^-1(r) W1` and `phi'' = A0 + C + int N` (the
     /// shifted cubic's, plus `P''(1)`).
     pub fn fourth_order_accelerations(&self, r: Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
-        let (a0, c, integral, d1) = self.fourth_order(r);
+        let ((a0, c, integral, d1), _) = self.fourth_order(r);
         let d2 = a0 + c + integral;
         let end =
             d2 - 0.5 * r.cross(&d2) + (d1.cross(&r.cross(&d1)) + r.cross(&r.cross(&d2))) / 6.0;
@@ -447,6 +589,27 @@ pub(crate) mod tests {
                 second < 11.0,
                 "seed {seed}: second-order error ratio {second}"
             );
+        }
+    }
+
+    #[test]
+    fn equispaced_weights_integrate_polynomials_of_degree_six() {
+        // int_0^L (L - s)^m / m! s^k ds = L^(m + k + 1) k! / (m + k + 1)!.
+        let factorial = |n: u32| (1..=n).map(f64::from).product::<f64>();
+        for k in 0..=6_u32 {
+            let mut column = 0;
+            for length in [1.0_f64, 0.5] {
+                for m in [2_u32, 1, 0] {
+                    let exact =
+                        length.powi((m + k + 1) as i32) * factorial(k) / factorial(m + k + 1);
+                    let sum: f64 = EQUISPACED
+                        .iter()
+                        .map(|(s, weights)| weights[column] * s.powi(k as i32))
+                        .sum();
+                    assert!((sum - exact).abs() < 1e-16, "s^{k}, column {column}");
+                    column += 1;
+                }
+            }
         }
     }
 

@@ -241,9 +241,16 @@ pub(crate) fn correct(series: &mut MidpointSeries, d: &Unknowns) {
     ]);
 }
 
-/// The first guess of the unknowns: [`HermiteData::first_guess`] moved to the midpoint.
-pub(crate) fn first_guess(data: &HermiteData) -> Option<Unknowns> {
-    moved_to_midpoint(data, &data.first_guess())
+/// The first guess of the unknowns: the fourth-order solution's state at the midpoint
+/// ([`HermiteData::fourth_order_midpoint`]; as accurate as [`HermiteData::first_guess`]
+/// moved there by a coarse flow, at half its cost, measured).
+pub(crate) fn first_guess(data: &HermiteData) -> Unknowns {
+    let (w, a, c) = data.fourth_order_midpoint();
+    let mut p = Unknowns::zeros();
+    p.fixed_rows_mut::<3>(0).copy_from(&w);
+    p.fixed_rows_mut::<3>(3).copy_from(&a);
+    p.fixed_rows_mut::<3>(6).copy_from(&c);
+    p
 }
 
 /// Damped Newton with shots of the given accuracy, from `p` until the residual is below
@@ -373,7 +380,7 @@ fn continued(data: &HermiteData) -> Result<Solved, f64> {
 /// continuation. Returns the dense output over `s` in `[0, 1]`; `Err` carries the smallest
 /// residual reached.
 pub(crate) fn solve(data: &HermiteData) -> Result<Solved, f64> {
-    newton_from(data, &data.first_guess())
+    newton(data, first_guess(data))
         .or_else(|first| {
             newton_from(data, &data.second_order_guess()).map_err(|second| first.min(second))
         })
@@ -427,6 +434,29 @@ mod tests {
     }
 
     #[test]
+    fn first_guess_is_right_to_fourth_order() {
+        // Against the solution's (W, W', C) at the midpoint: halving the data divides the
+        // error of the guess by 16 (by 8 at third order).
+        for seed in 0..6 {
+            let data = random_data(seed, 2.0, 2.0);
+            let error = |scale: f64| {
+                let scaled = data.scaled(&data.chord(), scale);
+                let piece = solve(&scaled).unwrap().into_piece();
+                let w = piece.velocity_derivative(0.5, 0);
+                let a = piece.velocity_derivative(0.5, 1);
+                let c = piece.velocity_derivative(0.5, 2) - a.cross(&w);
+                let guess = first_guess(&scaled);
+                (guess.fixed_rows::<3>(0) - w)
+                    .amax()
+                    .max((guess.fixed_rows::<3>(3) - a).amax())
+                    .max((guess.fixed_rows::<3>(6) - c).amax())
+            };
+            let ratio = error(0.1) / error(0.05);
+            assert!(ratio > 13.0, "seed {seed}: error ratio {ratio}");
+        }
+    }
+
+    #[test]
     fn agrees_with_the_solution_shot_from_the_start() {
         // W'(0) and C of the dense output against the unknowns of crate::hermite, on data of
         // every size: the two formulations share no code beyond the integrator.
@@ -461,7 +491,7 @@ mod tests {
                 ..data
             };
             let scale = data.velocity_scale();
-            let guess = first_guess(&data).unwrap();
+            let guess = first_guess(&data);
             let (p, rough, reached) =
                 damped_newton(&data, guess, ROUGH_HERMITE, ROUGH_TARGET * scale).unwrap();
             assert!(reached);

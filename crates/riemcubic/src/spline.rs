@@ -629,13 +629,12 @@ impl C2Problem<'_> {
         interval_data(self.times, self.rotations, v, k)
     }
 
-    /// The first guess of every interval's unknowns at the knot velocities `v`, in parallel
-    /// (each takes a coarse flow); `None` if any fails.
-    fn first_guesses(&self, v: &[Vector3<f64>]) -> Option<Vec<Unknowns>> {
-        map_intervals(self.h.len(), |k| {
-            midpoint::first_guess(&self.data(v, k)).ok_or(())
-        })
-        .ok()
+    /// The first guess of every interval's unknowns at the knot velocities `v`, in parallel.
+    fn first_guesses(&self, v: &[Vector3<f64>]) -> Vec<Unknowns> {
+        (0..self.h.len())
+            .into_par_iter()
+            .map(|k| midpoint::first_guess(&self.data(v, k)))
+            .collect()
     }
 
     /// The residuals at `intervals`.
@@ -826,7 +825,7 @@ impl C2Problem<'_> {
         let n = self.h.len();
         let guesses = match unknowns {
             Some(unknowns) => unknowns,
-            None => self.first_guesses(&v)?,
+            None => self.first_guesses(&v),
         };
         let mut intervals = Sweep::new();
         if !self.rough(&v, &guesses, ROUGH, &mut intervals) {
@@ -952,7 +951,7 @@ impl C2Problem<'_> {
     /// iteration on the whole when that fails from the model's guess. A periodic spline's
     /// windows wrap around. Where a window does not converge, knots keep their velocities from
     /// `guess` and intervals the first guess of their data; clamped ends keep theirs.
-    fn windowed(&self, guess: &[Vector3<f64>]) -> (Vec<Vector3<f64>>, Option<Vec<Unknowns>>) {
+    fn windowed(&self, guess: &[Vector3<f64>]) -> (Vec<Vector3<f64>>, Vec<Unknowns>) {
         let n = self.h.len();
         let periodic = self.layout.ends == EndConditions::Periodic;
         let period = self.times[n] - self.times[0];
@@ -1007,7 +1006,7 @@ impl C2Problem<'_> {
             EndConditions::Natural => {}
         }
         let unknowns = (0..n)
-            .map(|k| unknowns[k].or_else(|| midpoint::first_guess(&self.data(&v, k))))
+            .map(|k| unknowns[k].unwrap_or_else(|| midpoint::first_guess(&self.data(&v, k))))
             .collect();
         (v, unknowns)
     }
@@ -1260,7 +1259,10 @@ impl RotationSpline {
         let solved = if n > WINDOW_THRESHOLD {
             problem
                 .joint((velocities.clone(), None), IMPATIENT_DAMPING)
-                .or_else(|| problem.joint(problem.windowed(&velocities), MIN_DAMPING))
+                .or_else(|| {
+                    let (v, unknowns) = problem.windowed(&velocities);
+                    problem.joint((v, Some(unknowns)), MIN_DAMPING)
+                })
         } else {
             problem.joint((velocities.clone(), None), MIN_DAMPING)
         }
