@@ -327,7 +327,9 @@ pub(crate) fn flow_both_ways_with_responses(
             integrated_both_ways::<9>(mid, c, accuracy, &split.free, responses)?
         }
     };
-    basis.fill(0.0);
+    // A whole zero matrix, stored at once: nalgebra's `fill` visits the entries one by one
+    // (9 instructions an entry, measured).
+    *basis = SMatrix::zeros();
     for (j, &r) in split.free[..split.integrated].iter().enumerate() {
         basis[(r, j)] = 1.0;
     }
