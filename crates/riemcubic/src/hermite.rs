@@ -135,7 +135,7 @@ fn unknowns(a0: &Vector3<f64>, c: &Vector3<f64>) -> Unknowns {
 
 impl HermiteData {
     pub fn velocity_scale(&self) -> f64 {
-        1.0_f64.max(self.w0.amax()).max(self.w1.amax())
+        1.0_f64.max(largest(&self.w0)).max(largest(&self.w1))
     }
 
     /// The data scaled by `lambda` from the trivial problem (rest at `x0`), for continuation:
@@ -367,6 +367,14 @@ pub(crate) fn finite<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> 
     sum == 0.0
 }
 
+/// The largest absolute entry of `m`, NaN entries passed over (as nalgebra's `amax`, which
+/// costs several times more on these small matrices: one `max` an entry here, measured).
+pub(crate) fn largest<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> f64 {
+    m.as_slice()
+        .iter()
+        .fold(0.0, |l, x| if x.abs() > l { x.abs() } else { l })
+}
+
 /// Integrates from the unknowns `p` with the variational equations.
 fn shoot<const D: usize>(data: &HermiteData, p: &Unknowns, accuracy: Accuracy) -> Option<Shot<D>> {
     let (start, c) = data.start(p);
@@ -428,7 +436,7 @@ fn damped_newton<const D: usize>(
         p,
         target,
         |p| shoot::<D>(data, p, accuracy),
-        |shot| shot.residual.amax(),
+        |shot| largest(&shot.residual),
         |shot| shot.derivatives.unknowns().lu().solve(&-shot.residual),
     )
 }
@@ -448,17 +456,17 @@ fn newton<const D: usize>(data: &HermiteData, guess: Unknowns) -> Result<Hermite
         blind,
         TARGET * scale,
         |p, _| accurate(data, p, false),
-        |flow| flow.0.amax(),
+        |flow| largest(&flow.0),
         |flow| lu.solve(&-flow.0),
     )?;
-    let (p, end, derivatives) = if residual.amax() <= ACCEPT * scale {
+    let (p, end, derivatives) = if largest(&residual) <= ACCEPT * scale {
         (p, end, rough.derivatives)
     } else {
         // The rough phase did not get close enough: accurate Newton from here.
         let (p, shot, _) = damped_newton::<D>(data, p, ACCURATE, TARGET * scale)?;
         let (residual, end, _) = accurate(data, &p, false).ok_or(f64::INFINITY)?;
-        if residual.amax() > ACCEPT * scale {
-            return Err(residual.amax());
+        if largest(&residual) > ACCEPT * scale {
+            return Err(largest(&residual));
         }
         (p, end, shot.derivatives)
     };

@@ -17,7 +17,7 @@
 use nalgebra::{Quaternion, SMatrix, SVector, UnitQuaternion, Vector3};
 
 use crate::continuation;
-use crate::hermite::{self, finite, HermiteData, ACCEPT, TARGET};
+use crate::hermite::{self, finite, largest, HermiteData, ACCEPT, TARGET};
 use crate::newton;
 use crate::piece::{Piece, Solved};
 use crate::right_division::right_divide;
@@ -265,7 +265,7 @@ fn damped_newton(
         p,
         target,
         |p| shoot(data, p, accuracy),
-        |shot| shot.residual.amax(),
+        |shot| largest(&shot.residual),
         |shot| inverse_jacobian(shot).map(|inverse| -(inverse * shot.residual)),
     )
 }
@@ -289,17 +289,17 @@ fn newton(data: &HermiteData, guess: Unknowns) -> Result<(Unknowns, Solved), f64
         blind,
         TARGET * scale,
         |p, last| accurate(data, p, last),
-        |flow| flow.0.amax(),
+        |flow| largest(&flow.0),
         |flow| step(&flow.0),
     )?;
-    let (p, segments) = if residual.amax() <= ACCEPT * scale {
+    let (p, segments) = if largest(&residual) <= ACCEPT * scale {
         (p, segments)
     } else {
         // The rough phase did not get close enough: accurate Newton from here.
         let (p, _, _) = damped_newton(data, p, ACCURATE, TARGET * scale)?;
         let (residual, _, segments) = accurate(data, &p, true).ok_or(f64::INFINITY)?;
-        if residual.amax() > ACCEPT * scale {
-            return Err(residual.amax());
+        if largest(&residual) > ACCEPT * scale {
+            return Err(largest(&residual));
         }
         (p, segments)
     };
@@ -331,10 +331,10 @@ fn corrected_in_series(
     let p = p + blind;
     let mut series = Box::new(MidpointSeries::empty());
     let (mut r, _) = expand_series(data, &p, &mut series)?;
-    let kappa = r.amax() / blind.amax().powi(2);
+    let kappa = largest(&r) / largest(blind).powi(2);
     let mut total = Unknowns::zeros();
     for corrections in 0..=CORRECTIONS {
-        if r.amax() <= target {
+        if largest(&r) <= target {
             return Some((p + total, Solved::Series(series, data.x0)));
         }
         if corrections == CORRECTIONS {
@@ -342,7 +342,7 @@ fn corrected_in_series(
         }
         let d = step(&r)?;
         total += d;
-        let quadratic = kappa * total.amax().powi(2);
+        let quadratic = kappa * largest(&total).powi(2);
         if quadratic.is_nan() || quadratic > LINEARISATION * target {
             return None;
         }

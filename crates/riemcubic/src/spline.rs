@@ -9,7 +9,7 @@ use crate::block_tridiagonal::Factored;
 use crate::continuation::continuation;
 use crate::dense::{PackedSegments, Polynomials};
 use crate::error::{Error, Result};
-use crate::hermite::{self, HermiteData};
+use crate::hermite::{self, largest, HermiteData};
 use crate::midpoint::{self, Unknowns};
 use crate::piece::{Piece, Solved};
 use crate::right_division::right_divide_into;
@@ -462,7 +462,7 @@ impl Interval {
         self.current = current;
         self.velocity_scale = data.velocity_scale();
         self.scale = assembly::acceleration_scale(self.velocity_scale, h);
-        self.hermite_residual = residual.amax() / self.velocity_scale;
+        self.hermite_residual = largest(residual) / self.velocity_scale;
         hermite::finite(&moved)
     }
 }
@@ -655,7 +655,7 @@ impl C2Problem<'_> {
             },
             U3,
         );
-        let sizes: Vec<f64> = actual.iter().map(|r| r.amax()).collect();
+        let sizes: Vec<f64> = actual.iter().map(largest).collect();
         let c2 = sizes
             .iter()
             .zip(&scales)
@@ -726,8 +726,8 @@ impl C2Problem<'_> {
         sweep.fill_accurate(|k, response, interval| {
             let h = self.h[k];
             let change = interval.step(response, (&step[k], &step[k + 1]), h);
-            let velocities = (step[k] * h).amax().max((step[k + 1] * h).amax());
-            let size = change.amax().max(velocities) / interval.velocity_scale;
+            let velocities = largest(&(step[k] * h)).max(largest(&(step[k + 1] * h)));
+            let size = largest(&change).max(velocities) / interval.velocity_scale;
             let Some(flown) = self.flow(v, k, &(interval.unknowns + change), response) else {
                 return false;
             };
@@ -783,7 +783,7 @@ impl C2Problem<'_> {
             let unknowns = interval.unknowns + interval.step(response, (&step[k], &step[k + 1]), h);
             let data = self.data(v, k);
             if let Dense::Series(series, expanded) = &mut interval.dense {
-                let total = (unknowns - *expanded).amax() / data.velocity_scale();
+                let total = largest(&(unknowns - *expanded)) / data.velocity_scale();
                 if interval.curvature * total * total <= midpoint::LINEARISATION * hermite::TARGET {
                     midpoint::correct(series, &(unknowns - interval.unknowns));
                     let Some((residual, accelerations)) = midpoint::series_residual(&data, series)

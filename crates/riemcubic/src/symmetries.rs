@@ -20,6 +20,7 @@
 
 use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
 
+use crate::hermite::largest;
 use crate::taylor::{self, Accuracy, State, Variation};
 
 /// A direction in the parameters `(W(0), W'(0), C)`, or a response `(dW(1), dW'(1), xi)`.
@@ -114,10 +115,7 @@ impl Split {
         split.integrated = 0;
         let mut pivot = [false; 9];
         for (i, d) in directions.iter().enumerate() {
-            // Plain comparisons: nalgebra's `amax` costs several times more on nine entries.
-            let size = d
-                .iter()
-                .fold(0.0, |m: f64, x| if x.abs() > m { x.abs() } else { m });
+            let size = largest(d);
             if !(size > 0.0 && size.is_finite()) {
                 continue;
             }
