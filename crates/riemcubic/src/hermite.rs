@@ -22,18 +22,8 @@ pub(crate) const ACCEPT: f64 = 1e-12;
 /// keeps must be this close to the solution's.
 const ROUGH_TARGET: f64 = 1e-6;
 
-/// Gauss-Legendre nodes and weights on [0, 1], five points: exact for polynomials of degree
-/// nine.
-const GAUSS: [(f64, f64); 5] = [
-    (0.046_910_077_030_668_004, 0.118_463_442_528_094_54),
-    (0.230_765_344_947_158_45, 0.239_314_335_249_683_24),
-    (0.5, 0.284_444_444_444_444_44),
-    (0.769_234_655_052_841_5, 0.239_314_335_249_683_24),
-    (0.953_089_922_969_332, 0.118_463_442_528_094_54),
-];
-
 /// The nodes `i / 6` and the weights there of the integrals of `N` ([`HermiteData::first_guess`])
-/// that its state at the midpoint needs, in the order `int_0^1 (1 - s)^2 / 2 N`,
+/// that the fourth-order solution reads, in the order `int_0^1 (1 - s)^2 / 2 N`,
 /// `int_0^1 (1 - s) N`, `int_0^1 N`, and the same over `[0, 1/2]` with `1/2 - s`: the integrals
 /// of the Lagrange polynomials of the nodes, in exact rational arithmetic, so exact for `N`
 /// of degree six.
@@ -188,50 +178,41 @@ impl HermiteData {
     /// `phi'(1) = J_r^-1(r) W1 = W1 + r x W1 / 2 + r x (r x W1) / 12 + O(5)`. `N` from the
     /// second-order cubic is right to third order; the Lie-algebra cubic of the data shifted by
     /// the triple integral `P` of `N` (`P(1) = int (1 - s)^2 / 2 N`, `P'(1) = int (1 - s) N`,
-    /// exact by five-point Gauss-Legendre, `N` being of degree six) then solves to fourth order,
-    /// with `W'(0) = phi''(0)` and `C` those of the cubic (`P` starts with `N(0) s^3 / 6`).
+    /// exact from seven values, [`EQUISPACED`], `N` being of degree six) then solves to fourth
+    /// order, with `W'(0) = phi''(0)` and `C` those of the cubic (`P` starts with
+    /// `N(0) s^3 / 6`).
     pub fn first_guess(&self) -> Unknowns {
-        let ((a0, c, _, _), _) = self.fourth_order(self.chord());
-        unknowns(&a0, &c)
+        self.fourth_order(self.chord()).unknowns()
     }
 
-    /// [`Self::first_guess`] as `(W'(0), C, int N, phi'(1))`, `r` the [`chord`](Self::chord),
-    /// with the second-order cubic `(a, b)` that `N` is evaluated on ([`Self::perturbation`]).
-    #[allow(clippy::type_complexity)]
-    fn fourth_order(
-        &self,
-        r: Vector3<f64>,
-    ) -> (
-        (Vector3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>),
-        (Vector3<f64>, Vector3<f64>, Vector3<f64>),
-    ) {
+    /// The fourth-order solution ([`Self::first_guess`]), `r` the [`chord`](Self::chord).
+    pub fn fourth_order(&self, r: Vector3<f64>) -> FourthOrder {
         let (a, c, g) = self.second_order(r);
         // The second-order cubic: phi = W0 s + a s^2 / 2 + b s^3 / 6.
         let second = (a, c + g, c);
-        let (mut shift, mut slope_shift, mut integral) =
-            (Vector3::zeros(), Vector3::zeros(), Vector3::zeros());
-        for (s, weight) in GAUSS {
-            let n = self.perturbation(s, &second);
-            shift += n * (weight * (1.0 - s) * (1.0 - s) / 2.0);
-            slope_shift += n * (weight * (1.0 - s));
-            integral += n * weight;
+        // At s = 0, where phi = 0: N = a x W0 / 2.
+        let n = 0.5 * a.cross(&self.w0);
+        let mut integrals = EQUISPACED[0].1.map(|weight| n * weight);
+        for (s, weights) in &EQUISPACED[1..] {
+            let n = self.perturbation(*s, &second);
+            for (integral, weight) in integrals.iter_mut().zip(weights) {
+                *integral += n * *weight;
+            }
         }
-        let (a0, c, w1) = self.shifted_cubic(r, shift, slope_shift);
-        ((a0, c, integral, w1), second)
-    }
-
-    /// `(W'(0), C, phi'(1))` of the Lie-algebra cubic of the data shifted by `P(1)` and
-    /// `P'(1)` ([`Self::first_guess`]), with `phi'(1) = J_r^-1(r) W1` to fourth order.
-    fn shifted_cubic(
-        &self,
-        r: Vector3<f64>,
-        shift: Vector3<f64>,
-        slope_shift: Vector3<f64>,
-    ) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+        let [shift, slope_shift, end_curvature, half_shift, half_slope_shift, half_curvature] =
+            integrals;
         let half_turn = 0.5 * r.cross(&self.w1);
-        let w1 = self.w1 + half_turn + r.cross(&half_turn) / 6.0;
-        let (a0, c) = self.cubic(r - shift, w1 - slope_shift);
-        (a0, c, w1)
+        let end_slope = self.w1 + half_turn + r.cross(&half_turn) / 6.0;
+        let (a0, c) = self.cubic(r - shift, end_slope - slope_shift);
+        FourthOrder {
+            chord: r,
+            w0: self.w0,
+            a0,
+            c,
+            end_slope,
+            end_curvature,
+            half: [half_shift, half_slope_shift, half_curvature],
+        }
     }
 
     /// `N(s)` of [`Self::first_guess`] on the second-order cubic
@@ -247,48 +228,6 @@ impl HermiteData {
         // In four cross products: by the Jacobi identity
         // `d1 x (phi x d2) - phi x (d1 x d2) = d2 x (phi x d1)`.
         0.5 * d2.cross(&(d1 - phi.cross(&d1))) + phi.cross(&(0.5 * b - phi.cross(c) / 6.0))
-    }
-
-    /// `(W, W', C)` at `s = 1/2` of the fourth-order solution ([`Self::first_guess`]): `phi`
-    /// and its derivatives there, those of the shifted cubic plus `P(1/2)`, `P'(1/2)` and
-    /// `P''(1/2)`, into `W` and `W'` as in [`Self::fourth_order_accelerations`]. The integrals
-    /// of `N` over `[0, 1]` and `[0, 1/2]` from its values at seven points ([`EQUISPACED`]),
-    /// one of them `s = 0`, where `N` is a single cross product.
-    pub fn fourth_order_midpoint(&self) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
-        let r = self.chord();
-        let (a, c, g) = self.second_order(r);
-        let second = (a, c + g, c);
-        // At s = 0, where phi = 0: N = a x W0 / 2.
-        let n = 0.5 * a.cross(&self.w0);
-        let mut integrals = EQUISPACED[0].1.map(|weight| n * weight);
-        for (s, weights) in &EQUISPACED[1..] {
-            let n = self.perturbation(*s, &second);
-            for (integral, weight) in integrals.iter_mut().zip(weights) {
-                *integral += n * *weight;
-            }
-        }
-        let [shift, slope_shift, _, mid_shift, mid_slope_shift, mid_integral] = integrals;
-        let (a0, c, _) = self.shifted_cubic(r, shift, slope_shift);
-        let phi = 0.5 * (self.w0 + 0.5 * (a0 / 2.0 + 0.5 * c / 6.0)) + mid_shift;
-        let d1 = self.w0 + 0.5 * (a0 + 0.5 * c / 2.0) + mid_slope_shift;
-        let d2 = a0 + 0.5 * c + mid_integral;
-        let w = d1 - 0.5 * phi.cross(&d1) + phi.cross(&phi.cross(&d1)) / 6.0;
-        let a = d2 - 0.5 * phi.cross(&d2)
-            + (d1.cross(&phi.cross(&d1)) + phi.cross(&phi.cross(&d2))) / 6.0;
-        (w, a, c)
-    }
-
-    /// `W'(0)` and `W'(1)` of the fourth-order solution ([`Self::first_guess`]), `r` the
-    /// [`chord`](Self::chord): differentiating `W = phi' - phi x phi' / 2 + phi x (phi x phi') / 6`,
-    /// `W' = phi'' - phi x phi'' / 2 + [phi' x (phi x phi') + phi x (phi x phi'')] / 6`, at
-    /// `s = 1` with `phi = r`, `phi' = J_r^-1(r) W1` and `phi'' = A0 + C + int N` (the
-    /// shifted cubic's, plus `P''(1)`).
-    pub fn fourth_order_accelerations(&self, r: Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
-        let ((a0, c, integral, d1), _) = self.fourth_order(r);
-        let d2 = a0 + c + integral;
-        let end =
-            d2 - 0.5 * r.cross(&d2) + (d1.cross(&r.cross(&d1)) + r.cross(&r.cross(&d2))) / 6.0;
-        (a0, end)
     }
 
     /// The unknowns of the second-order cubic.
@@ -324,6 +263,54 @@ impl HermiteData {
             .copy_from(&(end.w - self.w1));
         residual.fixed_rows_mut::<3>(3).copy_from(&e);
         (residual, e)
+    }
+}
+
+/// The fourth-order solution of one interval ([`HermiteData::first_guess`]): the shifted
+/// cubic's `W'(0)` and `C`, `phi'(1)`, and the triple integral `P` of `N` and its derivatives
+/// where they are read.
+pub(crate) struct FourthOrder {
+    chord: Vector3<f64>,
+    w0: Vector3<f64>,
+    a0: Vector3<f64>,
+    c: Vector3<f64>,
+    /// `phi'(1) = J_r^-1(r) W1`, to fourth order.
+    end_slope: Vector3<f64>,
+    /// `P''(1) = int_0^1 N`.
+    end_curvature: Vector3<f64>,
+    /// `P(1/2)`, `P'(1/2)` and `P''(1/2)`.
+    half: [Vector3<f64>; 3],
+}
+
+impl FourthOrder {
+    /// The unknowns `(W'(0), C)`.
+    pub fn unknowns(&self) -> Unknowns {
+        unknowns(&self.a0, &self.c)
+    }
+
+    /// `W'(0)` and `W'(1)`: differentiating `W = phi' - phi x phi' / 2 + phi x (phi x phi') / 6`,
+    /// `W' = phi'' - phi x phi'' / 2 + [phi' x (phi x phi') + phi x (phi x phi'')] / 6`, at
+    /// `s = 1` with `phi = r`, `phi' = J_r^-1(r) W1` and `phi'' = A0 + C + int N` (the
+    /// shifted cubic's, plus `P''(1)`).
+    pub fn accelerations(&self) -> (Vector3<f64>, Vector3<f64>) {
+        let (r, d1) = (self.chord, self.end_slope);
+        let d2 = self.a0 + self.c + self.end_curvature;
+        let end =
+            d2 - 0.5 * r.cross(&d2) + (d1.cross(&r.cross(&d1)) + r.cross(&r.cross(&d2))) / 6.0;
+        (self.a0, end)
+    }
+
+    /// `(W, W', C)` at `s = 1/2`: `phi` and its derivatives there, those of the shifted cubic
+    /// plus `P(1/2)`, `P'(1/2)` and `P''(1/2)`, into `W` and `W'` as in [`Self::accelerations`].
+    pub fn midpoint(&self) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+        let (a0, c, [shift, slope_shift, curvature]) = (self.a0, self.c, self.half);
+        let phi = 0.5 * (self.w0 + 0.5 * (a0 / 2.0 + 0.5 * c / 6.0)) + shift;
+        let d1 = self.w0 + 0.5 * (a0 + 0.5 * c / 2.0) + slope_shift;
+        let d2 = a0 + 0.5 * c + curvature;
+        let w = d1 - 0.5 * phi.cross(&d1) + phi.cross(&phi.cross(&d1)) / 6.0;
+        let a = d2 - 0.5 * phi.cross(&d2)
+            + (d1.cross(&phi.cross(&d1)) + phi.cross(&phi.cross(&d2))) / 6.0;
+        (w, a, c)
     }
 }
 
@@ -582,7 +569,7 @@ pub(crate) mod tests {
                 let solution = solve::<9>(&scaled, None).unwrap();
                 let r = scaled.chord();
                 let (start, end) = if fourth_order {
-                    scaled.fourth_order_accelerations(r)
+                    scaled.fourth_order(r).accelerations()
                 } else {
                     scaled.second_order_accelerations(r)
                 };

@@ -242,10 +242,10 @@ pub(crate) fn correct(series: &mut MidpointSeries, d: &Unknowns) {
 }
 
 /// The first guess of the unknowns: the fourth-order solution's state at the midpoint
-/// ([`HermiteData::fourth_order_midpoint`]; as accurate as [`HermiteData::first_guess`]
-/// moved there by a coarse flow, at half its cost, measured).
+/// ([`hermite::FourthOrder::midpoint`]; as accurate as [`HermiteData::first_guess`] moved
+/// there by a coarse flow, for less work, measured).
 pub(crate) fn first_guess(data: &HermiteData) -> Unknowns {
-    let (w, a, c) = data.fourth_order_midpoint();
+    let (w, a, c) = data.fourth_order(data.chord()).midpoint();
     let mut p = Unknowns::zeros();
     p.fixed_rows_mut::<3>(0).copy_from(&w);
     p.fixed_rows_mut::<3>(3).copy_from(&a);

@@ -471,12 +471,12 @@ impl Interval {
 impl Linearisation {
     /// The second- or fourth-order model of the interval with the given `chord` (see
     /// [`HermiteData::second_order_accelerations`] and
-    /// [`HermiteData::fourth_order_accelerations`]) with the derivatives of the Lie-algebra
+    /// [`hermite::FourthOrder::accelerations`]) with the derivatives of the Lie-algebra
     /// cubic, which do not depend on the data's velocities.
     fn model(data: &HermiteData, chord: Vector3<f64>, h: f64, fourth_order: bool) -> Self {
         let i = Matrix3::identity();
         let (start, end) = if fourth_order {
-            data.fourth_order_accelerations(chord)
+            data.fourth_order(chord).accelerations()
         } else {
             data.second_order_accelerations(chord)
         };
