@@ -242,8 +242,9 @@ pub(crate) fn correct(series: &mut MidpointSeries, d: &Unknowns) {
 }
 
 /// The first guess of the unknowns: the fourth-order solution's state at the midpoint
-/// ([`hermite::FourthOrder::midpoint`]; as accurate as [`HermiteData::first_guess`] moved
-/// there by a coarse flow, for less work, measured).
+/// ([`hermite::FourthOrder::midpoint`]), right to fourth order as [`HermiteData::first_guess`]
+/// moved there by a coarse flow was, for less work (measured: fewer instructions for the
+/// guess and for the corrections after it).
 pub(crate) fn first_guess(data: &HermiteData) -> Unknowns {
     let (w, a, c) = data.fourth_order(data.chord()).midpoint();
     let mut p = Unknowns::zeros();

@@ -293,8 +293,8 @@ impl Sweep {
 
     /// Refills a filled sweep with accurate flows `f` over its intervals, in place: each is
     /// given its response and its interval to update (moving intervals of about 360 B in and
-    /// out of the slots cost about 2 % of the natural spline, measured). False if any fails;
-    /// the sweep then holds nothing to read.
+    /// out of the slots cost about 1 % of the natural spline's instructions, measured). False
+    /// if any fails; the sweep then holds nothing to read.
     fn fill_accurate(
         &mut self,
         f: impl Fn(usize, &Response, &mut Interval) -> bool + Sync + Send,
