@@ -293,11 +293,8 @@ impl FourthOrder {
     /// `s = 1` with `phi = r`, `phi' = J_r^-1(r) W1` and `phi'' = A0 + C + int N` (the
     /// shifted cubic's, plus `P''(1)`).
     pub fn accelerations(&self) -> (Vector3<f64>, Vector3<f64>) {
-        let (r, d1) = (self.chord, self.end_slope);
         let d2 = self.a0 + self.c + self.end_curvature;
-        let end =
-            d2 - 0.5 * r.cross(&d2) + (d1.cross(&r.cross(&d1)) + r.cross(&r.cross(&d2))) / 6.0;
-        (self.a0, end)
+        (self.a0, acceleration(&self.chord, &self.end_slope, &d2))
     }
 
     /// `(W, W', C)` at `s = 1/2`: `phi` and its derivatives there, those of the shifted cubic
@@ -308,10 +305,14 @@ impl FourthOrder {
         let d1 = self.w0 + 0.5 * (a0 + 0.5 * c / 2.0) + slope_shift;
         let d2 = a0 + 0.5 * c + curvature;
         let w = d1 - 0.5 * phi.cross(&d1) + phi.cross(&phi.cross(&d1)) / 6.0;
-        let a = d2 - 0.5 * phi.cross(&d2)
-            + (d1.cross(&phi.cross(&d1)) + phi.cross(&phi.cross(&d2))) / 6.0;
-        (w, a, c)
+        (w, acceleration(&phi, &d1, &d2), c)
     }
+}
+
+/// `W' = phi'' - phi x phi'' / 2 + [phi' x (phi x phi') + phi x (phi x phi'')] / 6` from `phi`,
+/// `phi'` and `phi''`, to third order ([`FourthOrder::accelerations`]).
+fn acceleration(phi: &Vector3<f64>, d1: &Vector3<f64>, d2: &Vector3<f64>) -> Vector3<f64> {
+    d2 - 0.5 * phi.cross(d2) + (d1.cross(&phi.cross(d1)) + phi.cross(&phi.cross(d2))) / 6.0
 }
 
 /// Derivatives at one point with respect to all `D` parameters (the last six are `A0`, `C`;

@@ -22,7 +22,7 @@ use crate::newton;
 use crate::piece::{Piece, Solved};
 use crate::right_division::right_divide;
 use crate::so3;
-use crate::symmetries::{self, EndResponses};
+use crate::symmetries::{self, stack, EndResponses};
 use crate::taylor::{
     self, Accuracy, MidpointSeries, Segment, State, ACCURATE, COARSE, ROUGH_HERMITE,
 };
@@ -61,11 +61,7 @@ pub(crate) fn moved_to_midpoint(data: &HermiteData, p: &hermite::Unknowns) -> Op
     };
     let c: Vector3<f64> = p.fixed_rows::<3>(3).into();
     let (w, a) = taylor::velocities_after(&start, &c, 0.5, COARSE)?;
-    let mut q = Unknowns::zeros();
-    q.fixed_rows_mut::<3>(0).copy_from(&w);
-    q.fixed_rows_mut::<3>(3).copy_from(&a);
-    q.fixed_rows_mut::<3>(6).copy_from(&c);
-    Some(q)
+    Some(stack(&w, &a, &c))
 }
 
 /// The residual at the end states `back` (`s = 0`) and `forward` (`s = 1`), its rotation
@@ -78,10 +74,7 @@ fn residual(
     let relative =
         UnitQuaternion::new_normalize(forward.q).inverse() * UnitQuaternion::new_normalize(back.q);
     let e = so3::log(&(relative * data.x0.inverse() * data.x1));
-    let mut r = Residual::zeros();
-    r.fixed_rows_mut::<3>(0).copy_from(&(back.w - data.w0));
-    r.fixed_rows_mut::<3>(3).copy_from(&(forward.w - data.w1));
-    r.fixed_rows_mut::<3>(6).copy_from(&e);
+    let r = stack(&(back.w - data.w0), &(forward.w - data.w1), &e);
     (r, e, relative)
 }
 
@@ -247,11 +240,7 @@ pub(crate) fn correct(series: &mut MidpointSeries, d: &Unknowns) {
 /// guess and for the corrections after it).
 pub(crate) fn first_guess(data: &HermiteData) -> Unknowns {
     let (w, a, c) = data.fourth_order(data.chord()).midpoint();
-    let mut p = Unknowns::zeros();
-    p.fixed_rows_mut::<3>(0).copy_from(&w);
-    p.fixed_rows_mut::<3>(3).copy_from(&a);
-    p.fixed_rows_mut::<3>(6).copy_from(&c);
-    p
+    stack(&w, &a, &c)
 }
 
 /// Damped Newton with shots of the given accuracy, from `p` until the residual is below

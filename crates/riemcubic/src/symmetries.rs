@@ -35,7 +35,9 @@ const INDEPENDENCE: f64 = 0.1;
 /// about each axis.
 const SYMMETRIES: usize = 5;
 
-fn stack(a: &Vector3<f64>, b: &Vector3<f64>, c: &Vector3<f64>) -> Nine {
+/// `(a, b, c)` as one nine-vector: a direction, a response, or the midpoint unknowns and
+/// residuals of [`crate::midpoint`].
+pub(crate) fn stack(a: &Vector3<f64>, b: &Vector3<f64>, c: &Vector3<f64>) -> Nine {
     let mut v = Nine::zeros();
     v.fixed_rows_mut::<3>(0).copy_from(a);
     v.fixed_rows_mut::<3>(3).copy_from(b);
