@@ -153,6 +153,25 @@ struct Header {
     len: usize,
 }
 
+/// Asks the CPU to bring `value` into its caches ahead of its use (a hint; nothing on other
+/// architectures).
+#[inline(always)]
+fn prefetch<T>(value: &T) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        const CACHE_LINE: usize = 64;
+        let start = (value as *const T).cast::<i8>();
+        for offset in (0..size_of::<T>()).step_by(CACHE_LINE) {
+            // SAFETY: a prefetch only hints, never faults (the address is that of `value`'s own
+            // bytes in any case), and SSE, which it needs, is part of x86-64.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(start.wrapping_add(offset)) };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = value;
+}
+
 /// The dense output of every knot interval of a spline, packed in time order.
 #[derive(Clone, Debug)]
 pub(crate) struct PackedSegments {
@@ -164,7 +183,7 @@ pub(crate) struct PackedSegments {
 }
 
 impl PackedSegments {
-    /// Packs the solved intervals, freeing each once packed.
+    /// Packs the solved intervals.
     pub fn new(solved: Vec<Solved>) -> Self {
         let (mut segments, mut coefficients) = (0, 0);
         for s in &solved {
@@ -190,7 +209,13 @@ impl PackedSegments {
             w: Vec::with_capacity(coefficients),
         };
         packed.first.push(0);
-        for s in solved {
+        for (k, s) in solved.iter().enumerate() {
+            // Each series is read once here, long after it was written, and waiting on memory
+            // for each took about a third of the packing's time (measured): the one two
+            // intervals on is fetched while this one is packed.
+            if let Some(Solved::Series(series, _)) = solved.get(k + 2) {
+                prefetch(&**series);
+            }
             match s {
                 Solved::Piece(piece) => {
                     for segment in piece.segments() {
@@ -207,7 +232,7 @@ impl PackedSegments {
                         true,
                         series.order() + 1,
                     );
-                    series.append_segment(Solved::onto(&x0), &mut packed.q, &mut packed.w);
+                    series.append_segment(Solved::onto(x0), &mut packed.q, &mut packed.w);
                 }
             }
             packed.first.push(packed.headers.len());
