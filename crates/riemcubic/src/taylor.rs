@@ -255,7 +255,9 @@ impl Convolution {
         self.set_q(k + 1, &q[k + 1]);
         if k + 2 <= top {
             let ddw = if k == 0 { dda + c } else { dda };
-            w[k + 2] = ddw / ((k + 1) * (k + 2)) as f64;
+            // By the reciprocal: each order waits on the one before, and a division in that
+            // chain took about 2 % of the time of both splines (measured).
+            w[k + 2] = ddw * (1.0 / ((k + 1) * (k + 2)) as f64);
             self.set_w(k + 2, &w[k + 2]);
         }
     }
@@ -385,7 +387,8 @@ impl Expansion {
         series.set_q(0, &q[0]);
         series.set_w(0, &w[0]);
         series.set_w(1, &w[1]);
-        let size = |q: &Quaternion<f64>, w: &Vector3<f64>| coefficient_size(q, w, velocity_scale);
+        let inverse_scale = 1.0 / velocity_scale;
+        let size = |q: &Quaternion<f64>, w: &Vector3<f64>| coefficient_size(q, w, inverse_scale);
         // target^(order - 1) and target^order.
         let mut powers = (1.0, 1.0);
         for k in 0..accuracy.max_order {
@@ -441,12 +444,13 @@ impl Expansion {
     }
 }
 
-/// The largest entry of the coefficients `q` and `w` of one order, `w`'s relative to
-/// `velocity_scale`: what the truncation tolerances measure. NaN entries are passed over.
-fn coefficient_size(q: &Quaternion<f64>, w: &Vector3<f64>, velocity_scale: f64) -> f64 {
+/// The largest entry of the coefficients `q` and `w` of one order, `w`'s relative to the
+/// velocity scale (given as its inverse): what the truncation tolerances measure. NaN entries
+/// are passed over.
+fn coefficient_size(q: &Quaternion<f64>, w: &Vector3<f64>, inverse_scale: f64) -> f64 {
     let larger = |a: f64, b: f64| if b > a { b } else { a };
     let q = q.coords.iter().fold(0.0, |m, x| larger(m, x.abs()));
-    w.iter().fold(q, |m, x| larger(m, x.abs() / velocity_scale))
+    w.iter().fold(q, |m, x| larger(m, x.abs() * inverse_scale))
 }
 
 /// The states at `-h` and `h` of the series with the coefficients `q`, `w` (the quaternions
@@ -644,14 +648,15 @@ impl<const D: usize> Variation<D> {
                     sum[1] = v[0].mul_add(m[2], v[2].neg_mul_add(m[0], sum[1]));
                     sum[2] = v[1].mul_add(m[0], v[0].neg_mul_add(m[1], sum[2]));
                 }
-                let divisor = V::splat((k + 1) as f64);
-                store(&mut next[0], at, sum.map(|x| x / divisor));
+                // By the reciprocal, off the chain from order to order (see `next_orders`).
+                let factor = V::splat(1.0 / (k + 1) as f64);
+                store(&mut next[0], at, sum.map(|x| x * factor));
             }
             if k + 2 > e.order {
                 continue;
             }
             // dW'' = dW' x W + W' x dW + dC = W' x dW - W x dW' + dC.
-            let divisor = V::splat(((k + 1) * (k + 2)) as f64);
+            let factor = V::splat(1.0 / ((k + 1) * (k + 2)) as f64);
             let order = V::splat((k + 2) as f64);
             let (known_w, next_w) = dw.split_at_mut(k + 2);
             let (known_a, next_a) = da.split_at_mut(k + 1);
@@ -682,7 +687,7 @@ impl<const D: usize> Variation<D> {
                         v[0].neg_mul_add(d[1], u[1].neg_mul_add(x[0], u[0].mul_add(x[1], sum[2]))),
                     );
                 }
-                let next = sum.map(|x| x / divisor);
+                let next = sum.map(|x| x * factor);
                 store(&mut next_w[0], at, next);
                 store(&mut next_a[0], at, next.map(|x| x * order));
             }
@@ -1228,7 +1233,8 @@ impl MidpointSeries {
         variation.set_w(0, dw);
         variation.set_w(1, da);
         let scale = self.velocity_scale;
-        let size = |q: &Quaternion<f64>, w: &Vector3<f64>| coefficient_size(q, w, scale);
+        let inverse_scale = 1.0 / scale;
+        let size = |q: &Quaternion<f64>, w: &Vector3<f64>| coefficient_size(q, w, inverse_scale);
         let mut last = n;
         // HALF^(order - 1) and HALF^order.
         let mut powers = (1.0, 1.0);
