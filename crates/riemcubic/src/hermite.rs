@@ -18,6 +18,8 @@ use crate::taylor::{self, Accuracy, Segment, State, ACCURATE, ROUGH};
 pub(crate) const TARGET: f64 = 1e-14;
 /// Residuals below this (times the data's velocity scale) count as converged.
 pub(crate) const ACCEPT: f64 = 1e-12;
+/// `1 / 6`, by which the formulas below multiply: a division costs several multiplications.
+const SIXTH: f64 = 1.0 / 6.0;
 /// Rough iterations stop here and accurate ones take over: the derivatives the C2 iteration
 /// keeps must be this close to the solution's.
 const ROUGH_TARGET: f64 = 1e-6;
@@ -202,7 +204,7 @@ impl HermiteData {
         let [shift, slope_shift, end_curvature, half_shift, half_slope_shift, half_curvature] =
             integrals;
         let half_turn = 0.5 * r.cross(&self.w1);
-        let end_slope = self.w1 + half_turn + r.cross(&half_turn) / 6.0;
+        let end_slope = self.w1 + half_turn + r.cross(&half_turn) * SIXTH;
         let (a0, c) = self.cubic(r - shift, end_slope - slope_shift);
         FourthOrder {
             chord: r,
@@ -224,10 +226,10 @@ impl HermiteData {
     ) -> Vector3<f64> {
         let d2 = a + s * b;
         let d1 = self.w0 + s * (a + s * b / 2.0);
-        let phi = s * (self.w0 + s * (a / 2.0 + s * b / 6.0));
+        let phi = s * (self.w0 + s * (a * 0.5 + s * b * SIXTH));
         // In four cross products: by the Jacobi identity
         // `d1 x (phi x d2) - phi x (d1 x d2) = d2 x (phi x d1)`.
-        0.5 * d2.cross(&(d1 - phi.cross(&d1))) + phi.cross(&(0.5 * b - phi.cross(c) / 6.0))
+        0.5 * d2.cross(&(d1 - phi.cross(&d1))) + phi.cross(&(0.5 * b - phi.cross(c) * SIXTH))
     }
 
     /// The unknowns of the second-order cubic.
@@ -301,10 +303,10 @@ impl FourthOrder {
     /// plus `P(1/2)`, `P'(1/2)` and `P''(1/2)`, into `W` and `W'` as in [`Self::accelerations`].
     pub fn midpoint(&self) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
         let (a0, c, [shift, slope_shift, curvature]) = (self.a0, self.c, self.half);
-        let phi = 0.5 * (self.w0 + 0.5 * (a0 / 2.0 + 0.5 * c / 6.0)) + shift;
+        let phi = 0.5 * (self.w0 + 0.5 * (a0 * 0.5 + 0.5 * c * SIXTH)) + shift;
         let d1 = self.w0 + 0.5 * (a0 + 0.5 * c / 2.0) + slope_shift;
         let d2 = a0 + 0.5 * c + curvature;
-        let w = d1 - 0.5 * phi.cross(&d1) + phi.cross(&phi.cross(&d1)) / 6.0;
+        let w = d1 - 0.5 * phi.cross(&d1) + phi.cross(&phi.cross(&d1)) * SIXTH;
         (w, acceleration(&phi, &d1, &d2), c)
     }
 }
@@ -312,7 +314,7 @@ impl FourthOrder {
 /// `W' = phi'' - phi x phi'' / 2 + [phi' x (phi x phi') + phi x (phi x phi'')] / 6` from `phi`,
 /// `phi'` and `phi''`, to third order ([`FourthOrder::accelerations`]).
 fn acceleration(phi: &Vector3<f64>, d1: &Vector3<f64>, d2: &Vector3<f64>) -> Vector3<f64> {
-    d2 - 0.5 * phi.cross(d2) + (d1.cross(&phi.cross(d1)) + phi.cross(&phi.cross(d2))) / 6.0
+    d2 - 0.5 * phi.cross(d2) + (d1.cross(&phi.cross(d1)) + phi.cross(&phi.cross(d2))) * SIXTH
 }
 
 /// Derivatives at one point with respect to all `D` parameters (the last six are `A0`, `C`;

@@ -25,7 +25,7 @@ pub fn log(q: &UnitQuaternion<f64>) -> Vector3<f64> {
     // `x = s / w` below 1e-3 the first omitted term, `x^6 / 7`, is below 2e-19.
     if s < 1e-3 * w {
         let x2 = (s / w) * (s / w);
-        return v * (2.0 / w * (1.0 - x2 / 3.0 + x2 * x2 / 5.0));
+        return v * (2.0 / w * (1.0 - x2 * (1.0 / 3.0) + x2 * x2 * (1.0 / 5.0)));
     }
     let angle = 2.0 * s.atan2(w);
     v * (angle / s)

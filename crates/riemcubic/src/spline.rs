@@ -452,12 +452,13 @@ impl Interval {
     ) -> bool {
         let moved = -response.apply(residual);
         let (correction, shift) = (moved.fixed_rows::<9>(0), moved.fixed_rows::<6>(9));
-        let current = [accelerations[0] / (h * h), accelerations[1] / (h * h)];
+        let inverse_h2 = (h * h).recip();
+        let current = [accelerations[0] * inverse_h2, accelerations[1] * inverse_h2];
         self.unknowns = unknowns;
         self.correction = correction.into();
         self.corrected = [
-            current[0] + shift.fixed_rows::<3>(0) / (h * h),
-            current[1] + shift.fixed_rows::<3>(3) / (h * h),
+            current[0] + shift.fixed_rows::<3>(0) * inverse_h2,
+            current[1] + shift.fixed_rows::<3>(3) * inverse_h2,
         ];
         self.current = current;
         self.velocity_scale = data.velocity_scale();

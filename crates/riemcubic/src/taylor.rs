@@ -437,7 +437,7 @@ impl Expansion {
             }
         }
         State {
-            q: q / q.norm(),
+            q: q * q.norm().recip(),
             w,
             a,
         }
@@ -536,7 +536,7 @@ fn states_both_ways_in<const FUSED: bool>(
     }
     let (q_odd, w_odd, a_odd) = (q_odd * h, w_odd * h, a_odd * h);
     let state = |q: Quaternion<f64>, w, a| State {
-        q: q / q.norm(),
+        q: q * q.norm().recip(),
         w,
         a,
     };
