@@ -71,8 +71,10 @@ fn residual(
     back: &State,
     forward: &State,
 ) -> (Residual, Vector3<f64>, UnitQuaternion<f64>) {
+    // The flows' end states are normalised already (to rounding, which `log` and the
+    // rotations below do not magnify).
     let relative =
-        UnitQuaternion::new_normalize(forward.q).inverse() * UnitQuaternion::new_normalize(back.q);
+        UnitQuaternion::new_unchecked(forward.q).inverse() * UnitQuaternion::new_unchecked(back.q);
     let e = so3::log(&(relative * data.x0.inverse() * data.x1));
     let r = stack(&(back.w - data.w0), &(forward.w - data.w1), &e);
     (r, e, relative)

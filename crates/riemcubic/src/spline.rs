@@ -203,7 +203,8 @@ type AccelerationBlocks = [[[f32; 9]; 2]; 2];
 
 /// One of the [`AccelerationBlocks`] in unscaled units, for an interval of length `h`.
 fn acceleration_derivative(block: &[f32; 9], h: f64) -> Matrix3<f64> {
-    Matrix3::from_column_slice(&block.map(|x| f64::from(x) / h))
+    let inverse = h.recip();
+    Matrix3::from_column_slice(&block.map(|x| f64::from(x) * inverse))
 }
 
 /// The first `R` rows of the single-precision `columns` combined with the coefficients `x`, in
