@@ -1080,7 +1080,7 @@ pub(crate) fn flow_with_variation<const D: usize>(
     dc: &SMatrix<f64, 3, D>,
 ) -> Option<(State, Variation<D>)> {
     let mut variation = variation;
-    let end = VARIATION_WORK.with_borrow_mut(|work| {
+    let end = with_scratch(&VARIATION_WORK, VariationWork::zeros, |work| {
         flow(start, c, span, accuracy, |e, _, h| {
             let step = Step {
                 e,
@@ -1106,7 +1106,7 @@ pub(crate) fn flow_both_ways_with_variation<const D: usize>(
     dc: &SMatrix<f64, 3, D>,
 ) -> Option<(State, State, Variation<D>, Variation<D>)> {
     let (mut back_variation, mut forward_variation) = (variation, variation);
-    let (back, forward) = VARIATION_WORK.with_borrow_mut(|work| {
+    let (back, forward) = with_scratch(&VARIATION_WORK, VariationWork::zeros, |work| {
         flow_both_ways(mid, c, half, accuracy, |e, _, h, both_ways| {
             let step = Step {
                 e,
