@@ -9,6 +9,9 @@
 use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
 
 use crate::continuation;
+#[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+use crate::lanes::{avx_and_fma, F64x4};
+use crate::lanes::{F64x2x2, Lanes};
 use crate::newton;
 use crate::so3;
 use crate::symmetries;
@@ -109,6 +112,161 @@ const EQUISPACED: [(f64, [f64; 6]); 7] = [
     ),
 ];
 
+/// The nodes of [`EQUISPACED`] as two chunks of four lanes, the last a copy of the first with
+/// zero weights: `N` is evaluated at four nodes at once ([`integrals`]).
+const NODES: [f64; 2 * CHUNK] = {
+    let mut nodes = [0.0; 2 * CHUNK];
+    let mut j = 0;
+    while j < EQUISPACED.len() {
+        nodes[j] = EQUISPACED[j].0;
+        j += 1;
+    }
+    nodes
+};
+/// The weights of [`EQUISPACED`] at the [`NODES`], one row per integral.
+const WEIGHTS: [[f64; 2 * CHUNK]; 6] = {
+    let mut weights = [[0.0; 2 * CHUNK]; 6];
+    let mut j = 0;
+    while j < EQUISPACED.len() {
+        let mut m = 0;
+        while m < 6 {
+            weights[m][j] = EQUISPACED[j].1[m];
+            m += 1;
+        }
+        j += 1;
+    }
+    weights
+};
+/// Nodes per chunk of lanes.
+const CHUNK: usize = 4;
+
+/// A vector at each node of a chunk, its components in lanes.
+type AtNodes<V> = [V; 3];
+
+/// `u x v`, lane-wise.
+#[inline(always)]
+fn cross<V: Lanes>(u: &AtNodes<V>, v: &AtNodes<V>) -> AtNodes<V> {
+    [
+        u[1] * v[2] - u[2] * v[1],
+        u[2] * v[0] - u[0] * v[2],
+        u[0] * v[1] - u[1] * v[0],
+    ]
+}
+
+/// `s u + v`, lane-wise.
+#[inline(always)]
+fn scaled_add<V: Lanes>(s: V, u: &AtNodes<V>, v: &AtNodes<V>) -> AtNodes<V> {
+    [s * u[0] + v[0], s * u[1] + v[1], s * u[2] + v[2]]
+}
+
+/// `u - v`, lane-wise.
+#[inline(always)]
+fn sub<V: Lanes>(u: &AtNodes<V>, v: &AtNodes<V>) -> AtNodes<V> {
+    [u[0] - v[0], u[1] - v[1], u[2] - v[2]]
+}
+
+/// `k v` in every lane.
+#[inline(always)]
+fn splat<V: Lanes>(k: f64, v: &Vector3<f64>) -> AtNodes<V> {
+    [V::splat(k * v.x), V::splat(k * v.y), V::splat(k * v.z)]
+}
+
+/// `N(s)` of [`HermiteData::first_guess`] at the nodes `s` on the second-order cubic
+/// `phi = W0 s + a s^2 / 2 + b s^3 / 6` with the constant `c`.
+#[inline(always)]
+fn perturbations<V: Lanes>(
+    s: V,
+    w0: &Vector3<f64>,
+    a: &Vector3<f64>,
+    b: &Vector3<f64>,
+    c: &Vector3<f64>,
+) -> AtNodes<V> {
+    let (w0, a_v, b_half) = (splat::<V>(1.0, w0), splat::<V>(1.0, a), splat::<V>(0.5, b));
+    let d2 = scaled_add(s, &splat(1.0, b), &a_v);
+    let d1 = scaled_add(s, &scaled_add(s, &b_half, &a_v), &w0);
+    let phi_over_s = scaled_add(s, &scaled_add(s, &splat(SIXTH, b), &splat(0.5, a)), &w0);
+    let phi = [phi_over_s[0] * s, phi_over_s[1] * s, phi_over_s[2] * s];
+    // In four cross products: by the Jacobi identity
+    // `d1 x (phi x d2) - phi x (d1 x d2) = d2 x (phi x d1)`.
+    let first = cross(&d2, &sub(&d1, &cross(&phi, &d1)));
+    let second = cross(&phi, &sub(&b_half, &cross(&phi, &splat(SIXTH, c))));
+    let half = V::splat(0.5);
+    [
+        half * first[0] + second[0],
+        half * first[1] + second[1],
+        half * first[2] + second[2],
+    ]
+}
+
+/// The integrals of `N` ([`EQUISPACED`]) on the second-order cubic `(a, b, c)` of
+/// [`perturbations`], in the order of [`EQUISPACED`]'s weights.
+///
+/// On x86-64 CPUs with AVX and FMA in `F64x4` lanes, else in [`F64x2x2`]: the same arithmetic
+/// either way (see [`crate::lanes`]).
+fn integrals(
+    w0: &Vector3<f64>,
+    a: &Vector3<f64>,
+    b: &Vector3<f64>,
+    c: &Vector3<f64>,
+) -> [Vector3<f64>; 6] {
+    #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+    if avx_and_fma() {
+        // SAFETY: the CPU has AVX and FMA.
+        return unsafe { integrals_avx(w0, a, b, c) };
+    }
+    integrals_in::<F64x2x2>(w0, a, b, c)
+}
+
+/// [`integrals`] compiled with AVX and FMA enabled.
+///
+/// # Safety
+/// The CPU must have AVX and FMA.
+#[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+#[target_feature(enable = "avx,fma")]
+unsafe fn integrals_avx(
+    w0: &Vector3<f64>,
+    a: &Vector3<f64>,
+    b: &Vector3<f64>,
+    c: &Vector3<f64>,
+) -> [Vector3<f64>; 6] {
+    integrals_in::<F64x4>(w0, a, b, c)
+}
+
+/// [`integrals`] in lanes `V`.
+#[inline(always)]
+fn integrals_in<V: Lanes>(
+    w0: &Vector3<f64>,
+    a: &Vector3<f64>,
+    b: &Vector3<f64>,
+    c: &Vector3<f64>,
+) -> [Vector3<f64>; 6] {
+    // Written out, not mapped: a closure the compiler leaves out of line would not be compiled
+    // with AVX.
+    let n = [
+        perturbations(V::load(&NODES[..CHUNK]), w0, a, b, c),
+        perturbations(V::load(&NODES[CHUNK..]), w0, a, b, c),
+    ];
+    [
+        integral(&WEIGHTS[0], &n),
+        integral(&WEIGHTS[1], &n),
+        integral(&WEIGHTS[2], &n),
+        integral(&WEIGHTS[3], &n),
+        integral(&WEIGHTS[4], &n),
+        integral(&WEIGHTS[5], &n),
+    ]
+}
+
+/// `sum_j weights[j] n(s_j)` over the [`NODES`], `n` at their two chunks.
+#[inline(always)]
+fn integral<V: Lanes>(weights: &[f64; 2 * CHUNK], [low, high]: &[AtNodes<V>; 2]) -> Vector3<f64> {
+    let (first, second) = (V::load(&weights[..CHUNK]), V::load(&weights[CHUNK..]));
+    Vector3::new(
+        second.mul_add(high[0], first * low[0]).total(),
+        second.mul_add(high[1], first * low[1]).total(),
+        second.mul_add(high[2], first * low[2]).total(),
+    )
+}
+
 /// The data of one interval, in scaled time.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct HermiteData {
@@ -191,18 +349,8 @@ impl HermiteData {
     pub fn fourth_order(&self, r: Vector3<f64>) -> FourthOrder {
         let (a, c, g) = self.second_order(r);
         // The second-order cubic: phi = W0 s + a s^2 / 2 + b s^3 / 6.
-        let second = (a, c + g, c);
-        // At s = 0, where phi = 0: N = a x W0 / 2.
-        let n = 0.5 * a.cross(&self.w0);
-        let mut integrals = EQUISPACED[0].1.map(|weight| n * weight);
-        for (s, weights) in &EQUISPACED[1..] {
-            let n = self.perturbation(*s, &second);
-            for (integral, weight) in integrals.iter_mut().zip(weights) {
-                *integral += n * *weight;
-            }
-        }
         let [shift, slope_shift, end_curvature, half_shift, half_slope_shift, half_curvature] =
-            integrals;
+            integrals(&self.w0, &a, &(c + g), &c);
         let half_turn = 0.5 * r.cross(&self.w1);
         let end_slope = self.w1 + half_turn + r.cross(&half_turn) * SIXTH;
         let (a0, c) = self.cubic(r - shift, end_slope - slope_shift);
@@ -215,21 +363,6 @@ impl HermiteData {
             end_curvature,
             half: [half_shift, half_slope_shift, half_curvature],
         }
-    }
-
-    /// `N(s)` of [`Self::first_guess`] on the second-order cubic
-    /// `phi = W0 s + a s^2 / 2 + b s^3 / 6` with the constant `c`, `(a, b, c)`.
-    fn perturbation(
-        &self,
-        s: f64,
-        (a, b, c): &(Vector3<f64>, Vector3<f64>, Vector3<f64>),
-    ) -> Vector3<f64> {
-        let d2 = a + s * b;
-        let d1 = self.w0 + s * (a + s * b / 2.0);
-        let phi = s * (self.w0 + s * (a * 0.5 + s * b * SIXTH));
-        // In four cross products: by the Jacobi identity
-        // `d1 x (phi x d2) - phi x (d1 x d2) = d2 x (phi x d1)`.
-        0.5 * d2.cross(&(d1 - phi.cross(&d1))) + phi.cross(&(0.5 * b - phi.cross(c) * SIXTH))
     }
 
     /// The unknowns of the second-order cubic.
@@ -607,6 +740,56 @@ pub(crate) mod tests {
                     assert!((sum - exact).abs() < 1e-16, "s^{k}, column {column}");
                     column += 1;
                 }
+            }
+        }
+    }
+
+    #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+    #[test]
+    fn integrals_in_avx_equal_integrals_in_portable_lanes_bit_for_bit() {
+        // Four lanes of the portable pairs, whose multiply-adds are fused as in AVX with FMA.
+        type Portable = crate::lanes::F64x2x2<crate::lanes::portable::F64x2>;
+        if !avx_and_fma() {
+            return;
+        }
+        for seed in 0..20 {
+            let data = random_data(seed, 2.0, 3.0);
+            let (a, c, g) = data.second_order(data.chord());
+            let portable = integrals_in::<Portable>(&data.w0, &a, &(c + g), &c);
+            // SAFETY: the CPU has AVX and FMA (checked above).
+            let avx = unsafe { integrals_avx(&data.w0, &a, &(c + g), &c) };
+            let bits = |v: &[Vector3<f64>; 6]| v.map(|v| v.map(f64::to_bits));
+            assert_eq!(bits(&portable), bits(&avx), "seed {seed}");
+        }
+    }
+
+    #[test]
+    fn integrals_are_the_quadrature_of_the_perturbation_node_by_node() {
+        // Against N summed one node at a time, in the formula's own terms.
+        for seed in 0..20 {
+            let data = random_data(seed, 2.0, 3.0);
+            let (a, c, g) = data.second_order(data.chord());
+            let b = c + g;
+            let n = |s: f64| {
+                let d2 = a + s * b;
+                let d1 = data.w0 + s * a + s * s * b / 2.0;
+                let phi = s * data.w0 + s * s * a / 2.0 + s * s * s * b / 6.0;
+                d2.cross(&d1) / 2.0 + phi.cross(&b) / 2.0 - 2.0 / 3.0 * d2.cross(&phi.cross(&d1))
+                    + (d1.cross(&phi.cross(&d2))
+                        - phi.cross(&d1.cross(&d2))
+                        - phi.cross(&phi.cross(&c)))
+                        / 6.0
+            };
+            let mut expected = [Vector3::zeros(); 6];
+            for (s, weights) in &EQUISPACED {
+                for (e, w) in expected.iter_mut().zip(weights) {
+                    *e += n(*s) * *w;
+                }
+            }
+            let got = integrals(&data.w0, &a, &b, &c);
+            for (m, (e, g)) in expected.iter().zip(&got).enumerate() {
+                let error = (e - g).amax() / (1.0 + e.amax());
+                assert!(error < 1e-14, "seed {seed}, integral {m}: {error:e}");
             }
         }
     }

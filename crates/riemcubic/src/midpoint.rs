@@ -24,7 +24,8 @@ use crate::right_division::right_divide;
 use crate::so3;
 use crate::symmetries::{self, stack, EndResponses};
 use crate::taylor::{
-    self, Accuracy, MidpointSeries, Segment, State, ACCURATE, COARSE, ROUGH_HERMITE,
+    self, Accuracy, MidpointSeries, SecondOrder, Segment, State, ACCURATE, COARSE, ROUGH,
+    ROUGH_HERMITE,
 };
 
 /// `(W, W', C)` at `s = 1/2`.
@@ -37,6 +38,9 @@ type Residual = SVector<f64, 9>;
 const ROUGH_TARGET: f64 = 1e-3;
 /// Newton corrections added to an accurate series before it counts as not converging.
 const CORRECTIONS: usize = 4;
+/// Accurate expansions in [`defect_corrected`]: a second where a step is too large to add to
+/// the first as its first variation (on the benchmark's intervals, one in 170).
+const DEFECT_EXPANSIONS: usize = 2;
 /// The corrections added to a series may leave it this far (relative to [`TARGET`]) from the
 /// flow of the corrected unknowns, by their quadratic term's estimate.
 pub(crate) const LINEARISATION: f64 = 0.1;
@@ -227,13 +231,14 @@ pub(crate) fn series_residual(
     finite(&r).then_some((r, [back.a, forward.a]))
 }
 
-/// Adds the change `d` of the unknowns to a series ([`MidpointSeries::correct`]).
-pub(crate) fn correct(series: &mut MidpointSeries, d: &Unknowns) {
+/// Adds the change `d` of the unknowns to a series ([`MidpointSeries::correct`]); returns the
+/// second-order term left out.
+pub(crate) fn correct(series: &mut MidpointSeries, d: &Unknowns) -> SecondOrder {
     series.correct([
         &d.fixed_rows::<3>(0).into(),
         &d.fixed_rows::<3>(3).into(),
         &d.fixed_rows::<3>(6).into(),
-    ]);
+    ])
 }
 
 /// The first guess of the unknowns: the fourth-order solution's state at the midpoint
@@ -344,6 +349,75 @@ fn corrected_in_series(
     None
 }
 
+/// The data a flow from the midpoint reached: its rotations and velocities at `s = 0` and
+/// `s = 1`.
+fn reached(back: &State, forward: &State) -> HermiteData {
+    HermiteData {
+        x0: UnitQuaternion::new_unchecked(back.q),
+        x1: UnitQuaternion::new_unchecked(forward.q),
+        w0: back.w,
+        w1: forward.w,
+    }
+}
+
+/// Defect correction with the fourth-order model `G` ([`first_guess`], the map from the data
+/// to the unknowns): `p -> p + G(data) - G(reached)`, `reached` the data the flow from `p`
+/// meets. Were `G` exact, one step would land on the solution; its error is of fifth order in
+/// the data, so each step shrinks the error by a factor of fourth order, with no Jacobian.
+/// Measured on the benchmark's 1e4 intervals, from the guess: residuals 1e-5, 2e-9, 3e-13,
+/// 2e-16 (medians; largest 4e-4, 8e-7, 9e-10, 3e-12). The first step from a rough flow (its
+/// error is below the step's landing), then one accurate expansion, to which the further steps
+/// are added as its first variation ([`MidpointSeries::correct`]) while the second-order terms
+/// this leaves out ([`SecondOrder`]) stay below [`LINEARISATION`] times the target, else
+/// expanded again.
+///
+/// `None` where one expansion does not cover the interval, or the steps do not reach
+/// [`TARGET`] so: Newton with the variational equations takes over.
+fn defect_corrected(data: &HermiteData, guess: &Unknowns) -> Option<Solved> {
+    let scale = data.velocity_scale();
+    let target = TARGET * scale;
+    // The series' own coupling to the second-order term, of relative order its velocities
+    // (see `SecondOrder`), allowed for by `1 + scale`.
+    let limit = LINEARISATION * target / (1.0 + scale);
+    let model = |back: &State, forward: &State| first_guess(&reached(back, forward));
+    let (mid, c) = midpoint(guess);
+    let (back, forward) = taylor::flow_both_ways(&mid, &c, 0.5, ROUGH, |_, _, _, _| {})?;
+    let mut p = guess + (guess - model(&back, &forward));
+    let mut series = Box::new(MidpointSeries::empty());
+    'expansions: for _ in 0..DEFECT_EXPANSIONS {
+        let (mid, c) = midpoint(&p);
+        if !series.expand(&mid, &c, ACCURATE) {
+            return None;
+        }
+        let mut quadratic = 0.0;
+        for corrections in 0..=CORRECTIONS {
+            let (back, forward) = series.ends();
+            let (r, _, relative) = residual(data, &back, &forward);
+            if !finite(&r) {
+                return None;
+            }
+            if largest(&r) <= target {
+                return Some(Solved::Series(series, data.x0));
+            }
+            if corrections == CORRECTIONS {
+                return None;
+            }
+            let d = guess - model(&back, &forward);
+            p += d;
+            let second = correct(&mut series, &d);
+            quadratic += match second.bound() {
+                bound if bound <= limit - quadratic => bound,
+                _ => second.estimate(&relative),
+            };
+            if quadratic.is_nan() || quadratic > limit {
+                // Too far to add as a first variation: expand again there.
+                continue 'expansions;
+            }
+        }
+    }
+    None
+}
+
 /// Newton from the guess `p` of [`crate::hermite`]'s unknowns, moved to the midpoint.
 fn newton_from(data: &HermiteData, p: &hermite::Unknowns) -> Result<(Unknowns, Solved), f64> {
     newton(data, moved_to_midpoint(data, p).ok_or(f64::INFINITY)?)
@@ -367,12 +441,17 @@ fn continued(data: &HermiteData) -> Result<Solved, f64> {
     .map(|(_, solved)| solved)
 }
 
-/// Solves the Hermite problem from the fourth-order guess, or where Newton fails from it
-/// (large data, beyond the reach of the series), from the second-order cubic, or else by
+/// Solves the Hermite problem by [`defect_corrected`] steps from the fourth-order guess, or
+/// where they do not converge, by Newton from that guess, or where Newton fails from it (large
+/// data, beyond the reach of the series), from the second-order cubic, or else by
 /// continuation. Returns the dense output over `s` in `[0, 1]`; `Err` carries the smallest
 /// residual reached.
 pub(crate) fn solve(data: &HermiteData) -> Result<Solved, f64> {
-    newton(data, first_guess(data))
+    let guess = first_guess(data);
+    if let Some(solved) = defect_corrected(data, &guess) {
+        return Ok(solved);
+    }
+    newton(data, guess)
         .or_else(|first| {
             newton_from(data, &data.second_order_guess()).map_err(|second| first.min(second))
         })
@@ -465,6 +544,107 @@ mod tests {
                 .max((c - start.fixed_rows::<3>(3)).amax());
             assert!(error < 1e-10 * scale * scale, "seed {seed}: {error:e}");
         }
+    }
+
+    /// Data like a smooth spline's: velocities near the chord (times `speed`, near 1), as the
+    /// benchmark's (random velocities at the ends of the chord need accelerations that one
+    /// expansion does not cover).
+    fn smooth_data(seed: u64, speed: f64) -> HermiteData {
+        let data = random_data(seed, 0.5, 0.1);
+        let chord = data.chord();
+        HermiteData {
+            w0: chord * speed + data.w0,
+            w1: chord * speed + data.w1,
+            ..data
+        }
+    }
+
+    #[test]
+    fn second_order_term_of_a_correction_is_estimated_and_bounded() {
+        // The flow from the corrected unknowns against the corrected series, for changes of
+        // each part of the unknowns alone and of all: the difference is the second-order term,
+        // which the estimate (with the coupling's allowance `1 + scale`) must cover without
+        // being far above it, and the bound must cover the estimate.
+        let mut checked = 0;
+        for seed in 0..10 {
+            for speed in [0.8, 1.0, 1.1] {
+                let data = smooth_data(seed, speed);
+                let scale = data.velocity_scale();
+                let p = first_guess(&data);
+                for part in 0..4 {
+                    let d = Unknowns::from_fn(|i, _| {
+                        let x = ((seed * 31 + i as u64 * 7 + part * 13) % 17) as f64 / 17.0;
+                        if part == 3 || i as u64 / 3 == part {
+                            (x - 0.5) * 3e-5
+                        } else {
+                            0.0
+                        }
+                    });
+                    let mut series = MidpointSeries::empty();
+                    if expand_series(&data, &p, &mut series).is_none() {
+                        continue;
+                    }
+                    let (back, forward) = series.ends();
+                    let (_, _, relative) = residual(&data, &back, &forward);
+                    let second = correct(&mut series, &d);
+                    let (corrected, _) = series_residual(&data, &series).unwrap();
+                    let (flown, _, _) = accurate(&data, &(p + d), false).unwrap();
+                    // Small changes, so that the third-order term is a few per cent of this
+                    // one; the rounding of the residuals is allowed for.
+                    let term = largest(&(flown - corrected));
+                    let estimate = (1.0 + scale) * second.estimate(&relative);
+                    let rounding = 8.0 * f64::EPSILON;
+                    assert!(
+                        term <= estimate + rounding,
+                        "seed {seed}, speed {speed}, part {part}: {term:e} against {estimate:e}"
+                    );
+                    if term > 50.0 * rounding {
+                        assert!(
+                            term >= 0.05 * estimate,
+                            "seed {seed}: {term:e}, {estimate:e}"
+                        );
+                        checked += 1;
+                    }
+                    assert!(second.estimate(&relative) <= second.bound());
+                }
+            }
+        }
+        assert!(checked >= 50, "{checked} cases");
+    }
+
+    #[test]
+    fn defect_corrections_solve_smooth_intervals() {
+        // The defect-corrected series against the data and the reduced Euler-Lagrange
+        // equation, and against the solution Newton reaches with the variational equations,
+        // on the intervals that one expansion covers.
+        let mut checked = 0;
+        for seed in 0..20 {
+            for speed in [0.9, 1.1] {
+                let data = smooth_data(seed, speed);
+                let guess = first_guess(&data);
+                if expand_series(&data, &guess, &mut MidpointSeries::empty()).is_none() {
+                    continue;
+                }
+                checked += 1;
+                let piece = defect_corrected(&data, &guess)
+                    .unwrap_or_else(|| panic!("seed {seed}: not defect-corrected"))
+                    .into_piece();
+                let (ends, drift) = errors(&data, &piece);
+                assert!(ends < 1e-12, "seed {seed}: error at the ends {ends:e}");
+                assert!(drift < 1e-10, "seed {seed}: C drifts by {drift:e}");
+                let newton = newton(&data, guess).unwrap().1.into_piece();
+                for s in [0.0, 0.3, 0.5, 0.8, 1.0] {
+                    let angle = piece.rotation(s).angle_to(&newton.rotation(s));
+                    let w =
+                        (piece.velocity_derivative(s, 0) - newton.velocity_derivative(s, 0)).amax();
+                    assert!(
+                        angle < 1e-14 && w < 1e-13,
+                        "seed {seed}, s = {s}: {angle:e}, {w:e}"
+                    );
+                }
+            }
+        }
+        assert!(checked >= 30, "{checked} intervals covered");
     }
 
     #[test]

@@ -8,10 +8,11 @@
 
 use std::cell::RefCell;
 
-use nalgebra::{Quaternion, SMatrix, Vector3, Vector4};
+use nalgebra::{Quaternion, SMatrix, UnitQuaternion, Vector3, Vector4};
 
 use crate::dense::Polynomials;
 
+use crate::hermite::largest;
 #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
 use crate::lanes::{avx_and_fma, F64x4};
 use crate::lanes::{F64x2, F64x2x2, Lanes};
@@ -1133,6 +1134,107 @@ pub(crate) fn flow_both_ways_with_variation<const D: usize>(
 /// `[0, 1]` both ways, for Newton corrections added to the series as their first variation
 /// ([`Self::correct`]) rather than integrated again: the flow from the corrected midpoint
 /// state differs from the corrected series by terms of the order of the correction squared.
+/// Coefficients of a correction's variation that [`SecondOrder`] keeps: those after decay below
+/// a part in 1e5 of the first at the ends (about a tenth an order), well within what an
+/// estimate needs.
+const SECOND_ORDER_TERMS: usize = 6;
+
+/// What adding a first variation to a series ([`MidpointSeries::correct`]) leaves out: the
+/// second-order term, at the ends `s = 0` and `s = 1`, to leading order, from the first `W`
+/// coefficients `dw` of the variation and `w` of the series (about the midpoint, in
+/// `t = s - 1/2`).
+///
+/// The term `eta` of `W` obeys `eta'' = dW' x dW` and the coupling `W' x eta + eta' x W`
+/// to the series, of relative order `|W| t`, left to the caller. The rotation's, `xi2` in
+/// `x = x_series exp(xi1 + xi2)` (body frame), obeys `xi2' = eta + xi1 x dW / 2 + xi2 x W`
+/// (from `x' = x W` to second order), whose last term turns `xi2` without changing its size;
+/// `xi1' = dW + xi1 x W` is the first variation's. The rotation error
+/// `log(x(1)^-1 x(0) ...)` adds `-(R^-1 xi1(1/2)) x xi1(-1/2) / 2` from the product of the
+/// ends, `R = x_series(1)^-1 x_series(0)`.
+pub(crate) struct SecondOrder {
+    dw: [Vector3<f64>; SECOND_ORDER_TERMS],
+    w: [Vector3<f64>; SECOND_ORDER_TERMS],
+    terms: usize,
+}
+
+impl SecondOrder {
+    fn new(dw: &[Vector3<f64>], w: &[Vector3<f64>]) -> Self {
+        let terms = dw.len().min(w.len()).min(SECOND_ORDER_TERMS);
+        let mut kept = [[Vector3::zeros(); SECOND_ORDER_TERMS]; 2];
+        kept[0][..terms].copy_from_slice(&dw[..terms]);
+        kept[1][..terms].copy_from_slice(&w[..terms]);
+        let [dw, w] = kept;
+        Self { dw, w, terms }
+    }
+
+    /// A bound on [`Self::estimate`] from the sizes of the coefficients: with
+    /// `S = sum |dw_k| / 2^k` and `S' = sum k |dw_k| / 2^(k - 1)` (bounds on `|dW|` and `|dW'|`
+    /// over the interval, `|u x v| <= 2 |u| |v|` in the largest entry), `|eta| <= S S' / 4`,
+    /// and the rotation's terms are below `S S' / 12 + 3 S^2 / 4` with `xi1` taken as `int dW`.
+    pub fn bound(&self) -> f64 {
+        let (mut s, mut ds, mut power) = (0.0, 0.0, 1.0);
+        for (k, c) in self.dw[..self.terms].iter().enumerate() {
+            let size = largest(c);
+            ds += k as f64 * size * power * 2.0;
+            s += size * power;
+            power *= 0.5;
+        }
+        (s * ds / 4.0).max(s * ds / 12.0 + 0.75 * s * s)
+    }
+
+    /// The terms summed from their series' coefficients; `relative` is `R`.
+    pub fn estimate(&self, relative: &UnitQuaternion<f64>) -> f64 {
+        let (dw, w, n) = (&self.dw, &self.w, self.terms);
+        // The coefficients of t^k in dW' x dW (f), of xi1 (xi, from xi[0] = 0) and of t^k in
+        // xi1 x dW / 2 (g).
+        let mut f = [Vector3::zeros(); SECOND_ORDER_TERMS];
+        let mut xi = [Vector3::zeros(); SECOND_ORDER_TERMS + 1];
+        let mut g = [Vector3::zeros(); SECOND_ORDER_TERMS];
+        for k in 0..n {
+            let mut turn = dw[k];
+            for j in 0..=k {
+                if j + 1 < n {
+                    f[k] += dw[j + 1].cross(&dw[k - j]) * (j + 1) as f64;
+                }
+                turn += xi[j].cross(&w[k - j]);
+                g[k] += 0.5 * xi[j].cross(&dw[k - j]);
+            }
+            xi[k + 1] = turn * RECIPROCALS[k + 1];
+        }
+        let (mut velocity, mut rotation) = (0.0_f64, 0.0);
+        let mut ends = [Vector3::zeros(); 2];
+        for (end, t) in [0.5_f64, -0.5].into_iter().enumerate() {
+            let (mut eta, mut xi2) = (Vector3::zeros(), Vector3::zeros());
+            // t^(k + 1) at order k.
+            let mut power = t;
+            for k in 0..n {
+                let [r1, r2, r3] = [1, 2, 3].map(|i| RECIPROCALS[k + i]);
+                ends[end] += xi[k + 1] * power;
+                // eta = sum f_k t^(k + 2) / ((k + 1)(k + 2)); xi2 = int (eta + g).
+                let power2 = power * t;
+                eta += f[k] * (power2 * r1 * r2);
+                xi2 += f[k] * (power2 * t * r1 * r2 * r3) + g[k] * (power * r1);
+                power = power2;
+            }
+            velocity = velocity.max(largest(&eta));
+            rotation += largest(&xi2);
+        }
+        let product = 0.5 * (relative.inverse() * ends[0]).cross(&ends[1]);
+        velocity.max(rotation + largest(&product))
+    }
+}
+
+/// `1 / k`, from `k = 1` (`0` at `0`, never read).
+const RECIPROCALS: [f64; SECOND_ORDER_TERMS + 3] = {
+    let mut r = [0.0; SECOND_ORDER_TERMS + 3];
+    let mut k = 1;
+    while k < r.len() {
+        r[k] = 1.0 / k as f64;
+        k += 1;
+    }
+    r
+};
+
 /// The coefficients alone (1.2 kB), without the products' layout.
 #[derive(Clone, Debug)]
 pub(crate) struct MidpointSeries {
@@ -1181,14 +1283,18 @@ impl MidpointSeries {
     /// tolerance (at most the series' own). Corrections added one after another are each
     /// linearised at the series as it stands, which differs from the expansion by the earlier
     /// corrections: the difference is of their product, below the rounding of the terms.
-    pub fn correct(&mut self, change: [&Vector3<f64>; 3]) {
+    ///
+    /// Returns what it leaves out: the [`SecondOrder`] term.
+    pub fn correct(&mut self, change: [&Vector3<f64>; 3]) -> SecondOrder {
         with_scratch(&CORRECTION, Correction::zeros, |scratch| {
-            self.correct_with(change, scratch)
+            let terms = self.correct_with(change, scratch);
+            SecondOrder::new(&scratch.w[..terms], &self.w)
         })
     }
 
-    /// [`Self::correct`] in the given scratch space.
-    fn correct_with(&mut self, change: [&Vector3<f64>; 3], scratch: &mut Correction) {
+    /// [`Self::correct`] in the given scratch space; returns the number of coefficients of the
+    /// variation of `W`, which the scratch space holds.
+    fn correct_with(&mut self, change: [&Vector3<f64>; 3], scratch: &mut Correction) -> usize {
         #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
         if avx_and_fma() {
             // SAFETY: the CPU has AVX and FMA.
@@ -1203,14 +1309,22 @@ impl MidpointSeries {
     /// The CPU must have AVX and FMA.
     #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
     #[target_feature(enable = "avx,fma")]
-    unsafe fn correct_avx(&mut self, change: [&Vector3<f64>; 3], scratch: &mut Correction) {
+    unsafe fn correct_avx(
+        &mut self,
+        change: [&Vector3<f64>; 3],
+        scratch: &mut Correction,
+    ) -> usize {
         self.correct_in::<F64x4>(change, scratch)
     }
 
     /// [`Self::correct`] in lanes `V`: the recursion of [`Expansion::expand_in`]
     /// differentiated, `dq' = (dq (0, W) + q (0, dW)) / 2` and `dW'' = dW' x W + W' x dW + dC`.
     #[inline(always)]
-    fn correct_in<V: Lanes>(&mut self, [dw, da, dc]: [&Vector3<f64>; 3], scratch: &mut Correction) {
+    fn correct_in<V: Lanes>(
+        &mut self,
+        [dw, da, dc]: [&Vector3<f64>; 3],
+        scratch: &mut Correction,
+    ) -> usize {
         const HALF: f64 = 0.5;
         let n = self.order;
         let Correction {
@@ -1261,9 +1375,11 @@ impl MidpointSeries {
         for (coefficient, change) in self.q.iter_mut().zip(&q[..=last]) {
             *coefficient += change;
         }
-        for (coefficient, change) in self.w.iter_mut().zip(&w[..=(last + 1).min(n)]) {
+        let terms = (last + 2).min(n + 1);
+        for (coefficient, change) in self.w.iter_mut().zip(&w[..terms]) {
             *coefficient += change;
         }
+        terms
     }
 
     /// The highest order of its coefficients.
