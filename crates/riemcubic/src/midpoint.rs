@@ -75,13 +75,17 @@ fn residual(
     back: &State,
     forward: &State,
 ) -> (Residual, Vector3<f64>, UnitQuaternion<f64>) {
-    // The flows' end states are normalised already (to rounding, which `log` and the
-    // rotations below do not magnify).
-    let relative =
-        UnitQuaternion::new_unchecked(forward.q).inverse() * UnitQuaternion::new_unchecked(back.q);
+    let relative = relative_rotation(back, forward);
     let e = so3::log(&(relative * data.x0.inverse() * data.x1));
     let r = stack(&(back.w - data.w0), &(forward.w - data.w1), &e);
     (r, e, relative)
+}
+
+/// `x(1)^-1 x(0)` of the end states `back` (`s = 0`) and `forward` (`s = 1`).
+fn relative_rotation(back: &State, forward: &State) -> UnitQuaternion<f64> {
+    // The flows' end states are normalised already (to rounding, which `log` and the
+    // rotations after this do not magnify).
+    UnitQuaternion::new_unchecked(forward.q).inverse() * UnitQuaternion::new_unchecked(back.q)
 }
 
 /// A shot with the derivative of its residual along the directions `B` (the columns of
@@ -246,7 +250,12 @@ pub(crate) fn correct(series: &mut MidpointSeries, d: &Unknowns) -> SecondOrder 
 /// moved there by a coarse flow was, for less work (measured: fewer instructions for the
 /// guess and for the corrections after it).
 pub(crate) fn first_guess(data: &HermiteData) -> Unknowns {
-    let (w, a, c) = data.fourth_order(data.chord()).midpoint();
+    guess_with_chord(data, data.chord())
+}
+
+/// [`first_guess`] from the data's [`chord`](HermiteData::chord).
+fn guess_with_chord(data: &HermiteData, chord: Vector3<f64>) -> Unknowns {
+    let (w, a, c) = data.fourth_order(chord).midpoint();
     stack(&w, &a, &c)
 }
 
@@ -373,16 +382,22 @@ fn reached(back: &State, forward: &State) -> HermiteData {
 ///
 /// `None` where one expansion does not cover the interval, or the steps do not reach
 /// [`TARGET`] so: Newton with the variational equations takes over.
-fn defect_corrected(data: &HermiteData, guess: &Unknowns) -> Option<Solved> {
+fn defect_corrected(data: &HermiteData, guess: &Unknowns, chord: &Vector3<f64>) -> Option<Solved> {
     let scale = data.velocity_scale();
     let target = TARGET * scale;
     // The series' own coupling to the second-order term, of relative order its velocities
     // (see `SecondOrder`), allowed for by `1 + scale`.
     let limit = LINEARISATION * target / (1.0 + scale);
-    let model = |back: &State, forward: &State| first_guess(&reached(back, forward));
+    // The chords of the data reached, near the data's own.
+    let (near, angle) = (data.x0.inverse() * data.x1, chord.norm());
+    let model = |back: &State, forward: &State, relative: &UnitQuaternion<f64>| {
+        let chord = so3::log_near(&relative.inverse(), &near, angle);
+        guess_with_chord(&reached(back, forward), chord)
+    };
     let (mid, c) = midpoint(guess);
     let (back, forward) = taylor::flow_both_ways(&mid, &c, 0.5, ROUGH, |_, _, _, _| {})?;
-    let mut p = guess + (guess - model(&back, &forward));
+    let relative = relative_rotation(&back, &forward);
+    let mut p = guess + (guess - model(&back, &forward, &relative));
     let mut series = Box::new(MidpointSeries::empty());
     'expansions: for _ in 0..DEFECT_EXPANSIONS {
         let (mid, c) = midpoint(&p);
@@ -402,7 +417,7 @@ fn defect_corrected(data: &HermiteData, guess: &Unknowns) -> Option<Solved> {
             if corrections == CORRECTIONS {
                 return None;
             }
-            let d = guess - model(&back, &forward);
+            let d = guess - model(&back, &forward, &relative);
             p += d;
             let second = correct(&mut series, &d);
             quadratic += match second.bound() {
@@ -447,8 +462,9 @@ fn continued(data: &HermiteData) -> Result<Solved, f64> {
 /// continuation. Returns the dense output over `s` in `[0, 1]`; `Err` carries the smallest
 /// residual reached.
 pub(crate) fn solve(data: &HermiteData) -> Result<Solved, f64> {
-    let guess = first_guess(data);
-    if let Some(solved) = defect_corrected(data, &guess) {
+    let chord = data.chord();
+    let guess = guess_with_chord(data, chord);
+    if let Some(solved) = defect_corrected(data, &guess, &chord) {
         return Ok(solved);
     }
     newton(data, guess)
@@ -626,7 +642,7 @@ mod tests {
                     continue;
                 }
                 checked += 1;
-                let piece = defect_corrected(&data, &guess)
+                let piece = defect_corrected(&data, &guess, &data.chord())
                     .unwrap_or_else(|| panic!("seed {seed}: not defect-corrected"))
                     .into_piece();
                 let (ends, drift) = errors(&data, &piece);

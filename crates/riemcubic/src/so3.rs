@@ -31,6 +31,36 @@ pub fn log(q: &UnitQuaternion<f64>) -> Vector3<f64> {
     v * (angle / s)
 }
 
+/// [`log`] of `q` near a rotation `near` whose angle `near_angle` is known: the difference of
+/// the half-angles by the subtraction formula of `atan`, whose argument is then small enough
+/// for its series (below 1e-3, where the first omitted term, `x^7 / 7`, is below 2e-22), in
+/// place of `atan2` (which took a quarter of the time of the fourth-order model, measured).
+/// Farther from `near`, or at the identity, [`log`] itself.
+pub fn log_near(
+    q: &UnitQuaternion<f64>,
+    near: &UnitQuaternion<f64>,
+    near_angle: f64,
+) -> Vector3<f64> {
+    let half_turn = |q: &UnitQuaternion<f64>| {
+        let q = q.quaternion();
+        if q.w < 0.0 {
+            (-q.w, -q.imag())
+        } else {
+            (q.w, q.imag())
+        }
+    };
+    let ((w, v), (w0, v0)) = (half_turn(q), half_turn(near));
+    let (s, s0) = (v.norm(), v0.norm());
+    // tan(atan2(s, w) - atan2(s0, w0)).
+    let x = (s * w0 - w * s0) / (w * w0 + s * s0);
+    if !(x.abs() < 1e-3 && s > 1e-300) {
+        return log(q);
+    }
+    let x2 = x * x;
+    let angle = near_angle + 2.0 * x * (1.0 - x2 * (1.0 / 3.0) + x2 * x2 * (1.0 / 5.0));
+    v * (angle / s)
+}
+
 /// `J_l^{-1}(e)`: the derivative of `log(exp(d) exp(e))` with respect to `d` at `d = 0`.
 pub fn left_jacobian_inverse(e: &Vector3<f64>) -> Matrix3<f64> {
     let theta = e.norm();
@@ -73,6 +103,34 @@ pub fn unit_quaternions_xyzw(rows: &[[f64; 4]]) -> Result<Vec<UnitQuaternion<f64
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn log_near_a_rotation_is_its_log() {
+        // Rotations of every angle, moved by up to about 2e-3 (either side of the series'
+        // bound), and the identity; against `log`, within a few roundings of the angle.
+        for (k, axis) in [
+            Vector3::new(0.3, -0.2, 0.1),
+            Vector3::new(-1.0, 0.5, 2.0),
+            Vector3::new(0.0, 0.0, 1.0),
+        ]
+        .iter()
+        .enumerate()
+        {
+            for angle in [0.0, 1e-9, 1e-4, 0.2, 0.5, 1.5, 3.0, 3.1415] {
+                let near = exp(&(axis.normalize() * angle));
+                let near_angle = log(&near).norm();
+                for step in [0.0, 1e-12, 3e-7, 1e-4, 9e-4, 2e-3, 5e-3] {
+                    let moved = near * exp(&(Vector3::new(1.0, -0.5, 0.25 * k as f64) * step));
+                    let (got, expected) = (log_near(&moved, &near, near_angle), log(&moved));
+                    let error = (got - expected).norm();
+                    assert!(
+                        error < 4e-16 * (1.0 + expected.norm()),
+                        "{angle}, {step}: {error:e}"
+                    );
+                }
+            }
+        }
+    }
 
     #[test]
     fn log_inverts_exp() {
