@@ -116,7 +116,16 @@ mod tests {
         .iter()
         .enumerate()
         {
-            for angle in [0.0, 1e-9, 1e-4, 0.2, 0.5, 1.5, 3.0, 3.1415] {
+            for angle in [
+                0.0,
+                1e-9,
+                1e-4,
+                0.2,
+                0.5,
+                1.5,
+                3.0,
+                std::f64::consts::PI - 1e-4,
+            ] {
                 let near = exp(&(axis.normalize() * angle));
                 let near_angle = log(&near).norm();
                 for step in [0.0, 1e-12, 3e-7, 1e-4, 9e-4, 2e-3, 5e-3] {
