@@ -409,8 +409,7 @@ mod tests {
             a: Vector3::new(0.1, 0.25, -0.2),
         };
         let c = Vector3::new(-0.3, 0.2, 0.15);
-        let mut series = Box::new(MidpointSeries::empty());
-        assert!(series.expand(&mid, &c, ACCURATE));
+        let series = MidpointSeries::expanded(&mid, &c, ACCURATE).unwrap();
         let x0 = UnitQuaternion::from_euler_angles(0.3, -1.1, 2.0);
         let built = Piece::new(series.segments(Solved::onto(&x0)));
         let (_, other) = record(&mid, &(c * 30.0), 1.0, ACCURATE).unwrap();

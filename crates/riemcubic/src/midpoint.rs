@@ -201,27 +201,15 @@ pub(crate) fn accurate(
     finite(&residual).then_some((residual, [back.a, forward.a], segments))
 }
 
-/// The accurate expansion at `p` into `series`, with its residual and `W'(0)`, `W'(1)`;
-/// `None` if one step does not cover the interval (or the flow fails).
-fn expand_series(
-    data: &HermiteData,
-    p: &Unknowns,
-    series: &mut MidpointSeries,
-) -> Option<(Residual, [Vector3<f64>; 2])> {
-    let (mid, c) = midpoint(p);
-    if !series.expand(&mid, &c, ACCURATE) {
-        return None;
-    }
-    series_residual(data, series)
-}
-
-/// [`expand_series`] into a series of its own, to be kept.
+/// The accurate expansion at `p`, with its residual and `W'(0)`, `W'(1)`; `None` if one step
+/// does not cover the interval (or the flow fails).
 pub(crate) fn accurate_series(
     data: &HermiteData,
     p: &Unknowns,
 ) -> Option<(Residual, [Vector3<f64>; 2], Box<MidpointSeries>)> {
-    let mut series = Box::new(MidpointSeries::empty());
-    let (residual, accelerations) = expand_series(data, p, &mut series)?;
+    let (mid, c) = midpoint(p);
+    let series = MidpointSeries::expanded(&mid, &c, ACCURATE)?;
+    let (residual, accelerations) = series_residual(data, &series)?;
     Some((residual, accelerations, series))
 }
 
@@ -335,8 +323,7 @@ fn corrected_in_series(
 ) -> Option<(Unknowns, Solved)> {
     let target = TARGET * data.velocity_scale();
     let p = p + blind;
-    let mut series = Box::new(MidpointSeries::empty());
-    let (mut r, _) = expand_series(data, &p, &mut series)?;
+    let (mut r, _, mut series) = accurate_series(data, &p)?;
     let kappa = largest(&r) / largest(blind).powi(2);
     let mut total = Unknowns::zeros();
     for corrections in 0..=CORRECTIONS {
@@ -398,12 +385,9 @@ fn defect_corrected(data: &HermiteData, guess: &Unknowns, chord: &Vector3<f64>) 
     let (back, forward) = taylor::flow_both_ways(&mid, &c, 0.5, ROUGH, |_, _, _, _| {})?;
     let relative = relative_rotation(&back, &forward);
     let mut p = guess + (guess - model(&back, &forward, &relative));
-    let mut series = Box::new(MidpointSeries::empty());
     'expansions: for _ in 0..DEFECT_EXPANSIONS {
         let (mid, c) = midpoint(&p);
-        if !series.expand(&mid, &c, ACCURATE) {
-            return None;
-        }
+        let mut series = MidpointSeries::expanded(&mid, &c, ACCURATE)?;
         let mut quadratic = 0.0;
         for corrections in 0..=CORRECTIONS {
             let (back, forward) = series.ends();
@@ -596,10 +580,9 @@ mod tests {
                             0.0
                         }
                     });
-                    let mut series = MidpointSeries::empty();
-                    if expand_series(&data, &p, &mut series).is_none() {
+                    let Some((_, _, mut series)) = accurate_series(&data, &p) else {
                         continue;
-                    }
+                    };
                     let (back, forward) = series.ends();
                     let (_, _, relative) = residual(&data, &back, &forward);
                     let second = correct(&mut series, &d);
@@ -638,7 +621,7 @@ mod tests {
             for speed in [0.9, 1.1] {
                 let data = smooth_data(seed, speed);
                 let guess = first_guess(&data);
-                if expand_series(&data, &guess, &mut MidpointSeries::empty()).is_none() {
+                if accurate_series(&data, &guess).is_none() {
                     continue;
                 }
                 checked += 1;

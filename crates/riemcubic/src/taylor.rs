@@ -1246,29 +1246,23 @@ pub(crate) struct MidpointSeries {
 }
 
 impl MidpointSeries {
-    /// Room for a series, which [`Self::expand`] fills in place.
-    pub fn empty() -> Self {
-        Self {
-            order: 0,
-            q: [Quaternion::new(0.0, 0.0, 0.0, 0.0); ORDER + 1],
-            w: [Vector3::zeros(); ORDER + 1],
-            velocity_scale: 1.0,
-            tolerance: 0.0,
-        }
-    }
-
     /// The expansion at `mid` over `[-1/2, 1/2]` ([`flow_both_ways`] with `half = 1/2`);
-    /// false if one step does not cover both halves.
-    pub fn expand(&mut self, mid: &State, c: &Vector3<f64>, accuracy: Accuracy) -> bool {
-        self.velocity_scale = velocity_scale(mid, c);
-        self.tolerance = accuracy.tolerance;
+    /// `None` if one step does not cover both halves. Built from the expansion whole, past its
+    /// order too (never read), instead of zeroed first and copied into: a series is written
+    /// once, to memory not yet in any cache (measured: 3 % of the Hermite spline's time).
+    pub fn expanded(mid: &State, c: &Vector3<f64>, accuracy: Accuracy) -> Option<Box<Self>> {
+        let velocity_scale = velocity_scale(mid, c);
         with_expansion(|e| {
-            let step = e.expand(mid, c, 0.5, self.velocity_scale, accuracy);
-            self.order = e.order;
-            let n = e.order;
-            self.q[..=n].copy_from_slice(&e.q[..=n]);
-            self.w[..=n].copy_from_slice(&e.w[..=n]);
-            step >= 0.5
+            let step = e.expand(mid, c, 0.5, velocity_scale, accuracy);
+            (step >= 0.5).then(|| {
+                Box::new(Self {
+                    order: e.order,
+                    q: e.q,
+                    w: e.w,
+                    velocity_scale,
+                    tolerance: accuracy.tolerance,
+                })
+            })
         })
     }
 
@@ -1941,9 +1935,7 @@ mod tests {
             ..mid
         };
         let expanded = |mid: &State, c: &Vector3<f64>| {
-            let mut series = MidpointSeries::empty();
-            assert!(series.expand(mid, c, ACCURATE));
-            series
+            MidpointSeries::expanded(mid, c, ACCURATE).expect("one step covers the interval")
         };
         let fresh = expanded(&moved, &(c + dc));
         let mut corrected = expanded(&mid, &c);
