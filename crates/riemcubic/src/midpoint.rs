@@ -24,7 +24,7 @@ use crate::right_division::right_divide;
 use crate::so3;
 use crate::symmetries::{self, stack, EndResponses};
 use crate::taylor::{
-    self, Accuracy, MidpointSeries, SecondOrder, Segment, State, ACCURATE, COARSE, ROUGH,
+    self, Accuracy, MidpointSeries, SecondOrder, Segment, State, ACCURATE, COARSE, FINE, ROUGH,
     ROUGH_HERMITE,
 };
 
@@ -361,11 +361,13 @@ fn reached(back: &State, forward: &State) -> HermiteData {
 /// meets. Were `G` exact, one step would land on the solution; its error is of fifth order in
 /// the data, so each step shrinks the error by a factor of fourth order, with no Jacobian.
 /// Measured on the benchmark's 1e4 intervals, from the guess: residuals 1e-5, 2e-9, 3e-13,
-/// 2e-16 (medians; largest 4e-4, 8e-7, 9e-10, 3e-12). The first step from a rough flow (its
-/// error is below the step's landing), then one accurate expansion, to which the further steps
-/// are added as its first variation ([`MidpointSeries::correct`]) while the second-order terms
-/// this leaves out ([`SecondOrder`]) stay below [`LINEARISATION`] times the target, else
-/// expanded again.
+/// 2e-16 (medians; largest 4e-4, 8e-7, 9e-10, 3e-12). The first two steps from flows of the
+/// [`ROUGH`] and the [`FINE`] accuracy (each's error below the step's landing), then one
+/// accurate expansion, to which the further steps are added as its first variation
+/// ([`MidpointSeries::correct`]) while the second-order terms this leaves out
+/// ([`SecondOrder`]) stay below [`LINEARISATION`] times the target, else expanded again. On the
+/// benchmark's intervals one such step ends 81 % of the solves, two 15 % and none 4 % (with one
+/// rough flow before the expansion instead of two, mostly two steps: 4.4 % more instructions).
 ///
 /// `None` where one expansion does not cover the interval, or the steps do not reach
 /// [`TARGET`] so: Newton with the variational equations takes over.
@@ -381,10 +383,12 @@ fn defect_corrected(data: &HermiteData, guess: &Unknowns, chord: &Vector3<f64>) 
         let chord = so3::log_near(&relative.inverse(), &near, angle);
         guess_with_chord(&reached(back, forward), chord)
     };
-    let (mid, c) = midpoint(guess);
-    let (back, forward) = taylor::flow_both_ways(&mid, &c, 0.5, ROUGH, |_, _, _, _| {})?;
-    let relative = relative_rotation(&back, &forward);
-    let mut p = guess + (guess - model(&back, &forward, &relative));
+    let mut p = *guess;
+    for accuracy in [ROUGH, FINE] {
+        let (mid, c) = midpoint(&p);
+        let (back, forward) = taylor::flow_both_ways(&mid, &c, 0.5, accuracy, |_, _, _, _| {})?;
+        p += guess - model(&back, &forward, &relative_rotation(&back, &forward));
+    }
     'expansions: for _ in 0..DEFECT_EXPANSIONS {
         let (mid, c) = midpoint(&p);
         let mut series = MidpointSeries::expanded(&mid, &c, ACCURATE)?;

@@ -75,6 +75,13 @@ pub(crate) const ROUGH_HERMITE: Accuracy = Accuracy {
     variation_tolerance: 1e-4,
     ..ROUGH
 };
+/// For the second step of the defect correction of a Hermite interval ([`crate::midpoint`]),
+/// which lands within about 1e-12 of the solution from about 1e-9: the flow must be at least
+/// that accurate (measured: from 1e-9 to 1e-12, the same instructions within 0.5 %).
+pub(crate) const FINE: Accuracy = Accuracy {
+    tolerance: 1e-10,
+    ..ROUGH
+};
 /// For moving a first guess to the interval's midpoint, whose own error is 1e-5 or more: the
 /// velocities to 1e-5 (the variations' tolerance is that of a Newton step from residuals of
 /// 1e-2, which needs the Jacobian only to about that).
