@@ -369,8 +369,8 @@ fn reached(back: &State, forward: &State) -> HermiteData {
 /// benchmark's intervals one such step ends 81 % of the solves, two 15 % and none 4 % (with one
 /// rough flow before the expansion instead of two, mostly two steps: 4.4 % more instructions).
 ///
-/// `None` where one expansion does not cover the interval, or the steps do not reach
-/// [`TARGET`] so: Newton with the variational equations takes over.
+/// `None` where one expansion does not cover the interval or the steps do not reach [`TARGET`]
+/// this way; Newton with the variational equations then takes over.
 fn defect_corrected(data: &HermiteData, guess: &Unknowns, chord: &Vector3<f64>) -> Option<Solved> {
     let scale = data.velocity_scale();
     let target = TARGET * scale;

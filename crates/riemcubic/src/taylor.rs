@@ -1137,10 +1137,6 @@ pub(crate) fn flow_both_ways_with_variation<const D: usize>(
     Some((back, forward, back_variation, forward_variation))
 }
 
-/// A knot interval's solution as the one expansion at its midpoint that covers the scaled time
-/// `[0, 1]` both ways, for Newton corrections added to the series as their first variation
-/// ([`Self::correct`]) rather than integrated again: the flow from the corrected midpoint
-/// state differs from the corrected series by terms of the order of the correction squared.
 /// Coefficients of a correction's variation that [`SecondOrder`] keeps: those after decay below
 /// a part in 1e5 of the first at the ends (about a tenth an order), well within what an
 /// estimate needs.
@@ -1175,9 +1171,10 @@ impl SecondOrder {
     }
 
     /// A bound on [`Self::estimate`] from the sizes of the coefficients: with
-    /// `S = sum |dw_k| / 2^k` and `S' = sum k |dw_k| / 2^(k - 1)` (bounds on `|dW|` and `|dW'|`
-    /// over the interval, `|u x v| <= 2 |u| |v|` in the largest entry), `|eta| <= S S' / 4`,
-    /// and the rotation's terms are below `S S' / 12 + 3 S^2 / 4` with `xi1` taken as `int dW`.
+    /// `S = sum |dw_k| / 2^k` and `S' = sum k |dw_k| / 2^(k - 1)` (bounds on the largest entries
+    /// of `dW` and `dW'` over the interval; `|u x v| <= 2 |u| |v|` in the largest entry),
+    /// `|eta| <= S S' / 4`, and the rotation's terms are below `S S' / 12 + 3 S^2 / 4` (`xi1`
+    /// turned by the series keeps the length of `int dW`, within `sqrt 3` of its largest entry).
     pub fn bound(&self) -> f64 {
         let (mut s, mut ds, mut power) = (0.0, 0.0, 1.0);
         for (k, c) in self.dw[..self.terms].iter().enumerate() {
@@ -1242,6 +1239,10 @@ const RECIPROCALS: [f64; SECOND_ORDER_TERMS + 3] = {
     r
 };
 
+/// A knot interval's solution as the one expansion at its midpoint that covers the scaled time
+/// `[0, 1]` both ways, for Newton corrections added to the series as their first variation
+/// ([`Self::correct`]) rather than integrated again: the flow from the corrected midpoint
+/// state differs from the corrected series by terms of the order of the correction squared.
 /// The coefficients alone (1.2 kB), without the products' layout.
 #[derive(Clone, Debug)]
 pub(crate) struct MidpointSeries {
