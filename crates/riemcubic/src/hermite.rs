@@ -11,7 +11,7 @@ use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
 use crate::continuation;
 #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
 use crate::lanes::{avx_and_fma, F64x4};
-use crate::lanes::{F64x2x2, Lanes};
+use crate::lanes::{splat_vector, F64x2x2, Lanes};
 use crate::newton;
 use crate::so3;
 use crate::symmetries;
@@ -165,12 +165,6 @@ fn sub<V: Lanes>(u: &AtNodes<V>, v: &AtNodes<V>) -> AtNodes<V> {
     [u[0] - v[0], u[1] - v[1], u[2] - v[2]]
 }
 
-/// `k v` in every lane.
-#[inline(always)]
-fn splat<V: Lanes>(k: f64, v: &Vector3<f64>) -> AtNodes<V> {
-    [V::splat(k * v.x), V::splat(k * v.y), V::splat(k * v.z)]
-}
-
 /// `N(s)` of [`HermiteData::first_guess`] at the nodes `s` on the second-order cubic
 /// `phi = W0 s + a s^2 / 2 + b s^3 / 6` with the constant `c`.
 #[inline(always)]
@@ -181,15 +175,26 @@ fn perturbations<V: Lanes>(
     b: &Vector3<f64>,
     c: &Vector3<f64>,
 ) -> AtNodes<V> {
-    let (w0, a_v, b_half) = (splat::<V>(1.0, w0), splat::<V>(1.0, a), splat::<V>(0.5, b));
-    let d2 = scaled_add(s, &splat(1.0, b), &a_v);
+    let (w0, a_v, b_half) = (
+        splat_vector::<V>(w0),
+        splat_vector::<V>(a),
+        splat_vector::<V>(&(b * 0.5)),
+    );
+    let d2 = scaled_add(s, &splat_vector(b), &a_v);
     let d1 = scaled_add(s, &scaled_add(s, &b_half, &a_v), &w0);
-    let phi_over_s = scaled_add(s, &scaled_add(s, &splat(SIXTH, b), &splat(0.5, a)), &w0);
+    let phi_over_s = scaled_add(
+        s,
+        &scaled_add(s, &splat_vector(&(b * SIXTH)), &splat_vector(&(a * 0.5))),
+        &w0,
+    );
     let phi = [phi_over_s[0] * s, phi_over_s[1] * s, phi_over_s[2] * s];
     // In four cross products: by the Jacobi identity
     // `d1 x (phi x d2) - phi x (d1 x d2) = d2 x (phi x d1)`.
     let first = cross(&d2, &sub(&d1, &cross(&phi, &d1)));
-    let second = cross(&phi, &sub(&b_half, &cross(&phi, &splat(SIXTH, c))));
+    let second = cross(
+        &phi,
+        &sub(&b_half, &cross(&phi, &splat_vector(&(c * SIXTH)))),
+    );
     let half = V::splat(0.5);
     [
         half * first[0] + second[0],

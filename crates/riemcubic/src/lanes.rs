@@ -30,6 +30,14 @@ pub(crate) fn avx_and_fma() -> bool {
 
 use core::ops::{Add, AddAssign, Div, DivAssign, Mul, MulAssign, Sub, SubAssign};
 
+use nalgebra::Vector3;
+
+/// The three components of `v`, each repeated across the lanes.
+#[inline(always)]
+pub(crate) fn splat_vector<V: Lanes>(v: &Vector3<f64>) -> [V; 3] {
+    [V::splat(v.x), V::splat(v.y), V::splat(v.z)]
+}
+
 /// Lane-wise arithmetic on a whole number of pairs of lanes, for code written once for several
 /// widths: [`F64x2`] everywhere, and on x86-64 `F64x4` (AVX) where the CPU has it. The lanes
 /// never mix, so the width does not change any result.

@@ -11,12 +11,7 @@ pub fn exp(v: &Vector3<f64>) -> UnitQuaternion<f64> {
 
 /// The rotation vector of `q`, of angle in `[0, pi]`; accurate for small angles too.
 pub fn log(q: &UnitQuaternion<f64>) -> Vector3<f64> {
-    let q = q.quaternion();
-    let (w, v) = if q.w < 0.0 {
-        (-q.w, -q.imag())
-    } else {
-        (q.w, q.imag())
-    };
+    let (w, v) = half_turn(q);
     let s = v.norm();
     if s < 1e-300 {
         return 2.0 * v;
@@ -31,6 +26,17 @@ pub fn log(q: &UnitQuaternion<f64>) -> Vector3<f64> {
     v * (angle / s)
 }
 
+/// The scalar and vector parts of `q` or `-q`, whichever has the scalar part `cos(angle / 2)`
+/// of an angle in `[0, pi]`.
+fn half_turn(q: &UnitQuaternion<f64>) -> (f64, Vector3<f64>) {
+    let q = q.quaternion();
+    if q.w < 0.0 {
+        (-q.w, -q.imag())
+    } else {
+        (q.w, q.imag())
+    }
+}
+
 /// [`log`] of `q` near a rotation `near` whose angle `near_angle` is known: the difference of
 /// the half-angles by the subtraction formula of `atan`, whose argument is then small enough
 /// for its series (below 1e-3, where the first omitted term, `x^7 / 7`, is below 2e-22), in
@@ -41,14 +47,6 @@ pub fn log_near(
     near: &UnitQuaternion<f64>,
     near_angle: f64,
 ) -> Vector3<f64> {
-    let half_turn = |q: &UnitQuaternion<f64>| {
-        let q = q.quaternion();
-        if q.w < 0.0 {
-            (-q.w, -q.imag())
-        } else {
-            (q.w, q.imag())
-        }
-    };
     let ((w, v), (w0, v0)) = (half_turn(q), half_turn(near));
     let (s, s0) = (v.norm(), v0.norm());
     // tan(atan2(s, w) - atan2(s0, w0)).

@@ -15,7 +15,7 @@ use crate::dense::Polynomials;
 use crate::hermite::largest;
 #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
 use crate::lanes::{avx_and_fma, F64x4};
-use crate::lanes::{F64x2, F64x2x2, Lanes};
+use crate::lanes::{splat_vector, F64x2, F64x2x2, Lanes};
 
 /// Highest order of the Taylor series of a step.
 pub(crate) const ORDER: usize = 20;
@@ -169,12 +169,6 @@ fn chunk<V: Lanes>(m: &Columns, c: usize) -> Chunk<V> {
         V::load_pairs(&m[1][at..]),
         V::load_pairs(&m[2][at..]),
     ]
-}
-
-/// The three components of `v`, each repeated across the lanes.
-#[inline(always)]
-fn splat<V: Lanes>(v: &Vector3<f64>) -> Chunk<V> {
-    [V::splat(v.x), V::splat(v.y), V::splat(v.z)]
 }
 
 /// Lanes of the Cauchy products in [`Expansion::expand`]: partial sums per convolution, in one
@@ -651,7 +645,7 @@ impl<const D: usize> Variation<D> {
             for at in 0..chunks {
                 let mut sum = chunk::<V>(&dw[k], at);
                 for (v, xi_j) in w[..=k].iter().rev().zip(known.iter()) {
-                    let (v, m) = (splat::<V>(v), chunk::<V>(xi_j, at));
+                    let (v, m) = (splat_vector::<V>(v), chunk::<V>(xi_j, at));
                     sum[0] = v[2].mul_add(m[1], v[1].neg_mul_add(m[2], sum[0]));
                     sum[1] = v[0].mul_add(m[2], v[2].neg_mul_add(m[0], sum[1]));
                     sum[2] = v[1].mul_add(m[0], v[0].neg_mul_add(m[1], sum[2]));
@@ -680,7 +674,7 @@ impl<const D: usize> Variation<D> {
                     .zip(known_a.iter())
                     .zip(w[..=k].iter().rev().zip(known_w[..=k].iter().rev()));
                 for ((u, d), (v, x)) in terms {
-                    let (u, v) = (splat::<V>(u), splat::<V>(v));
+                    let (u, v) = (splat_vector::<V>(u), splat_vector::<V>(v));
                     let (x, d) = (chunk::<V>(x, at), chunk::<V>(d, at));
                     sum[0] = v[2].mul_add(
                         d[1],
