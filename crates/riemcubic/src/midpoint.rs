@@ -38,6 +38,12 @@ type Residual = SVector<f64, 9>;
 const ROUGH_TARGET: f64 = 1e-3;
 /// Newton corrections added to an accurate series before it counts as not converging.
 const CORRECTIONS: usize = 4;
+/// Residuals below this (times the velocity scale) end [`defect_corrected`]: its steps converge
+/// linearly and would stop just inside [`TARGET`], where Newton's last, quadratic, step usually
+/// lands well inside it. A quarter of it meets the data as closely as Newton did (measured on
+/// the benchmark's 1e4 intervals: knot velocities within 6.1e-15 rad/s, 6.7e-15 by Newton,
+/// 1.9e-14 stopping at the target) for 2.3 % more instructions.
+const DEFECT_TARGET: f64 = TARGET / 4.0;
 /// Accurate expansions in [`defect_corrected`]: a second where a step is too large to add to
 /// the first as its first variation (on the benchmark's intervals, one in 170).
 const DEFECT_EXPANSIONS: usize = 2;
@@ -365,12 +371,13 @@ fn reached(back: &State, forward: &State) -> HermiteData {
 /// [`ROUGH`] and the [`FINE`] accuracy (each's error below the step's landing), then one
 /// accurate expansion, to which the further steps are added as its first variation
 /// ([`MidpointSeries::correct`]) while the second-order terms this leaves out
-/// ([`SecondOrder`]) stay below [`LINEARISATION`] times the target, else expanded again. On the
-/// benchmark's intervals one such step ends 81 % of the solves, two 15 % and none 4 % (with one
-/// rough flow before the expansion instead of two, mostly two steps: 4.4 % more instructions).
+/// ([`SecondOrder`]) stay below [`LINEARISATION`] times [`TARGET`], else expanded again. On the
+/// benchmark's intervals, stopping at [`TARGET`], one such step ended 81 % of the solves, two
+/// 15 % and none 4 % (with one rough flow before the expansion instead of two, mostly two
+/// steps: 4.4 % more instructions).
 ///
-/// `None` where one expansion does not cover the interval or the steps do not reach [`TARGET`]
-/// this way; Newton with the variational equations then takes over.
+/// `None` where one expansion does not cover the interval or the steps do not reach
+/// [`DEFECT_TARGET`] this way; Newton with the variational equations then takes over.
 fn defect_corrected(data: &HermiteData, guess: &Unknowns, chord: &Vector3<f64>) -> Option<Solved> {
     let scale = data.velocity_scale();
     let target = TARGET * scale;
@@ -399,7 +406,7 @@ fn defect_corrected(data: &HermiteData, guess: &Unknowns, chord: &Vector3<f64>) 
             if !finite(&r) {
                 return None;
             }
-            if largest(&r) <= target {
+            if largest(&r) <= DEFECT_TARGET * scale {
                 return Some(Solved::Series(series, data.x0));
             }
             if corrections == CORRECTIONS {
@@ -633,7 +640,11 @@ mod tests {
                     .unwrap_or_else(|| panic!("seed {seed}: not defect-corrected"))
                     .into_piece();
                 let (ends, drift) = errors(&data, &piece);
-                assert!(ends < 1e-12, "seed {seed}: error at the ends {ends:e}");
+                // Within the defect target, up to the rounding of the dense output.
+                assert!(
+                    ends < DEFECT_TARGET + 4.0 * f64::EPSILON,
+                    "seed {seed}: error at the ends {ends:e}"
+                );
                 assert!(drift < 1e-10, "seed {seed}: C drifts by {drift:e}");
                 let newton = newton(&data, guess).unwrap().1.into_piece();
                 for s in [0.0, 0.3, 0.5, 0.8, 1.0] {
