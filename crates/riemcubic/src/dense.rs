@@ -172,9 +172,76 @@ fn prefetch<T>(value: &T) {
     let _ = value;
 }
 
-/// The dense output of every knot interval of a spline, packed in time order.
+/// Knot intervals per [`PackedChunk`]: few enough that a chunk's series, solved and packed on
+/// one thread, are still in its cache when they are packed (64 series take about 77 kB).
+pub(crate) const CHUNK_INTERVALS: usize = 64;
+
+/// The dense output of every knot interval of a spline, packed in time order in chunks of
+/// [`CHUNK_INTERVALS`] intervals.
 #[derive(Clone, Debug)]
 pub(crate) struct PackedSegments {
+    chunks: Vec<PackedChunk>,
+}
+
+impl PackedSegments {
+    /// The chunks of intervals `0..CHUNK_INTERVALS`, `CHUNK_INTERVALS..2 CHUNK_INTERVALS`, ...
+    pub fn from_chunks(chunks: Vec<PackedChunk>) -> Self {
+        Self { chunks }
+    }
+
+    /// Packs the solved intervals, in order.
+    pub fn new(solved: Vec<Solved>) -> Self {
+        let mut solved = solved.into_iter();
+        let chunks = std::iter::from_fn(|| {
+            let chunk: Vec<Solved> = solved.by_ref().take(CHUNK_INTERVALS).collect();
+            (!chunk.is_empty()).then(|| PackedChunk::new(chunk))
+        });
+        Self::from_chunks(chunks.collect())
+    }
+
+    #[inline(always)]
+    fn chunk(&self, k: usize) -> (&PackedChunk, usize) {
+        (&self.chunks[k / CHUNK_INTERVALS], k % CHUNK_INTERVALS)
+    }
+
+    /// The polynomials of the segments of interval `k`, in the order of `s`.
+    pub fn segments(&self, k: usize) -> impl Iterator<Item = Polynomials<'_>> {
+        let (chunk, k) = self.chunk(k);
+        chunk.headers[chunk.first[k]..chunk.first[k + 1]]
+            .iter()
+            .map(|h| chunk.polynomials(h))
+    }
+
+    /// The polynomials of interval `k`'s segment, with its start and `1 / length`, if it has
+    /// only one.
+    #[inline(always)]
+    pub fn only(&self, k: usize) -> Option<(Polynomials<'_>, f64, f64)> {
+        let (chunk, k) = self.chunk(k);
+        let (j, end) = (chunk.first[k], chunk.first[k + 1]);
+        (end == j + 1).then(|| {
+            let h = &chunk.headers[j];
+            (chunk.polynomials(h), h.start, h.inverse_length)
+        })
+    }
+
+    /// The polynomials of the segment of interval `k` that holds the scaled time `s`, and
+    /// the local variable there.
+    #[inline(always)]
+    pub fn at(&self, k: usize, s: f64) -> (Polynomials<'_>, f64) {
+        let (chunk, k) = self.chunk(k);
+        let (mut j, end) = (chunk.first[k], chunk.first[k + 1]);
+        while j + 1 < end && chunk.headers[j + 1].lower <= s {
+            j += 1;
+        }
+        let h = &chunk.headers[j];
+        (chunk.polynomials(h), (s - h.start) * h.inverse_length)
+    }
+}
+
+/// The dense output of up to [`CHUNK_INTERVALS`] consecutive knot intervals, packed in time
+/// order into contiguous arrays.
+#[derive(Clone, Debug)]
+pub(crate) struct PackedChunk {
     /// The segments of interval `k` are `first[k]..first[k + 1]`.
     first: Vec<usize>,
     headers: Vec<Header>,
@@ -182,9 +249,10 @@ pub(crate) struct PackedSegments {
     w: Vec<Vector3<f64>>,
 }
 
-impl PackedSegments {
+impl PackedChunk {
     /// Packs the solved intervals.
     pub fn new(solved: Vec<Solved>) -> Self {
+        debug_assert!(solved.len() <= CHUNK_INTERVALS);
         let (mut segments, mut coefficients) = (0, 0);
         for s in &solved {
             match s {
@@ -210,9 +278,9 @@ impl PackedSegments {
         };
         packed.first.push(0);
         for (k, s) in solved.iter().enumerate() {
-            // Each series is read once here, long after it was written, and waiting on memory
-            // for each took about a third of the packing's time (measured): the one two
-            // intervals on is fetched while this one is packed.
+            // A series packed long after it was solved (the C2 spline's) is read from memory,
+            // and waiting for each took about a third of the packing's time (measured): the one
+            // two intervals on is fetched while this one is packed.
             if let Some(Solved::Series(series, _)) = solved.get(k + 2) {
                 prefetch(&**series);
             }
@@ -252,13 +320,6 @@ impl PackedSegments {
         });
     }
 
-    /// The polynomials of the segments of interval `k`, in the order of `s`.
-    pub fn segments(&self, k: usize) -> impl Iterator<Item = Polynomials<'_>> {
-        self.headers[self.first[k]..self.first[k + 1]]
-            .iter()
-            .map(|h| self.polynomials(h))
-    }
-
     fn polynomials(&self, h: &Header) -> Polynomials<'_> {
         let range = h.offset..h.offset + h.len;
         Polynomials {
@@ -267,29 +328,6 @@ impl PackedSegments {
             inverse_length: h.inverse_length,
             both_ways: h.both_ways,
         }
-    }
-
-    /// The polynomials of interval `k`'s segment, with its start and `1 / length`, if it has
-    /// only one.
-    #[inline(always)]
-    pub fn only(&self, k: usize) -> Option<(Polynomials<'_>, f64, f64)> {
-        let (j, end) = (self.first[k], self.first[k + 1]);
-        (end == j + 1).then(|| {
-            let h = &self.headers[j];
-            (self.polynomials(h), h.start, h.inverse_length)
-        })
-    }
-
-    /// The polynomials of the segment of interval `k` that holds the scaled time `s`, and
-    /// the local variable there.
-    #[inline(always)]
-    pub fn at(&self, k: usize, s: f64) -> (Polynomials<'_>, f64) {
-        let (mut j, end) = (self.first[k], self.first[k + 1]);
-        while j + 1 < end && self.headers[j + 1].lower <= s {
-            j += 1;
-        }
-        let h = &self.headers[j];
-        (self.polynomials(h), (s - h.start) * h.inverse_length)
     }
 }
 
@@ -414,12 +452,12 @@ mod tests {
         let built = Piece::new(series.segments(Solved::onto(&x0)));
         let (_, other) = record(&mid, &(c * 30.0), 1.0, ACCURATE).unwrap();
         assert!(other.len() >= 2);
-        let direct = PackedSegments::new(vec![
+        let direct = PackedChunk::new(vec![
             Solved::Piece(Piece::new(other.clone())),
             Solved::Series(series, x0),
         ]);
         let reference =
-            PackedSegments::new(vec![Solved::Piece(Piece::new(other)), Solved::Piece(built)]);
+            PackedChunk::new(vec![Solved::Piece(Piece::new(other)), Solved::Piece(built)]);
         assert_eq!(direct.first, reference.first);
         assert_eq!(direct.q, reference.q);
         assert_eq!(direct.w, reference.w);

@@ -7,7 +7,7 @@ use nalgebra::{
 use crate::assembly::{self, Ends, Intervals, Sensitivity};
 use crate::block_tridiagonal::Factored;
 use crate::continuation::continuation;
-use crate::dense::{PackedSegments, Polynomials};
+use crate::dense::{PackedChunk, PackedSegments, Polynomials, CHUNK_INTERVALS};
 use crate::error::{Error, Result};
 use crate::hermite::{self, largest, HermiteData};
 use crate::midpoint::{self, Unknowns};
@@ -554,14 +554,26 @@ fn interval_data(
     }
 }
 
-/// `f` over the intervals `0..n` on the current rayon thread pool, in order. The first failure
-/// by index is the one returned, so results and errors do not depend on the number of threads.
-fn map_intervals<T: Send, E: Send>(
+/// The intervals `0..n` solved by `solve` and packed, on the current rayon thread pool, a
+/// chunk of [`CHUNK_INTERVALS`] intervals at a time: each is packed while its intervals' series
+/// are still in cache. The first failure by index is the one returned, so results and errors
+/// do not depend on the number of threads.
+fn solve_packed(
     n: usize,
-    f: impl Fn(usize) -> std::result::Result<T, E> + Sync + Send,
-) -> std::result::Result<Vec<T>, E> {
-    let results: Vec<std::result::Result<T, E>> = (0..n).into_par_iter().map(f).collect();
-    results.into_iter().collect()
+    solve: impl Fn(usize) -> Result<Solved> + Sync + Send,
+) -> Result<PackedSegments> {
+    let chunks: Vec<Result<PackedChunk>> = (0..n.div_ceil(CHUNK_INTERVALS))
+        .into_par_iter()
+        .map(|c| {
+            let intervals = c * CHUNK_INTERVALS..n.min((c + 1) * CHUNK_INTERVALS);
+            Ok(PackedChunk::new(
+                intervals.map(&solve).collect::<Result<_>>()?,
+            ))
+        })
+        .collect();
+    Ok(PackedSegments::from_chunks(
+        chunks.into_iter().collect::<Result<_>>()?,
+    ))
 }
 
 fn hermite_failure(interval: usize) -> impl Fn(f64) -> Error {
@@ -1035,8 +1047,8 @@ impl C2Problem<'_> {
     }
 
     /// The dense output of every interval of a solution.
-    fn pieces(&self, v: &[Vector3<f64>], unknowns: &[hermite::Unknowns]) -> Result<Vec<Solved>> {
-        map_intervals(unknowns.len(), |k| {
+    fn pieces(&self, v: &[Vector3<f64>], unknowns: &[hermite::Unknowns]) -> Result<PackedSegments> {
+        solve_packed(unknowns.len(), |k| {
             let (_, _, segments) = hermite::accurate(&self.data(v, k), &unknowns[k], true).ok_or(
                 Error::HermiteFailed {
                     interval: k,
@@ -1213,11 +1225,11 @@ impl RotationSpline {
     ) -> Result<Self> {
         validate::keyframes(times, rotations.len())?;
         validate::vectors("angular_velocities", angular_velocities, times.len())?;
-        let pieces = map_intervals(times.len() - 1, |k| {
+        let dense = solve_packed(times.len() - 1, |k| {
             let data = interval_data(times, rotations, angular_velocities, k);
             midpoint::solve(&data).map_err(hermite_failure(k))
         })?;
-        Ok(Self::assemble(times, angular_velocities.to_vec(), pieces))
+        Ok(Self::assemble(times, angular_velocities.to_vec(), dense))
     }
 
     /// The C2 interpolating spline: the minimiser of `Phi` over C1 interpolants of the rotations,
@@ -1269,31 +1281,33 @@ impl RotationSpline {
             problem.joint((velocities.clone(), None), MIN_DAMPING)
         }
         .or_else(|| problem.continued(&velocities));
-        let (velocities, pieces) = match solved {
+        let (velocities, dense) = match solved {
             Some((velocities, intervals)) => (
                 velocities,
-                intervals
-                    .into_intervals()
-                    .zip(rotations)
-                    .map(|(i, x0)| i.dense.into_solved(x0))
-                    .collect(),
+                PackedSegments::new(
+                    intervals
+                        .into_intervals()
+                        .zip(rotations)
+                        .map(|(i, x0)| i.dense.into_solved(x0))
+                        .collect(),
+                ),
             ),
             None => {
                 let (velocities, unknowns) = problem.nested(&velocities)?;
-                let pieces = problem.pieces(&velocities, &unknowns)?;
-                (velocities, pieces)
+                let dense = problem.pieces(&velocities, &unknowns)?;
+                (velocities, dense)
             }
         };
-        Ok(Self::assemble(times, velocities, pieces))
+        Ok(Self::assemble(times, velocities, dense))
     }
 
-    fn assemble(times: &[f64], knot_velocities: Vec<Vector3<f64>>, pieces: Vec<Solved>) -> Self {
+    fn assemble(times: &[f64], knot_velocities: Vec<Vector3<f64>>, dense: PackedSegments) -> Self {
         let inverse_lengths = times.windows(2).map(|w| 1.0 / (w[1] - w[0])).collect();
         Self {
             times: times.to_vec(),
             inverse_lengths,
             knot_velocities,
-            dense: PackedSegments::new(pieces),
+            dense,
             energies: OnceLock::new(),
         }
     }
@@ -1556,6 +1570,49 @@ mod tests {
             let given = velocities[t.round() as usize];
             let error = (Vector3::from_column_slice(w) - given).amax();
             assert!(error < 1e-6 * given.amax(), "at {t}: {w:?} against {given}");
+        }
+    }
+
+    #[test]
+    fn intervals_in_every_chunk_evaluate_as_each_interval_alone() {
+        // Solved and packed a chunk at a time, over several chunks and a partial last one:
+        // each interval of the spline gives the same bits as the spline of that interval alone.
+        let n = 2 * CHUNK_INTERVALS + 9;
+        let wave = |k: usize, f: f64| (k as f64 * f).sin();
+        let times: Vec<f64> = (0..=n).map(|k| k as f64 + 0.3 * wave(k, 0.7)).collect();
+        let rotations: Vec<UnitQuaternion<f64>> = (0..=n)
+            .map(|k| {
+                UnitQuaternion::from_scaled_axis(Vector3::new(
+                    0.3 * k as f64,
+                    wave(k, 0.2),
+                    0.5 * wave(k, 0.45),
+                ))
+            })
+            .collect();
+        let velocities: Vec<Vector3<f64>> = (0..=n)
+            .map(|k| Vector3::new(0.3, 0.2 * wave(k, 0.9), -0.1 * wave(k, 0.3)))
+            .collect();
+        let spline = RotationSpline::hermite(&times, &rotations, &velocities).unwrap();
+        for k in 0..n {
+            let alone = RotationSpline::hermite(
+                &times[k..k + 2],
+                &rotations[k..k + 2],
+                &velocities[k..k + 2],
+            )
+            .unwrap();
+            // The upper knot belongs to the next interval in the whole spline.
+            let t: Vec<f64> = (0..4)
+                .map(|i| times[k] + (times[k + 1] - times[k]) * f64::from(i) / 4.0)
+                .collect();
+            for quantity in [Quantity::Rotation, Quantity::AngularVelocity] {
+                let mut values = [vec![0.0; quantity.width() * t.len()], vec![]];
+                values[1] = values[0].clone();
+                for (s, v) in [&spline, &alone].into_iter().zip(&mut values) {
+                    s.evaluate_into_on_this_thread(&t, quantity, Frame::Body, v)
+                        .unwrap();
+                }
+                assert_eq!(values[0], values[1], "{quantity:?} on interval {k}");
+            }
         }
     }
 }
