@@ -173,7 +173,7 @@ fn prefetch<T>(value: &T) {
 }
 
 /// Knot intervals per [`PackedChunk`]: few enough that a chunk's series, solved and packed on
-/// one thread, are still in its cache when they are packed (64 series take about 77 kB).
+/// one thread, are still in its cache when they are packed (64 series take about 84 kB).
 pub(crate) const CHUNK_INTERVALS: usize = 64;
 
 /// The dense output of every knot interval of a spline, packed in time order in chunks of
@@ -398,12 +398,12 @@ mod tests {
         let (_, forward) = record(&s, &c, 1.0, ACCURATE).unwrap();
         assert!(forward.len() >= 2);
         let small = State {
-            w: s.w * 0.3,
-            a: s.a * 0.3,
+            w: s.w * 0.4,
+            a: s.a * 0.4,
             ..s
         };
         let (_, _, both_ways) =
-            record_both_ways(&small, &(c * 0.3), ACCURATE, |_| Quaternion::identity()).unwrap();
+            record_both_ways(&small, &(c * 0.4), ACCURATE, |_| Quaternion::identity()).unwrap();
         // One segment both ways, and (at this size) one step further each way.
         assert_eq!(both_ways.len(), 3);
         assert!(both_ways[1].polynomials().both_ways);

@@ -7,7 +7,7 @@
 //! bi-invariant metric `<A, B> = tr(A^T B) / 2` and the body angular velocity `w`
 //! (`x' = x hat(w)`), it reduces to `w'' = w' x w + c` with a constant `c`.
 //!
-//! This crate solves that equation to solver tolerance (Taylor series of order 20 with step
+//! This crate solves that equation to solver tolerance (Taylor series of order up to 22 with step
 //! control, dense output) and builds interpolating splines from it:
 //!
 //! - [`RotationSpline::hermite`]: rotations and angular velocities given at every knot (the

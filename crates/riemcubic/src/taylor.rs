@@ -17,8 +17,12 @@ use crate::hermite::largest;
 use crate::lanes::{avx_and_fma, F64x4};
 use crate::lanes::{splat_vector, F64x2, F64x2x2, Lanes};
 
-/// Highest order of the Taylor series of a step.
-pub(crate) const ORDER: usize = 20;
+/// Highest order of the Taylor series of a step. Above the 18 that minimises the work per unit
+/// time (see [`Accuracy::max_order`]) so that one accurate expansion covers more intervals
+/// whole: at 20, 2.4 % of the benchmark's 1e4 Hermite intervals needed more than one, and the
+/// Newton iteration on their segments took 6 % of the spline's instructions; at 22 none do
+/// (Hermite 214 -> 204 M instructions, natural 394 -> 383 M; 21 to 24 within 1.5 % of that).
+pub(crate) const ORDER: usize = 22;
 /// Lowest order used: below it the coefficient-decay estimate of the error is not trusted.
 const MIN_ORDER: usize = 6;
 
@@ -1237,7 +1241,7 @@ const RECIPROCALS: [f64; SECOND_ORDER_TERMS + 3] = {
 /// `[0, 1]` both ways, for Newton corrections added to the series as their first variation
 /// ([`Self::correct`]) rather than integrated again: the flow from the corrected midpoint
 /// state differs from the corrected series by terms of the order of the correction squared.
-/// The coefficients alone (1.2 kB), without the products' layout.
+/// The coefficients alone (1.3 kB), without the products' layout.
 #[derive(Clone, Debug)]
 pub(crate) struct MidpointSeries {
     order: usize,
