@@ -24,8 +24,8 @@ use crate::right_division::right_divide;
 use crate::so3;
 use crate::symmetries::{self, stack, EndResponses};
 use crate::taylor::{
-    self, Accuracy, MidpointSeries, SecondOrder, Segment, State, ACCURATE, COARSE, FINE, ROUGH,
-    ROUGH_HERMITE,
+    self, batch::BATCH, Accuracy, MidpointSeries, SecondOrder, Segment, State, ACCURATE, COARSE,
+    FINE, ROUGH, ROUGH_HERMITE,
 };
 
 /// `(W, W', C)` at `s = 1/2`.
@@ -376,56 +376,123 @@ fn reached(back: &State, forward: &State) -> HermiteData {
 /// 15 % and none 4 % (with one rough flow before the expansion instead of two, mostly two
 /// steps: 4.4 % more instructions).
 ///
-/// `None` where one expansion does not cover the interval or the steps do not reach
+/// Up to [`BATCH`] intervals at once: each step's flows, and the first accurate expansions,
+/// side by side in the lanes of [`taylor::batch`], each lane as on its own (its results do not
+/// depend on the other intervals). Measured on the benchmark's 1e4 intervals: the expansions
+/// take 57 M instructions instead of 84 M, and the spline 16 % less time.
+///
+/// `None` for an interval where one expansion does not cover it or the steps do not reach
 /// [`DEFECT_TARGET`] this way; Newton with the variational equations then takes over.
-fn defect_corrected(data: &HermiteData, guess: &Unknowns, chord: &Vector3<f64>) -> Option<Solved> {
-    let scale = data.velocity_scale();
-    let target = TARGET * scale;
-    // The series' own coupling to the second-order term, of relative order its velocities
-    // (see `SecondOrder`), allowed for by `1 + scale`.
-    let limit = LINEARISATION * target / (1.0 + scale);
-    // The chords of the data reached, near the data's own.
-    let (near, angle) = (data.x0.inverse() * data.x1, chord.norm());
-    let model = |back: &State, forward: &State, relative: &UnitQuaternion<f64>| {
-        let chord = so3::log_near(&relative.inverse(), &near, angle);
-        guess_with_chord(&reached(back, forward), chord)
-    };
-    let mut p = *guess;
+fn defect_corrected(data: &[HermiteData]) -> [Option<Solved>; BATCH] {
+    let live: [bool; BATCH] = std::array::from_fn(|l| l < data.len());
+    // Lanes past the data repeat the first interval, and are never read.
+    let mut defects: [Defect; BATCH] =
+        std::array::from_fn(|l| Defect::new(&data[if live[l] { l } else { 0 }]));
+    let mut alive = live;
     for accuracy in [ROUGH, FINE] {
-        let (mid, c) = midpoint(&p);
-        let (back, forward) = taylor::flow_both_ways(&mid, &c, 0.5, accuracy, |_, _, _, _| {})?;
-        p += guess - model(&back, &forward, &relative_rotation(&back, &forward));
-    }
-    'expansions: for _ in 0..DEFECT_EXPANSIONS {
-        let (mid, c) = midpoint(&p);
-        let mut series = MidpointSeries::expanded(&mid, &c, ACCURATE)?;
-        let mut quadratic = 0.0;
-        for corrections in 0..=CORRECTIONS {
-            let (back, forward) = series.ends();
-            let (r, _, relative) = residual(data, &back, &forward);
-            if !finite(&r) {
-                return None;
-            }
-            if largest(&r) <= DEFECT_TARGET * scale {
-                return Some(Solved::Series(series, data.x0));
-            }
-            if corrections == CORRECTIONS {
-                return None;
-            }
-            let d = guess - model(&back, &forward, &relative);
-            p += d;
-            let second = correct(&mut series, &d);
-            quadratic += match second.bound() {
-                bound if bound <= limit - quadratic => bound,
-                _ => second.estimate(&relative),
-            };
-            if quadratic.is_nan() || quadratic > limit {
-                // Too far to add as a first variation: expand again there.
-                continue 'expansions;
+        let (mids, c) = midpoints(&defects);
+        let ends = taylor::batch::flows_both_ways(&mids, &c, alive, accuracy);
+        for (l, ends) in ends.into_iter().enumerate() {
+            match ends {
+                _ if !alive[l] => {}
+                Some((back, forward)) => {
+                    let d = defects[l].step(&back, &forward, &relative_rotation(&back, &forward));
+                    defects[l].p += d;
+                }
+                None => alive[l] = false,
             }
         }
     }
-    None
+    let (mids, c) = midpoints(&defects);
+    let series = taylor::batch::series(&mids, &c, alive, ACCURATE);
+    let mut defects = defects.into_iter();
+    series.map(|series| {
+        let defect = defects.next().expect("one defect a lane");
+        defect.corrected(series?)
+    })
+}
+
+/// The midpoint states and constants of the current unknowns of each lane.
+fn midpoints(defects: &[Defect; BATCH]) -> ([State; BATCH], [Vector3<f64>; BATCH]) {
+    let states = defects.each_ref().map(|d| midpoint(&d.p));
+    (states.map(|s| s.0), states.map(|s| s.1))
+}
+
+/// One interval's defect correction ([`defect_corrected`]).
+struct Defect<'a> {
+    data: &'a HermiteData,
+    /// `G(data)`, the first guess.
+    guess: Unknowns,
+    /// The data's relative rotation and the angle of its chord, near which the chords of the
+    /// data reached are.
+    near: UnitQuaternion<f64>,
+    angle: f64,
+    /// The current unknowns.
+    p: Unknowns,
+}
+
+impl<'a> Defect<'a> {
+    fn new(data: &'a HermiteData) -> Self {
+        let chord = data.chord();
+        let guess = guess_with_chord(data, chord);
+        Self {
+            data,
+            guess,
+            near: data.x0.inverse() * data.x1,
+            angle: chord.norm(),
+            p: guess,
+        }
+    }
+
+    /// The step `G(data) - G(reached)` from the states `back` and `forward` that the flow from
+    /// the current unknowns reaches, with their `relative` rotation.
+    fn step(&self, back: &State, forward: &State, relative: &UnitQuaternion<f64>) -> Unknowns {
+        let chord = so3::log_near(&relative.inverse(), &self.near, self.angle);
+        self.guess - guess_with_chord(&reached(back, forward), chord)
+    }
+
+    /// The steps from the accurate `series` at the current unknowns, added to it as its first
+    /// variation, or expanded again; the series once it meets the data.
+    fn corrected(mut self, mut series: Box<MidpointSeries>) -> Option<Solved> {
+        let data = self.data;
+        let scale = data.velocity_scale();
+        let target = TARGET * scale;
+        // The series' own coupling to the second-order term, of relative order its velocities
+        // (see `SecondOrder`), allowed for by `1 + scale`.
+        let limit = LINEARISATION * target / (1.0 + scale);
+        'expansions: for expansion in 0..DEFECT_EXPANSIONS {
+            if expansion > 0 {
+                let (mid, c) = midpoint(&self.p);
+                series = MidpointSeries::expanded(&mid, &c, ACCURATE)?;
+            }
+            let mut quadratic = 0.0;
+            for corrections in 0..=CORRECTIONS {
+                let (back, forward) = series.ends();
+                let (r, _, relative) = residual(data, &back, &forward);
+                if !finite(&r) {
+                    return None;
+                }
+                if largest(&r) <= DEFECT_TARGET * scale {
+                    return Some(Solved::Series(series, data.x0));
+                }
+                if corrections == CORRECTIONS {
+                    return None;
+                }
+                let d = self.step(&back, &forward, &relative);
+                self.p += d;
+                let second = correct(&mut series, &d);
+                quadratic += match second.bound() {
+                    bound if bound <= limit - quadratic => bound,
+                    _ => second.estimate(&relative),
+                };
+                if quadratic.is_nan() || quadratic > limit {
+                    // Too far to add as a first variation: expand again there.
+                    continue 'expansions;
+                }
+            }
+        }
+        None
+    }
 }
 
 /// Newton from the guess `p` of [`crate::hermite`]'s unknowns, moved to the midpoint.
@@ -451,23 +518,24 @@ fn continued(data: &HermiteData) -> Result<Solved, f64> {
     .map(|(_, solved)| solved)
 }
 
-/// Solves the Hermite problem by [`defect_corrected`] steps from the fourth-order guess, or
-/// where they do not converge, by Newton from that guess, or where Newton fails from it (large
-/// data, beyond the reach of the series), from the second-order cubic, or else by
-/// continuation. Returns the dense output over `s` in `[0, 1]`; `Err` carries the smallest
-/// residual reached.
-pub(crate) fn solve(data: &HermiteData) -> Result<Solved, f64> {
-    let chord = data.chord();
-    let guess = guess_with_chord(data, chord);
-    if let Some(solved) = defect_corrected(data, &guess, &chord) {
-        return Ok(solved);
-    }
-    newton(data, guess)
-        .or_else(|first| {
-            newton_from(data, &data.second_order_guess()).map_err(|second| first.min(second))
+/// Solves up to [`BATCH`] Hermite problems by [`defect_corrected`] steps from the
+/// fourth-order guess, side by side, or each where they do not converge, by Newton from that
+/// guess, or where Newton fails from it (large data, beyond the reach of the series), from the
+/// second-order cubic, or else by continuation. Returns each problem's dense output over `s`
+/// in `[0, 1]`, in order; `Err` carries the smallest residual reached.
+pub(crate) fn solve(data: &[HermiteData]) -> impl Iterator<Item = Result<Solved, f64>> + '_ {
+    data.iter()
+        .zip(defect_corrected(data))
+        .map(|(data, solved)| match solved {
+            Some(solved) => Ok(solved),
+            None => newton(data, guess_with_chord(data, data.chord()))
+                .or_else(|first| {
+                    newton_from(data, &data.second_order_guess())
+                        .map_err(|second| first.min(second))
+                })
+                .map(|(_, solved)| solved)
+                .or_else(|first| continued(data).map_err(|second| first.min(second))),
         })
-        .map(|(_, solved)| solved)
-        .or_else(|first| continued(data).map_err(|second| first.min(second)))
 }
 
 #[cfg(test)]
@@ -502,14 +570,25 @@ mod tests {
         (ends.into_iter().fold(0.0, f64::max), drift)
     }
 
+    /// [`solve`] of one interval alone.
+    fn solve_one(data: &HermiteData) -> Result<Solved, f64> {
+        solve(std::slice::from_ref(data))
+            .next()
+            .expect("one result")
+    }
+
     #[test]
     fn meets_the_data_on_hard_intervals() {
-        // Relative rotations up to just below pi and |W| up to 2 pi.
-        for seed in 0..200 {
-            let data = random_data(seed, 3.1, 2.0 * std::f64::consts::PI * 0.999);
+        // Relative rotations up to just below pi and |W| up to 2 pi, solved in batches: most
+        // fall back from the defect correction, some beside others that do not.
+        let data: Vec<HermiteData> = (0..200)
+            .map(|seed| random_data(seed, 3.1, 2.0 * std::f64::consts::PI * 0.999))
+            .collect();
+        let solved: Vec<_> = data.chunks(BATCH).flat_map(solve).collect();
+        for (seed, (data, solved)) in data.iter().zip(solved).enumerate() {
             let segments =
-                solve(&data).unwrap_or_else(|r| panic!("seed {seed}: residual {r:e}, {data:?}"));
-            let (ends, drift) = errors(&data, &segments.into_piece());
+                solved.unwrap_or_else(|r| panic!("seed {seed}: residual {r:e}, {data:?}"));
+            let (ends, drift) = errors(data, &segments.into_piece());
             assert!(ends < 1e-12, "seed {seed}: error at the ends {ends:e}");
             assert!(drift < 1e-10, "seed {seed}: C drifts by {drift:e}");
         }
@@ -523,7 +602,7 @@ mod tests {
             let data = random_data(seed, 2.0, 2.0);
             let error = |scale: f64| {
                 let scaled = data.scaled(&data.chord(), scale);
-                let piece = solve(&scaled).unwrap().into_piece();
+                let piece = solve_one(&scaled).unwrap().into_piece();
                 let w = piece.velocity_derivative(0.5, 0);
                 let a = piece.velocity_derivative(0.5, 1);
                 let c = piece.velocity_derivative(0.5, 2) - a.cross(&w);
@@ -544,7 +623,7 @@ mod tests {
         // every size: the two formulations share no code beyond the integrator.
         for (seed, angle, speed) in [(1, 0.5, 0.4), (2, 1.5, 1.0), (3, 3.0, 5.0), (4, 0.01, 0.02)] {
             let data = random_data(seed, angle, speed);
-            let piece = solve(&data).unwrap().into_piece();
+            let piece = solve_one(&data).unwrap().into_piece();
             let start = hermite::solve::<9>(&data, None).unwrap().unknowns;
             let a0 = piece.velocity_derivative(0.0, 1);
             let w = piece.velocity_derivative(0.0, 0);
@@ -636,7 +715,8 @@ mod tests {
                     continue;
                 }
                 checked += 1;
-                let piece = defect_corrected(&data, &guess, &data.chord())
+                let [solved, ..] = defect_corrected(std::slice::from_ref(&data));
+                let piece = solved
                     .unwrap_or_else(|| panic!("seed {seed}: not defect-corrected"))
                     .into_piece();
                 let (ends, drift) = errors(&data, &piece);

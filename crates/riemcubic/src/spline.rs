@@ -14,7 +14,7 @@ use crate::midpoint::{self, Unknowns};
 use crate::piece::{Piece, Solved};
 use crate::right_division::right_divide_into;
 use crate::so3;
-use crate::taylor::{Accuracy, MidpointSeries, Segment, ROUGH};
+use crate::taylor::{batch::BATCH, Accuracy, MidpointSeries, Segment, ROUGH};
 use crate::validate;
 use rayon::prelude::*;
 use std::sync::OnceLock;
@@ -560,15 +560,14 @@ fn interval_data(
 /// do not depend on the number of threads.
 fn solve_packed(
     n: usize,
-    solve: impl Fn(usize) -> Result<Solved> + Sync + Send,
+    solve: impl Fn(std::ops::Range<usize>) -> Result<Vec<Solved>> + Sync + Send,
 ) -> Result<PackedSegments> {
     let chunks: Vec<Result<PackedChunk>> = (0..n.div_ceil(CHUNK_INTERVALS))
         .into_par_iter()
         .map(|c| {
-            let intervals = c * CHUNK_INTERVALS..n.min((c + 1) * CHUNK_INTERVALS);
-            Ok(PackedChunk::new(
-                intervals.map(&solve).collect::<Result<_>>()?,
-            ))
+            Ok(PackedChunk::new(solve(
+                c * CHUNK_INTERVALS..n.min((c + 1) * CHUNK_INTERVALS),
+            )?))
         })
         .collect();
     Ok(PackedSegments::from_chunks(
@@ -1048,14 +1047,17 @@ impl C2Problem<'_> {
 
     /// The dense output of every interval of a solution.
     fn pieces(&self, v: &[Vector3<f64>], unknowns: &[hermite::Unknowns]) -> Result<PackedSegments> {
-        solve_packed(unknowns.len(), |k| {
-            let (_, _, segments) = hermite::accurate(&self.data(v, k), &unknowns[k], true).ok_or(
-                Error::HermiteFailed {
-                    interval: k,
-                    residual: f64::NAN,
-                },
-            )?;
-            Ok(Solved::Piece(Piece::new(segments)))
+        solve_packed(unknowns.len(), |intervals| {
+            intervals
+                .map(|k| {
+                    let (_, _, segments) = hermite::accurate(&self.data(v, k), &unknowns[k], true)
+                        .ok_or(Error::HermiteFailed {
+                            interval: k,
+                            residual: f64::NAN,
+                        })?;
+                    Ok(Solved::Piece(Piece::new(segments)))
+                })
+                .collect()
         })
     }
 }
@@ -1225,9 +1227,16 @@ impl RotationSpline {
     ) -> Result<Self> {
         validate::keyframes(times, rotations.len())?;
         validate::vectors("angular_velocities", angular_velocities, times.len())?;
-        let dense = solve_packed(times.len() - 1, |k| {
-            let data = interval_data(times, rotations, angular_velocities, k);
-            midpoint::solve(&data).map_err(hermite_failure(k))
+        let dense = solve_packed(times.len() - 1, |intervals| {
+            let data: Vec<HermiteData> = intervals
+                .clone()
+                .map(|k| interval_data(times, rotations, angular_velocities, k))
+                .collect();
+            let solved = data.chunks(BATCH).flat_map(midpoint::solve);
+            intervals
+                .zip(solved)
+                .map(|(k, solved)| solved.map_err(hermite_failure(k)))
+                .collect()
         })?;
         Ok(Self::assemble(times, angular_velocities.to_vec(), dense))
     }

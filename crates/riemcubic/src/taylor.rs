@@ -6,6 +6,8 @@
 //! chosen from the decay of the last two coefficients (Jorba and Zou, 2005). The truncated
 //! series of each step is kept as the dense output, so evaluation never re-integrates.
 
+pub(crate) mod batch;
+
 use std::cell::RefCell;
 
 use nalgebra::{Quaternion, SMatrix, UnitQuaternion, Vector3, Vector4};

@@ -1,0 +1,481 @@
+//! [`BATCH`] expansions at once, one in each of four lanes ("vertically"), for the flows and
+//! the series of the Hermite intervals' defect correction.
+//!
+//! [`Expansion::expand`](super::Expansion) runs its Cauchy products over the coefficients of
+//! one expansion four at a time, summing the lanes at every order, and spends as much again
+//! on each order's own work (the sums, the new coefficients, the stopping test). Here each
+//! lane is another expansion: the products run one coefficient at a time for all four, with
+//! no sums across lanes, and each order's work is shared by the four. Lanes never mix, and
+//! each lane stops at its own order, so a lane's coefficients do not depend on the others'.
+
+use std::cell::RefCell;
+
+use nalgebra::{Quaternion, Vector3};
+
+#[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+use crate::lanes::{avx_and_fma, F64x4};
+use crate::lanes::{F64x2x2, Lanes};
+
+use super::{
+    flow_both_ways, states_both_ways, velocity_scale, with_scratch, Accuracy, MidpointSeries,
+    State, MIN_ORDER, ORDER,
+};
+
+/// Expansions in a batch: the lanes of [`F64x4`] (or of two pairs, [`F64x2x2`]).
+pub(crate) const BATCH: usize = 4;
+
+/// The coefficients of a batch, each entry the four lanes' values: `q` as `(w, x, y, z)`, `W`,
+/// and `W'` (`a[m] = (m + 1) w[m + 1]`). Every entry is written before it is read, so the
+/// workspace is reused without clearing.
+struct Coefficients {
+    q: [[[f64; BATCH]; 4]; ORDER + 1],
+    w: [[[f64; BATCH]; 3]; ORDER + 1],
+    a: [[[f64; BATCH]; 3]; ORDER],
+}
+
+impl Coefficients {
+    fn zeros() -> Box<Self> {
+        Box::new(Self {
+            q: [[[0.0; BATCH]; 4]; ORDER + 1],
+            w: [[[0.0; BATCH]; 3]; ORDER + 1],
+            a: [[[0.0; BATCH]; 3]; ORDER],
+        })
+    }
+
+    /// Lane `lane`'s coefficient `m` of the rotation and of `W`.
+    fn of(&self, lane: usize, m: usize) -> (Quaternion<f64>, Vector3<f64>) {
+        let (q, w) = (&self.q[m], &self.w[m]);
+        (
+            Quaternion::new(q[0][lane], q[1][lane], q[2][lane], q[3][lane]),
+            Vector3::new(w[0][lane], w[1][lane], w[2][lane]),
+        )
+    }
+}
+
+thread_local! {
+    static COEFFICIENTS: RefCell<Box<Coefficients>> = RefCell::new(Coefficients::zeros());
+}
+
+/// Where each lane of a batch stopped: its order, and the step that order allows (at most the
+/// target, as [`Expansion::expand`](super::Expansion) returns).
+struct Stops {
+    order: [usize; BATCH],
+    step: [f64; BATCH],
+    /// Each lane's velocity scale, which the stopping test measures `W` by.
+    velocity_scale: [f64; BATCH],
+}
+
+/// The four lanes of `v`.
+#[inline(always)]
+fn lanes<V: Lanes>(v: V) -> [f64; BATCH] {
+    let mut pairs = [[0.0; 2]; 2];
+    v.store_pairs(&mut pairs);
+    [pairs[0][0], pairs[0][1], pairs[1][0], pairs[1][1]]
+}
+
+/// `v` from its four lanes.
+#[inline(always)]
+fn from_lanes<V: Lanes>(v: &[f64; BATCH]) -> V {
+    V::load(v)
+}
+
+/// Expands the solutions through `starts` with constants `c` (one in each lane; those not
+/// `live` are computed but never stop the batch) to the lowest order that covers a step of
+/// `target` within the tolerance, as [`Expansion::expand`](super::Expansion) does for each.
+fn expand<V: Lanes>(
+    e: &mut Coefficients,
+    starts: &[State; BATCH],
+    c: &[Vector3<f64>; BATCH],
+    live: [bool; BATCH],
+    target: f64,
+    accuracy: Accuracy,
+) -> Stops {
+    const { assert!(V::PAIRS * 2 == BATCH, "a lane for each expansion") };
+    let tolerance = accuracy.tolerance;
+    let scales: [f64; BATCH] = std::array::from_fn(|l| velocity_scale(&starts[l], &c[l]));
+    let inverse_scale = from_lanes::<V>(&scales.map(|s| 1.0 / s));
+    for i in 0..4 {
+        e.q[0][i] = std::array::from_fn(|l| starts[l].q.coords[(i + 3) % 4]);
+    }
+    for i in 0..3 {
+        e.w[0][i] = std::array::from_fn(|l| starts[l].w[i]);
+        e.w[1][i] = std::array::from_fn(|l| starts[l].a[i]);
+        e.a[0][i] = e.w[1][i];
+    }
+    let c: [[f64; BATCH]; 3] = [0, 1, 2].map(|i| std::array::from_fn(|l| c[l][i]));
+    let c: [V; 3] = load(&c);
+    let mut stops = Stops {
+        order: live.map(|live| if live { 0 } else { usize::MAX }),
+        step: [target; BATCH],
+        velocity_scale: scales,
+    };
+    // target^(order - 1) and target^order.
+    let mut powers = (1.0, 1.0);
+    for k in 0..accuracy.max_order {
+        let (dq, dda) = products::<V>(e, k);
+        let half = V::splat(0.5 / (k + 1) as f64);
+        for (i, dq) in dq.iter().enumerate() {
+            e.q[k + 1][i] = lanes(*dq * half);
+        }
+        if k + 2 <= ORDER {
+            let scale = V::splat(1.0 / ((k + 1) * (k + 2)) as f64);
+            let weight = V::splat((k + 2) as f64);
+            for i in 0..3 {
+                let ddw = if k == 0 { dda[i] + c[i] } else { dda[i] };
+                let w = ddw * scale;
+                e.w[k + 2][i] = lanes(w);
+                e.a[k + 1][i] = lanes(w * weight);
+            }
+        }
+        let order = k + 1;
+        powers = (powers.1, powers.1 * target);
+        if order < MIN_ORDER {
+            continue;
+        }
+        let (last, before) = (
+            sizes(e, order, inverse_scale),
+            sizes(e, order - 1, inverse_scale),
+        );
+        for l in 0..BATCH {
+            if stops.order[l] == 0
+                && before[l] * powers.0 <= tolerance
+                && last[l] * powers.1 <= tolerance
+            {
+                stops.order[l] = order;
+            }
+        }
+        if order == accuracy.max_order {
+            for l in 0..BATCH {
+                if stops.order[l] != 0 {
+                    continue;
+                }
+                let mut bound = f64::INFINITY;
+                for (m, size) in [(order - 1, before[l]), (order, last[l])] {
+                    if size > 0.0 {
+                        bound = bound.min((tolerance / size).powf(1.0 / m as f64));
+                    }
+                }
+                stops.order[l] = order;
+                stops.step[l] = bound.min(target);
+            }
+        }
+        if stops.order.iter().all(|&o| o != 0) {
+            break;
+        }
+    }
+    stops
+}
+
+/// At order `k`, in each lane: `sum_j q[j] (0, w[k - j])` as `(w, x, y, z)` and
+/// `sum_j a[j] x w[k - j]`, in one pass over `j`. (No closures here or below: they would not
+/// inherit the AVX of [`expand_avx`], and the lanes' operations would not inline.)
+#[inline(always)]
+fn products<V: Lanes>(e: &Coefficients, k: usize) -> ([V; 4], [V; 3]) {
+    // Lets the compiler drop the bounds checks below.
+    assert!(k < ORDER);
+    let mut q = [V::zero(); 4];
+    let mut a = [V::zero(); 3];
+    for j in 0..=k {
+        let c = &e.q[j];
+        let [s, x, y, z]: [V; 4] = [
+            from_lanes(&c[0]),
+            from_lanes(&c[1]),
+            from_lanes(&c[2]),
+            from_lanes(&c[3]),
+        ];
+        let [wx, wy, wz] = load::<V>(&e.w[k - j]);
+        // (s, v) (0, w) = (-v.w, s w + v x w).
+        q[0] = z.mul_add(wz, y.mul_add(wy, x.mul_add(wx, q[0])));
+        q[1] = z.neg_mul_add(wy, y.mul_add(wz, s.mul_add(wx, q[1])));
+        q[2] = x.neg_mul_add(wz, z.mul_add(wx, s.mul_add(wy, q[2])));
+        q[3] = y.neg_mul_add(wx, x.mul_add(wy, s.mul_add(wz, q[3])));
+        let [ax, ay, az] = load::<V>(&e.a[j]);
+        a[0] = az.neg_mul_add(wy, ay.mul_add(wz, a[0]));
+        a[1] = ax.neg_mul_add(wz, az.mul_add(wx, a[1]));
+        a[2] = ay.neg_mul_add(wx, ax.mul_add(wy, a[2]));
+    }
+    q[0] = V::zero() - q[0];
+    (q, a)
+}
+
+/// The three lanes' vectors of `v`.
+#[inline(always)]
+fn load<V: Lanes>(v: &[[f64; BATCH]; 3]) -> [V; 3] {
+    [from_lanes(&v[0]), from_lanes(&v[1]), from_lanes(&v[2])]
+}
+
+/// The largest entry of each lane's coefficients `m` ([`super::coefficient_size`]), `W`'s times
+/// `inverse_scale`; NaN entries are passed over.
+#[inline(always)]
+fn sizes<V: Lanes>(e: &Coefficients, m: usize, inverse_scale: V) -> [f64; BATCH] {
+    let mut size = V::zero();
+    for q in &e.q[m] {
+        size = size.larger(from_lanes::<V>(q).abs());
+    }
+    for w in &e.w[m] {
+        size = size.larger(from_lanes::<V>(w).abs() * inverse_scale);
+    }
+    lanes(size)
+}
+
+/// [`expand`] in `F64x4` lanes where the CPU has AVX and FMA, else in [`F64x2x2`]: the same
+/// arithmetic either way (see [`crate::lanes`]).
+fn expand_here(
+    e: &mut Coefficients,
+    starts: &[State; BATCH],
+    c: &[Vector3<f64>; BATCH],
+    live: [bool; BATCH],
+    target: f64,
+    accuracy: Accuracy,
+) -> Stops {
+    #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+    if avx_and_fma() {
+        // SAFETY: the CPU has AVX and FMA.
+        return unsafe { expand_avx(e, starts, c, live, target, accuracy) };
+    }
+    expand::<F64x2x2>(e, starts, c, live, target, accuracy)
+}
+
+/// [`expand`] compiled with AVX and FMA enabled.
+///
+/// # Safety
+/// The CPU must have AVX and FMA.
+#[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+#[target_feature(enable = "avx,fma")]
+unsafe fn expand_avx(
+    e: &mut Coefficients,
+    starts: &[State; BATCH],
+    c: &[Vector3<f64>; BATCH],
+    live: [bool; BATCH],
+    target: f64,
+    accuracy: Accuracy,
+) -> Stops {
+    expand::<F64x4>(e, starts, c, live, target, accuracy)
+}
+
+/// [`flow_both_ways`] over `[-1/2, 1/2]` from each `live` lane's midpoint state `mids` with
+/// constant `c`: the states at both ends, `None` where the flow fails. A lane that one
+/// expansion does not cover is flown on its own.
+pub(crate) fn flows_both_ways(
+    mids: &[State; BATCH],
+    c: &[Vector3<f64>; BATCH],
+    live: [bool; BATCH],
+    accuracy: Accuracy,
+) -> [Option<(State, State)>; BATCH] {
+    let mut q = [Quaternion::identity(); ORDER + 1];
+    let mut w = [Vector3::zeros(); ORDER + 1];
+    let ends: [Option<Option<(State, State)>>; BATCH] =
+        with_scratch(&COEFFICIENTS, Coefficients::zeros, |e| {
+            let stops = expand_here(e, mids, c, live, 0.5, accuracy);
+            std::array::from_fn(|l| {
+                let (order, step) = (stops.order[l], stops.step[l]);
+                if !(live[l] && step.is_finite() && step > 0.0) {
+                    return None;
+                }
+                if step < 0.5 {
+                    return Some(None);
+                }
+                for m in 0..=order {
+                    (q[m], w[m]) = e.of(l, m);
+                }
+                Some(Some(states_both_ways(&q[..=order], &w[..=order], 0.5)))
+            })
+        });
+    std::array::from_fn(|l| match ends[l] {
+        Some(Some(ends)) => Some(ends),
+        Some(None) => flow_both_ways(&mids[l], &c[l], 0.5, accuracy, |_, _, _, _| {}),
+        None => None,
+    })
+}
+
+/// [`MidpointSeries::expanded`] of each `live` lane's midpoint state `mids` with constant `c`;
+/// `None` where one step does not cover both halves.
+pub(crate) fn series(
+    mids: &[State; BATCH],
+    c: &[Vector3<f64>; BATCH],
+    live: [bool; BATCH],
+    accuracy: Accuracy,
+) -> [Option<Box<MidpointSeries>>; BATCH] {
+    with_scratch(&COEFFICIENTS, Coefficients::zeros, |e| {
+        let stops = expand_here(e, mids, c, live, 0.5, accuracy);
+        std::array::from_fn(|l| {
+            (live[l] && stops.step[l] >= 0.5).then(|| {
+                // Past the lane's order too (never read), as `MidpointSeries::expanded`.
+                Box::new(MidpointSeries {
+                    order: stops.order[l],
+                    q: std::array::from_fn(|m| e.of(l, m).0),
+                    w: std::array::from_fn(|m| e.of(l, m).1),
+                    velocity_scale: stops.velocity_scale[l],
+                    tolerance: accuracy.tolerance,
+                })
+            })
+        })
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::taylor::{ACCURATE, FINE, ROUGH};
+    use nalgebra::UnitQuaternion;
+
+    /// A midpoint state and constant that one expansion covers, from a fixed sequence.
+    pub(super) fn lane(seed: usize) -> (State, Vector3<f64>) {
+        let wave = |k: usize| (0.618_033_988_749_895 * (seed * 10 + k) as f64 + 0.3).sin();
+        let v = |k: usize| Vector3::new(wave(k), wave(k + 1), wave(k + 2));
+        let q = UnitQuaternion::from_scaled_axis(v(0) * 2.0).into_inner();
+        (
+            State {
+                q,
+                w: v(3) * 0.7,
+                a: v(6) * 0.4,
+            },
+            v(9) * 0.7,
+        )
+    }
+
+    pub(super) fn batch_of(seeds: [usize; BATCH]) -> ([State; BATCH], [Vector3<f64>; BATCH]) {
+        let lanes = seeds.map(lane);
+        (lanes.map(|l| l.0), lanes.map(|l| l.1))
+    }
+
+    fn bits(s: &State) -> [u64; 10] {
+        let mut b = [0; 10];
+        for (b, x) in b.iter_mut().zip(s.q.coords.iter().chain(&s.w).chain(&s.a)) {
+            *b = x.to_bits();
+        }
+        b
+    }
+
+    #[test]
+    fn each_lane_is_expanded_as_on_its_own() {
+        // A lane beside three others, alone (the others not live, which give nothing) and in
+        // another place beside others again: the same bits, for the flows of each accuracy and
+        // for the series.
+        let live = [true; BATCH];
+        for first in [0, 4, 8] {
+            let seeds = [first, first + 1, first + 2, first + 3];
+            let (mids, c) = batch_of(seeds);
+            let series_together = series(&mids, &c, live, ACCURATE);
+            for accuracy in [ROUGH, FINE, ACCURATE] {
+                let together = flows_both_ways(&mids, &c, live, accuracy);
+                for l in 0..BATCH {
+                    let mut just = [false; BATCH];
+                    just[l] = true;
+                    let moved = (l + 1) % BATCH;
+                    let (mut others, mut other_c) = batch_of([first + 20; BATCH]);
+                    (others[moved], other_c[moved]) = (mids[l], c[l]);
+                    let alone = flows_both_ways(&mids, &c, just, accuracy);
+                    assert!((0..BATCH).all(|m| m == l || alone[m].is_none()));
+                    let beside = flows_both_ways(&others, &other_c, live, accuracy);
+                    let (back, forward) = together[l].expect("covered");
+                    for (ends, at) in [(alone[l], l), (beside[moved], moved)] {
+                        let (b, f) = ends.expect("covered");
+                        assert_eq!(bits(&b), bits(&back), "lane {l} at {at}");
+                        assert_eq!(bits(&f), bits(&forward), "lane {l} at {at}");
+                    }
+                    if accuracy.tolerance == ACCURATE.tolerance {
+                        let [alone, ..] = {
+                            let mut s = series(&mids, &c, just, ACCURATE);
+                            s.rotate_left(l);
+                            s
+                        };
+                        let (alone, with) = (alone.expect("covered"), series_together[l].as_ref());
+                        let with = with.expect("covered");
+                        assert_eq!(alone.order, with.order);
+                        for m in 0..=with.order {
+                            assert_eq!(alone.q[m], with.q[m], "lane {l}, coefficient {m}");
+                            assert_eq!(alone.w[m], with.w[m], "lane {l}, coefficient {m}");
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn batches_agree_with_the_expansion_of_one() {
+        // Against `flow_both_ways` and `MidpointSeries::expanded`, which sum their products in
+        // another order: the same orders, and the same states and coefficients to rounding.
+        let live = [true; BATCH];
+        for first in [0, 4, 8, 12] {
+            let (mids, c) = batch_of([first, first + 1, first + 2, first + 3]);
+            for accuracy in [ROUGH, FINE, ACCURATE] {
+                let ends = flows_both_ways(&mids, &c, live, accuracy);
+                for l in 0..BATCH {
+                    let (back, forward) = ends[l].expect("covered");
+                    let one = flow_both_ways(&mids[l], &c[l], 0.5, accuracy, |_, _, _, _| {});
+                    let (b, f) = one.expect("covered");
+                    for (x, y) in [(back, b), (forward, f)] {
+                        let error = (x.q.coords - y.q.coords)
+                            .amax()
+                            .max((x.w - y.w).amax())
+                            .max((x.a - y.a).amax());
+                        assert!(error < 1e-14, "lane {l}: {error:e}");
+                    }
+                }
+            }
+            let batched = series(&mids, &c, live, ACCURATE);
+            for (l, batched) in batched.into_iter().enumerate() {
+                let batched = batched.expect("covered");
+                let one = MidpointSeries::expanded(&mids[l], &c[l], ACCURATE).expect("covered");
+                assert_eq!(batched.order, one.order, "lane {l}");
+                assert_eq!(batched.velocity_scale, one.velocity_scale);
+                for m in 0..=one.order {
+                    let q = (batched.q[m].coords - one.q[m].coords).amax();
+                    let w = (batched.w[m] - one.w[m]).amax();
+                    assert!(q.max(w) < 1e-15, "lane {l}, coefficient {m}: {q:e}, {w:e}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_lane_one_expansion_does_not_cover_is_flown_alone() {
+        // Fast enough that a rough expansion to its highest order falls short of the half
+        // interval: flown in steps, as `flow_both_ways` does, beside lanes that one covers.
+        let (mut mids, mut c) = batch_of([0, 1, 2, 3]);
+        mids[2].w *= 12.0;
+        mids[2].a *= 20.0;
+        c[2] *= 30.0;
+        let mut steps = 0;
+        let one = flow_both_ways(&mids[2], &c[2], 0.5, ROUGH, |_, _, _, _| steps += 1);
+        assert!(steps > 1, "{steps} steps");
+        let ends = flows_both_ways(&mids, &c, [true; BATCH], ROUGH);
+        let ((b, f), (back, forward)) = (ends[2].expect("flown"), one.expect("flown"));
+        assert_eq!((bits(&b), bits(&f)), (bits(&back), bits(&forward)));
+        assert!(series(&mids, &c, [true; BATCH], ACCURATE)[2].is_none());
+        assert!(ends.iter().all(Option::is_some));
+    }
+
+    #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+    #[test]
+    fn avx_lanes_expand_as_portable_lanes_bit_for_bit() {
+        // Four lanes of the portable pairs, whose multiply-adds are fused as in AVX with FMA.
+        type Portable = F64x2x2<crate::lanes::portable::F64x2>;
+        if !avx_and_fma() {
+            return;
+        }
+        let (mut avx, mut portable) = (Coefficients::zeros(), Coefficients::zeros());
+        for first in [0, 4, 8] {
+            let (mids, c) = batch_of([first, first + 1, first + 2, first + 3]);
+            for accuracy in [ROUGH, ACCURATE] {
+                let live = [true; BATCH];
+                let p = expand::<Portable>(&mut portable, &mids, &c, live, 0.5, accuracy);
+                // SAFETY: the CPU has AVX and FMA (checked above).
+                let a = unsafe { expand_avx(&mut avx, &mids, &c, live, 0.5, accuracy) };
+                assert_eq!(p.order, a.order);
+                assert_eq!(p.step.map(f64::to_bits), a.step.map(f64::to_bits));
+                let top = *a.order.iter().max().unwrap();
+                for m in 0..=top {
+                    for l in 0..BATCH {
+                        let (pq, pw) = portable.of(l, m);
+                        let (aq, aw) = avx.of(l, m);
+                        assert_eq!(pq.coords.map(f64::to_bits), aq.coords.map(f64::to_bits));
+                        assert_eq!(pw.map(f64::to_bits), aw.map(f64::to_bits));
+                    }
+                }
+            }
+        }
+    }
+}
