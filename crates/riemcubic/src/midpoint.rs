@@ -207,16 +207,34 @@ pub(crate) fn accurate(
     finite(&residual).then_some((residual, [back.a, forward.a], segments))
 }
 
+/// An accurate expansion with its residual and `W'(0)`, `W'(1)`.
+pub(crate) type AccurateSeries = (Residual, [Vector3<f64>; 2], Box<MidpointSeries>);
+
 /// The accurate expansion at `p`, with its residual and `W'(0)`, `W'(1)`; `None` if one step
 /// does not cover the interval (or the flow fails).
-pub(crate) fn accurate_series(
-    data: &HermiteData,
-    p: &Unknowns,
-) -> Option<(Residual, [Vector3<f64>; 2], Box<MidpointSeries>)> {
+pub(crate) fn accurate_series(data: &HermiteData, p: &Unknowns) -> Option<AccurateSeries> {
     let (mid, c) = midpoint(p);
     let series = MidpointSeries::expanded(&mid, &c, ACCURATE)?;
     let (residual, accelerations) = series_residual(data, &series)?;
     Some((residual, accelerations, series))
+}
+
+/// [`accurate_series`] of up to [`BATCH`] intervals, their expansions side by side
+/// ([`taylor::batch::series`]), in order.
+pub(crate) fn accurate_series_batch<'a>(
+    data: &'a [HermiteData],
+    p: &[Unknowns],
+) -> impl Iterator<Item = Option<AccurateSeries>> + 'a {
+    let live: [bool; BATCH] = std::array::from_fn(|l| l < p.len());
+    // Lanes past the intervals repeat the first, and are never read.
+    let mids: [(State, Vector3<f64>); BATCH] =
+        std::array::from_fn(|l| midpoint(&p[if live[l] { l } else { 0 }]));
+    let series = taylor::batch::series(&mids.map(|m| m.0), &mids.map(|m| m.1), live, ACCURATE);
+    data.iter().zip(series).map(|(data, series)| {
+        let series = series?;
+        let (residual, accelerations) = series_residual(data, &series)?;
+        Some((residual, accelerations, series))
+    })
 }
 
 /// The residual of a series and its `W'(0)`, `W'(1)`; `None` if not finite.

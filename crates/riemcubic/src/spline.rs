@@ -319,6 +319,31 @@ impl Sweep {
             .reduce(|| true, |a, b| a && b)
     }
 
+    /// [`Self::fill_accurate`] a batch of [`BATCH`] consecutive slots at a time (fewer at the
+    /// end): `f` is given the index of the first and the slots, each holding an interval, to
+    /// update in place.
+    fn fill_accurate_in_batches(
+        &mut self,
+        f: impl Fn(usize, &mut [Slot]) -> bool + Sync + Send,
+    ) -> bool {
+        self.slots
+            .par_chunks_mut(BATCH)
+            .zip(self.measured.par_chunks_mut(BATCH))
+            .enumerate()
+            .map(|(batch, (slots, measured))| {
+                let updated =
+                    slots.iter().all(|slot| slot.interval.is_some()) && f(batch * BATCH, slots);
+                for (slot, measured) in slots.iter_mut().zip(measured) {
+                    match (&slot.interval, updated) {
+                        (Some(interval), true) => *measured = Measured::of(interval),
+                        _ => slot.interval = None,
+                    }
+                }
+                updated
+            })
+            .reduce(|| true, |a, b| a && b)
+    }
+
     /// The intervals of a filled sweep.
     fn iter(&self) -> impl Iterator<Item = &Interval> {
         self.slots
@@ -736,16 +761,29 @@ impl C2Problem<'_> {
     /// same pass (one of their own cost 12-13 ms of the natural spline at N = 1e5). False if
     /// any flow fails.
     fn accurate(&self, (v, step): (&[Vector3<f64>], &[Vector3<f64>]), sweep: &mut Sweep) -> bool {
-        sweep.fill_accurate(|k, response, interval| {
-            let h = self.h[k];
-            let change = interval.step(response, (&step[k], &step[k + 1]), h);
-            let velocities = largest(&(step[k] * h)).max(largest(&(step[k + 1] * h)));
-            let size = largest(&change).max(velocities) / interval.velocity_scale;
-            let Some(flown) = self.flow(v, k, &(interval.unknowns + change), response) else {
-                return false;
-            };
-            *interval = flown;
-            interval.curvature = interval.hermite_residual / (size * size);
+        sweep.fill_accurate_in_batches(|first, slots| {
+            let (mut unknowns, mut sizes) = ([Unknowns::zeros(); BATCH], [0.0; BATCH]);
+            for (i, slot) in slots.iter().enumerate() {
+                let (k, h) = (first + i, self.h[first + i]);
+                let interval = slot.interval.as_ref().expect("a filled sweep");
+                let change = interval.step(&slot.response, (&step[k], &step[k + 1]), h);
+                let velocities = largest(&(step[k] * h)).max(largest(&(step[k + 1] * h)));
+                sizes[i] = largest(&change).max(velocities) / interval.velocity_scale;
+                unknowns[i] = interval.unknowns + change;
+            }
+            let n = slots.len();
+            let data: [HermiteData; BATCH] =
+                std::array::from_fn(|i| self.data(v, first + i.min(n - 1)));
+            let series = midpoint::accurate_series_batch(&data[..n], &unknowns[..n]);
+            for (i, (slot, accurate)) in slots.iter_mut().zip(series).enumerate() {
+                let response = &slot.response;
+                let Some(flown) = self.flow_from(v, first + i, &unknowns[i], response, accurate)
+                else {
+                    return false;
+                };
+                let curvature = flown.hermite_residual / (sizes[i] * sizes[i]);
+                slot.interval = Some(Interval { curvature, ..flown });
+            }
             true
         })
     }
@@ -759,8 +797,21 @@ impl C2Problem<'_> {
         unknowns: &Unknowns,
         response: &Response,
     ) -> Option<Interval> {
+        let accurate = midpoint::accurate_series(&self.data(v, k), unknowns);
+        self.flow_from(v, k, unknowns, response, accurate)
+    }
+
+    /// [`Self::flow`] with its series already expanded (`accurate`), if one covers it.
+    fn flow_from(
+        &self,
+        v: &[Vector3<f64>],
+        k: usize,
+        unknowns: &Unknowns,
+        response: &Response,
+        accurate: Option<midpoint::AccurateSeries>,
+    ) -> Option<Interval> {
         let data = self.data(v, k);
-        let (residual, accelerations, dense) = match midpoint::accurate_series(&data, unknowns) {
+        let (residual, accelerations, dense) = match accurate {
             Some((residual, accelerations, series)) => {
                 (residual, accelerations, Dense::Series(series, *unknowns))
             }

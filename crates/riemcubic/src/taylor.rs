@@ -542,6 +542,18 @@ fn states_both_ways_in<const FUSED: bool>(
             vector::<FUSED>(&mut a_even, h2, &w, k as f64);
         }
     }
+    states_from_parts([q_even, q_odd], [[w_even, w_odd], [a_even, a_odd]], h)
+}
+
+/// The states at `-h` and `h` from the sums of the even and the odd powers of a series by
+/// Horner's rule in `h^2` (the odd ones still to multiply by `h`), `[even, odd]` for the
+/// rotation, and for `W` and `W'` (the quaternions renormalised).
+#[inline(always)]
+fn states_from_parts(
+    [q_even, q_odd]: [Quaternion<f64>; 2],
+    [[w_even, w_odd], [a_even, a_odd]]: [[Vector3<f64>; 2]; 2],
+    h: f64,
+) -> (State, State) {
     let (q_odd, w_odd, a_odd) = (q_odd * h, w_odd * h, a_odd * h);
     let state = |q: Quaternion<f64>, w, a| State {
         q: q * q.norm().recip(),

@@ -17,7 +17,7 @@ use crate::lanes::{avx_and_fma, F64x4};
 use crate::lanes::{F64x2x2, Lanes};
 
 use super::{
-    flow_both_ways, states_both_ways, velocity_scale, with_scratch, Accuracy, MidpointSeries,
+    flow_both_ways, states_from_parts, velocity_scale, with_scratch, Accuracy, MidpointSeries,
     State, MIN_ORDER, ORDER,
 };
 
@@ -262,23 +262,23 @@ pub(crate) fn flows_both_ways(
     live: [bool; BATCH],
     accuracy: Accuracy,
 ) -> [Option<(State, State)>; BATCH] {
-    let mut q = [Quaternion::identity(); ORDER + 1];
-    let mut w = [Vector3::zeros(); ORDER + 1];
     let ends: [Option<Option<(State, State)>>; BATCH] =
         with_scratch(&COEFFICIENTS, Coefficients::zeros, |e| {
             let stops = expand_here(e, mids, c, live, 0.5, accuracy);
+            let covered: [bool; BATCH] = std::array::from_fn(|l| {
+                let step = stops.step[l];
+                live[l] && step.is_finite() && step >= 0.5
+            });
+            let parts = states_here(e, &stops.order, covered, 0.5);
             std::array::from_fn(|l| {
-                let (order, step) = (stops.order[l], stops.step[l]);
+                let step = stops.step[l];
                 if !(live[l] && step.is_finite() && step > 0.0) {
-                    return None;
+                    None
+                } else if covered[l] {
+                    Some(Some(states_from_parts(parts.0[l], parts.1[l], 0.5)))
+                } else {
+                    Some(None)
                 }
-                if step < 0.5 {
-                    return Some(None);
-                }
-                for m in 0..=order {
-                    (q[m], w[m]) = e.of(l, m);
-                }
-                Some(Some(states_both_ways(&q[..=order], &w[..=order], 0.5)))
             })
         });
     std::array::from_fn(|l| match ends[l] {
@@ -286,6 +286,114 @@ pub(crate) fn flows_both_ways(
         Some(None) => flow_both_ways(&mids[l], &c[l], 0.5, accuracy, |_, _, _, _| {}),
         None => None,
     })
+}
+
+/// Each lane's sums for [`states_from_parts`] at `-h` and `h`.
+type Parts = (
+    [[Quaternion<f64>; 2]; BATCH],
+    [[[Vector3<f64>; 2]; 2]; BATCH],
+);
+
+/// The sums of the even and the odd powers of each `used` lane's series up to its `order`,
+/// for [`states_from_parts`], as [`super::states_both_ways`] sums them for one series (the
+/// same operations in the same order, lane by lane): the coefficients past a lane's order are
+/// zeroed first, so that the lanes can run from the highest order together.
+fn states<V: Lanes>(
+    e: &mut Coefficients,
+    order: &[usize; BATCH],
+    used: [bool; BATCH],
+    h: f64,
+) -> Parts {
+    let top = (0..BATCH)
+        .filter(|&l| used[l])
+        .map(|l| order[l])
+        .max()
+        .unwrap_or(0);
+    for l in 0..BATCH {
+        for m in order[l].min(top) + 1..=top {
+            for q in &mut e.q[m] {
+                q[l] = 0.0;
+            }
+            for w in &mut e.w[m] {
+                w[l] = 0.0;
+            }
+        }
+    }
+    let h2 = V::splat(h * h);
+    let mut q = [[V::zero(); 4]; 2];
+    let mut w = [[V::zero(); 3]; 2];
+    let mut a = [[V::zero(); 3]; 2];
+    let mut m = top + 1;
+    while m > 0 {
+        m -= 1;
+        // W' = sum of m w_m s^(m-1): odd m give the even powers of s.
+        let (parity, weight) = (m % 2, V::splat(m as f64));
+        for (sum, c) in q[parity].iter_mut().zip(&e.q[m]) {
+            *sum = sum.mul_add(h2, from_lanes(c));
+        }
+        for i in 0..3 {
+            let c: V = from_lanes(&e.w[m][i]);
+            w[parity][i] = w[parity][i].mul_add(h2, c);
+            if m > 0 {
+                a[1 - parity][i] = a[1 - parity][i].mul_add(h2, c * weight);
+            }
+        }
+    }
+    // Into each lane's values, without closures (see `products`).
+    let (mut q_lanes, mut w_lanes, mut a_lanes) = (
+        [[[0.0; BATCH]; 4]; 2],
+        [[[0.0; BATCH]; 3]; 2],
+        [[[0.0; BATCH]; 3]; 2],
+    );
+    for p in 0..2 {
+        for i in 0..4 {
+            q_lanes[p][i] = lanes(q[p][i]);
+        }
+        for i in 0..3 {
+            w_lanes[p][i] = lanes(w[p][i]);
+            a_lanes[p][i] = lanes(a[p][i]);
+        }
+    }
+    let (q, w, a) = (q_lanes, w_lanes, a_lanes);
+    let quaternion =
+        |p: usize, l: usize| Quaternion::new(q[p][0][l], q[p][1][l], q[p][2][l], q[p][3][l]);
+    let vector = |v: &[[[f64; BATCH]; 3]; 2], p: usize, l: usize| {
+        Vector3::new(v[p][0][l], v[p][1][l], v[p][2][l])
+    };
+    (
+        std::array::from_fn(|l| [quaternion(0, l), quaternion(1, l)]),
+        std::array::from_fn(|l| {
+            [
+                [vector(&w, 0, l), vector(&w, 1, l)],
+                [vector(&a, 0, l), vector(&a, 1, l)],
+            ]
+        }),
+    )
+}
+
+/// [`states`] in `F64x4` lanes where the CPU has AVX and FMA, else in [`F64x2x2`].
+fn states_here(e: &mut Coefficients, order: &[usize; BATCH], used: [bool; BATCH], h: f64) -> Parts {
+    #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+    if avx_and_fma() {
+        // SAFETY: the CPU has AVX and FMA.
+        return unsafe { states_avx(e, order, used, h) };
+    }
+    states::<F64x2x2>(e, order, used, h)
+}
+
+/// [`states`] compiled with AVX and FMA enabled.
+///
+/// # Safety
+/// The CPU must have AVX and FMA.
+#[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+#[target_feature(enable = "avx,fma")]
+unsafe fn states_avx(
+    e: &mut Coefficients,
+    order: &[usize; BATCH],
+    used: [bool; BATCH],
+    h: f64,
+) -> Parts {
+    states::<F64x4>(e, order, used, h)
 }
 
 /// [`MidpointSeries::expanded`] of each `live` lane's midpoint state `mids` with constant `c`;
@@ -300,14 +408,18 @@ pub(crate) fn series(
         let stops = expand_here(e, mids, c, live, 0.5, accuracy);
         std::array::from_fn(|l| {
             (live[l] && stops.step[l] >= 0.5).then(|| {
-                // Past the lane's order too (never read), as `MidpointSeries::expanded`.
-                Box::new(MidpointSeries {
+                // Zeros past the lane's order (never read).
+                let mut series = Box::new(MidpointSeries {
                     order: stops.order[l],
-                    q: std::array::from_fn(|m| e.of(l, m).0),
-                    w: std::array::from_fn(|m| e.of(l, m).1),
+                    q: [Quaternion::new(0.0, 0.0, 0.0, 0.0); ORDER + 1],
+                    w: [Vector3::zeros(); ORDER + 1],
                     velocity_scale: stops.velocity_scale[l],
                     tolerance: accuracy.tolerance,
-                })
+                });
+                for m in 0..=series.order {
+                    (series.q[m], series.w[m]) = e.of(l, m);
+                }
+                series
             })
         })
     })
@@ -380,8 +492,8 @@ mod tests {
                             s.rotate_left(l);
                             s
                         };
-                        let (alone, with) = (alone.expect("covered"), series_together[l].as_ref());
-                        let with = with.expect("covered");
+                        let alone = alone.expect("covered");
+                        let with = series_together[l].as_ref().expect("covered");
                         assert_eq!(alone.order, with.order);
                         for m in 0..=with.order {
                             assert_eq!(alone.q[m], with.q[m], "lane {l}, coefficient {m}");
@@ -418,6 +530,11 @@ mod tests {
             let batched = series(&mids, &c, live, ACCURATE);
             for (l, batched) in batched.into_iter().enumerate() {
                 let batched = batched.expect("covered");
+                // The flow's ends summed in the lanes, from the same coefficients: the bits of
+                // the series' own, summed one series at a time.
+                let (back, forward) = flows_both_ways(&mids, &c, live, ACCURATE)[l].unwrap();
+                let own = batched.ends();
+                assert_eq!((bits(&back), bits(&forward)), (bits(&own.0), bits(&own.1)));
                 let one = MidpointSeries::expanded(&mids[l], &c[l], ACCURATE).expect("covered");
                 assert_eq!(batched.order, one.order, "lane {l}");
                 assert_eq!(batched.velocity_scale, one.velocity_scale);
