@@ -257,6 +257,18 @@ pub(crate) fn correct(series: &mut MidpointSeries, d: &Unknowns) -> SecondOrder 
     ])
 }
 
+/// [`correct`] of up to [`BATCH`] series side by side ([`taylor::batch::correct`]).
+pub(crate) fn correct_batch(series: [Option<&mut MidpointSeries>; BATCH], d: &[Unknowns; BATCH]) {
+    let change = d.map(|d| {
+        [
+            d.fixed_rows::<3>(0).into(),
+            d.fixed_rows::<3>(3).into(),
+            d.fixed_rows::<3>(6).into(),
+        ]
+    });
+    taylor::batch::correct(series, &change);
+}
+
 /// The first guess of the unknowns: the fourth-order solution's state at the midpoint
 /// ([`hermite::FourthOrder::midpoint`]), right to fourth order as [`HermiteData::first_guess`]
 /// moved there by a coarse flow was, for less work (measured: fewer instructions for the

@@ -292,40 +292,12 @@ impl Sweep {
         self.slots.iter().all(|slot| slot.interval.is_some())
     }
 
-    /// Refills a filled sweep with accurate flows `f` over its intervals, in place: each is
-    /// given its response and its interval to update (moving intervals of about 360 B in and
-    /// out of the slots cost about 1 % of the natural spline's instructions, measured). False
-    /// if any fails; the sweep then holds nothing to read.
-    fn fill_accurate(
-        &mut self,
-        f: impl Fn(usize, &Response, &mut Interval) -> bool + Sync + Send,
-    ) -> bool {
-        self.slots
-            .par_iter_mut()
-            .zip(self.measured.par_iter_mut())
-            .enumerate()
-            .map(|(k, (slot, measured))| {
-                let Some(interval) = slot.interval.as_mut() else {
-                    return false;
-                };
-                let updated = f(k, &slot.response, interval);
-                if updated {
-                    *measured = Measured::of(interval);
-                } else {
-                    slot.interval = None;
-                }
-                updated
-            })
-            .reduce(|| true, |a, b| a && b)
-    }
-
-    /// [`Self::fill_accurate`] a batch of [`BATCH`] consecutive slots at a time (fewer at the
-    /// end): `f` is given the index of the first and the slots, each holding an interval, to
-    /// update in place.
-    fn fill_accurate_in_batches(
-        &mut self,
-        f: impl Fn(usize, &mut [Slot]) -> bool + Sync + Send,
-    ) -> bool {
+    /// Refills a filled sweep with accurate flows `f` over its intervals, in place, a batch of
+    /// [`BATCH`] consecutive slots at a time (fewer at the end): `f` is given the index of the
+    /// first and the slots, each with its response and its interval to update (moving
+    /// intervals of about 360 B in and out of the slots cost about 1 % of the natural spline's
+    /// instructions, measured). False if any fails; the sweep then holds nothing to read.
+    fn fill_accurate(&mut self, f: impl Fn(usize, &mut [Slot]) -> bool + Sync + Send) -> bool {
         self.slots
             .par_chunks_mut(BATCH)
             .zip(self.measured.par_chunks_mut(BATCH))
@@ -761,7 +733,7 @@ impl C2Problem<'_> {
     /// same pass (one of their own cost 12-13 ms of the natural spline at N = 1e5). False if
     /// any flow fails.
     fn accurate(&self, (v, step): (&[Vector3<f64>], &[Vector3<f64>]), sweep: &mut Sweep) -> bool {
-        sweep.fill_accurate_in_batches(|first, slots| {
+        sweep.fill_accurate(|first, slots| {
             let (mut unknowns, mut sizes) = ([Unknowns::zeros(); BATCH], [0.0; BATCH]);
             for (i, slot) in slots.iter().enumerate() {
                 let (k, h) = (first + i, self.h[first + i]);
@@ -842,35 +814,66 @@ impl C2Problem<'_> {
     /// to bound the linearised accelerations, whose C2 target is ten times looser); any other
     /// is integrated again. False if any flow fails.
     fn corrected(&self, (v, step): (&[Vector3<f64>], &[Vector3<f64>]), sweep: &mut Sweep) -> bool {
-        sweep.fill_accurate(|k, response, interval| {
-            let h = self.h[k];
-            let unknowns = interval.unknowns + interval.step(response, (&step[k], &step[k + 1]), h);
-            let data = self.data(v, k);
-            if let Dense::Series(series, expanded) = &mut interval.dense {
-                let total = largest(&(unknowns - *expanded)) / data.velocity_scale();
-                if interval.curvature * total * total <= midpoint::LINEARISATION * hermite::TARGET {
-                    midpoint::correct(series, &(unknowns - interval.unknowns));
-                    let Some((residual, accelerations)) = midpoint::series_residual(&data, series)
+        sweep.fill_accurate(|first, slots| {
+            let n = slots.len();
+            let data: [HermiteData; BATCH] =
+                std::array::from_fn(|i| self.data(v, first + i.min(n - 1)));
+            let (mut unknowns, mut changes) =
+                ([Unknowns::zeros(); BATCH], [Unknowns::zeros(); BATCH]);
+            let mut in_series = [false; BATCH];
+            for (i, slot) in slots.iter().enumerate() {
+                let (k, h) = (first + i, self.h[first + i]);
+                let interval = slot.interval.as_ref().expect("a filled sweep");
+                unknowns[i] =
+                    interval.unknowns + interval.step(&slot.response, (&step[k], &step[k + 1]), h);
+                changes[i] = unknowns[i] - interval.unknowns;
+                if let Dense::Series(_, expanded) = &interval.dense {
+                    let total = largest(&(unknowns[i] - *expanded)) / data[i].velocity_scale();
+                    in_series[i] = interval.curvature * total * total
+                        <= midpoint::LINEARISATION * hermite::TARGET;
+                }
+            }
+            let mut series =
+                slots.iter_mut().zip(in_series).map(|(slot, in_series)| {
+                    match &mut slot.interval.as_mut()?.dense {
+                        Dense::Series(series, _) if in_series => Some(&mut **series),
+                        _ => None,
+                    }
+                });
+            midpoint::correct_batch(std::array::from_fn(|_| series.next().flatten()), &changes);
+            for (i, slot) in slots.iter_mut().enumerate() {
+                let (k, h) = (first + i, self.h[first + i]);
+                let interval = slot.interval.as_mut().expect("a filled sweep");
+                if in_series[i] {
+                    let Dense::Series(series, _) = &interval.dense else {
+                        unreachable!("a corrected series");
+                    };
+                    let Some((residual, accelerations)) =
+                        midpoint::series_residual(&data[i], series)
                     else {
                         return false;
                     };
-                    return interval.linearise(
-                        unknowns,
+                    let response = &slot.response;
+                    if !interval.linearise(
+                        unknowns[i],
                         &residual,
                         &accelerations,
                         response,
-                        &data,
+                        &data[i],
                         h,
-                    );
+                    ) {
+                        return false;
+                    }
+                } else {
+                    let Some(flown) = self.flow(v, k, &unknowns[i], &slot.response) else {
+                        return false;
+                    };
+                    *interval = Interval {
+                        curvature: interval.curvature,
+                        ..flown
+                    };
                 }
             }
-            let Some(flown) = self.flow(v, k, &unknowns, response) else {
-                return false;
-            };
-            *interval = Interval {
-                curvature: interval.curvature,
-                ..flown
-            };
             true
         })
     }

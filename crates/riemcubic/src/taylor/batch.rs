@@ -52,8 +52,24 @@ impl Coefficients {
     }
 }
 
+/// The series and their variations for [`correct`].
+struct Corrections {
+    series: Coefficients,
+    variation: Coefficients,
+}
+
+impl Corrections {
+    fn zeros() -> Box<Self> {
+        Box::new(Self {
+            series: *Coefficients::zeros(),
+            variation: *Coefficients::zeros(),
+        })
+    }
+}
+
 thread_local! {
     static COEFFICIENTS: RefCell<Box<Coefficients>> = RefCell::new(Coefficients::zeros());
+    static CORRECTIONS: RefCell<Box<Corrections>> = RefCell::new(Corrections::zeros());
 }
 
 /// Where each lane of a batch stopped: its order, and the step that order allows (at most the
@@ -112,21 +128,8 @@ fn expand<V: Lanes>(
     // target^(order - 1) and target^order.
     let mut powers = (1.0, 1.0);
     for k in 0..accuracy.max_order {
-        let (dq, dda) = products::<V>(e, k);
-        let half = V::splat(0.5 / (k + 1) as f64);
-        for (i, dq) in dq.iter().enumerate() {
-            e.q[k + 1][i] = lanes(*dq * half);
-        }
-        if k + 2 <= ORDER {
-            let scale = V::splat(1.0 / ((k + 1) * (k + 2)) as f64);
-            let weight = V::splat((k + 2) as f64);
-            for i in 0..3 {
-                let ddw = if k == 0 { dda[i] + c[i] } else { dda[i] };
-                let w = ddw * scale;
-                e.w[k + 2][i] = lanes(w);
-                e.a[k + 1][i] = lanes(w * weight);
-            }
-        }
+        let sums = products::<V>(e, k);
+        next_orders(e, k, sums, &c);
         let order = k + 1;
         powers = (powers.1, powers.1 * target);
         if order < MIN_ORDER {
@@ -166,6 +169,26 @@ fn expand<V: Lanes>(
     stops
 }
 
+/// The coefficients `q[k + 1]` and (up to [`ORDER`]) `w[k + 2]`, `a[k + 1]` from the sums
+/// `(dq, dda)` of the products at order `k`, of `q' = q (0, W) / 2` and `W'' = W' x W + C`.
+#[inline(always)]
+fn next_orders<V: Lanes>(e: &mut Coefficients, k: usize, (dq, dda): ([V; 4], [V; 3]), c: &[V; 3]) {
+    let half = V::splat(0.5 / (k + 1) as f64);
+    for (i, dq) in dq.iter().enumerate() {
+        e.q[k + 1][i] = lanes(*dq * half);
+    }
+    if k + 2 <= ORDER {
+        let scale = V::splat(1.0 / ((k + 1) * (k + 2)) as f64);
+        let weight = V::splat((k + 2) as f64);
+        for i in 0..3 {
+            let ddw = if k == 0 { dda[i] + c[i] } else { dda[i] };
+            let w = ddw * scale;
+            e.w[k + 2][i] = lanes(w);
+            e.a[k + 1][i] = lanes(w * weight);
+        }
+    }
+}
+
 /// At order `k`, in each lane: `sum_j q[j] (0, w[k - j])` as `(w, x, y, z)` and
 /// `sum_j a[j] x w[k - j]`, in one pass over `j`. (No closures here or below: they would not
 /// inherit the AVX of [`expand_avx`], and the lanes' operations would not inline.)
@@ -173,29 +196,41 @@ fn expand<V: Lanes>(
 fn products<V: Lanes>(e: &Coefficients, k: usize) -> ([V; 4], [V; 3]) {
     // Lets the compiler drop the bounds checks below.
     assert!(k < ORDER);
-    let mut q = [V::zero(); 4];
-    let mut a = [V::zero(); 3];
+    let mut sums = ([V::zero(); 4], [V::zero(); 3]);
     for j in 0..=k {
-        let c = &e.q[j];
-        let [s, x, y, z]: [V; 4] = [
-            from_lanes(&c[0]),
-            from_lanes(&c[1]),
-            from_lanes(&c[2]),
-            from_lanes(&c[3]),
-        ];
-        let [wx, wy, wz] = load::<V>(&e.w[k - j]);
-        // (s, v) (0, w) = (-v.w, s w + v x w).
-        q[0] = z.mul_add(wz, y.mul_add(wy, x.mul_add(wx, q[0])));
-        q[1] = z.neg_mul_add(wy, y.mul_add(wz, s.mul_add(wx, q[1])));
-        q[2] = x.neg_mul_add(wz, z.mul_add(wx, s.mul_add(wy, q[2])));
-        q[3] = y.neg_mul_add(wx, x.mul_add(wy, s.mul_add(wz, q[3])));
-        let [ax, ay, az] = load::<V>(&e.a[j]);
-        a[0] = az.neg_mul_add(wy, ay.mul_add(wz, a[0]));
-        a[1] = ax.neg_mul_add(wz, az.mul_add(wx, a[1]));
-        a[2] = ay.neg_mul_add(wx, ax.mul_add(wy, a[2]));
+        add_terms(e, e, j, k, &mut sums);
     }
-    q[0] = V::zero() - q[0];
-    (q, a)
+    sums.0[0] = V::zero() - sums.0[0];
+    sums
+}
+
+/// Adds the terms `j` of order `k` of the products to `sums`: `q[j] (0, w[k - j])`, with
+/// `(s, v) (0, w) = (-v.w, s w + v x w)` (the first entry negated later), and
+/// `a[j] x w[k - j]`, with `q` and `a` from `left` and `w` from `right`.
+#[inline(always)]
+fn add_terms<V: Lanes>(
+    left: &Coefficients,
+    right: &Coefficients,
+    j: usize,
+    k: usize,
+    (q, a): &mut ([V; 4], [V; 3]),
+) {
+    let c = &left.q[j];
+    let [s, x, y, z]: [V; 4] = [
+        from_lanes(&c[0]),
+        from_lanes(&c[1]),
+        from_lanes(&c[2]),
+        from_lanes(&c[3]),
+    ];
+    let [wx, wy, wz] = load::<V>(&right.w[k - j]);
+    q[0] = z.mul_add(wz, y.mul_add(wy, x.mul_add(wx, q[0])));
+    q[1] = z.neg_mul_add(wy, y.mul_add(wz, s.mul_add(wx, q[1])));
+    q[2] = x.neg_mul_add(wz, z.mul_add(wx, s.mul_add(wy, q[2])));
+    q[3] = y.neg_mul_add(wx, x.mul_add(wy, s.mul_add(wz, q[3])));
+    let [ax, ay, az] = load::<V>(&left.a[j]);
+    a[0] = az.neg_mul_add(wy, ay.mul_add(wz, a[0]));
+    a[1] = ax.neg_mul_add(wz, az.mul_add(wx, a[1]));
+    a[2] = ay.neg_mul_add(wx, ax.mul_add(wy, a[2]));
 }
 
 /// The three lanes' vectors of `v`.
@@ -425,6 +460,171 @@ pub(crate) fn series(
     })
 }
 
+/// [`MidpointSeries::correct`] of each series given, by the change `(dW, dW', dC)` of its
+/// midpoint state, side by side: the variations' recursions in the lanes, each lane stopping
+/// at its own order. (The second-order terms are not kept: the C2 iteration bounds its
+/// corrections otherwise.)
+pub(crate) fn correct(
+    mut series: [Option<&mut MidpointSeries>; BATCH],
+    change: &[[Vector3<f64>; 3]; BATCH],
+) {
+    with_scratch(&CORRECTIONS, Corrections::zeros, |work| {
+        let last = correct_here(work, &series, change);
+        for (l, series) in series.iter_mut().enumerate() {
+            let Some(series) = series.as_deref_mut() else {
+                continue;
+            };
+            // The variation's coefficients up to its last order (and `W`'s one beyond).
+            for m in 0..=last[l] {
+                series.q[m] += work.variation.of(l, m).0;
+            }
+            for m in 0..(last[l] + 2).min(series.order + 1) {
+                series.w[m] += work.variation.of(l, m).1;
+            }
+        }
+    })
+}
+
+/// The variations of [`correct`] into `work`; each lane's last order.
+fn correct_in<V: Lanes>(
+    work: &mut Corrections,
+    series: &[Option<&mut MidpointSeries>; BATCH],
+    change: &[[Vector3<f64>; 3]; BATCH],
+) -> [usize; BATCH] {
+    let Corrections {
+        series: s,
+        variation: v,
+    } = work;
+    let top = series.iter().flatten().map(|s| s.order).max().unwrap_or(0);
+    for (l, one) in series.iter().enumerate() {
+        let Some(one) = one else { continue };
+        lay_out(s, one, l, 0);
+        // The variation of the rotation at the midpoint is zero.
+        for i in 0..4 {
+            v.q[0][i][l] = 0.0;
+        }
+        let [dw, da, _] = &change[l];
+        for i in 0..3 {
+            (v.w[0][i][l], v.w[1][i][l], v.a[0][i][l]) = (dw[i], da[i], da[i]);
+        }
+    }
+    let dc: [[f64; BATCH]; 3] = [0, 1, 2].map(|i| std::array::from_fn(|l| change[l][2][i]));
+    let dc: [V; 3] = load(&dc);
+    let inverse_scale =
+        std::array::from_fn(|l| series[l].as_ref().map_or(1.0, |s| 1.0 / s.velocity_scale));
+    let inverse_scale = from_lanes::<V>(&inverse_scale);
+    let mut last = [usize::MAX; BATCH];
+    for (l, one) in series.iter().enumerate() {
+        if let Some(one) = one {
+            last[l] = if one.order == 0 { 0 } else { usize::MAX - 1 };
+        }
+    }
+    // HALF^(order - 1) and HALF^order.
+    let mut powers = (1.0, 1.0);
+    for k in 0..top {
+        if k > 0 {
+            for (l, one) in series.iter().enumerate() {
+                if let Some(one) = one.as_deref().filter(|_| last[l] == usize::MAX - 1) {
+                    lay_out(s, one, l, k);
+                }
+            }
+        }
+        let sums = variation_products::<V>(s, v, k);
+        next_orders(v, k, sums, &dc);
+        let order = k + 1;
+        powers = (powers.1, powers.1 * 0.5);
+        let (latest, before) = if order >= MIN_ORDER {
+            (
+                sizes(v, order, inverse_scale),
+                sizes(v, order - 1, inverse_scale),
+            )
+        } else {
+            ([f64::INFINITY; BATCH], [f64::INFINITY; BATCH])
+        };
+        for (l, one) in series.iter().enumerate() {
+            let Some(one) = one else { continue };
+            if last[l] != usize::MAX - 1 {
+                continue;
+            }
+            if order >= MIN_ORDER
+                && before[l] * powers.0 <= one.tolerance
+                && latest[l] * powers.1 <= one.tolerance
+                || order == one.order
+            {
+                last[l] = order;
+            }
+        }
+        if last.iter().all(|&o| o != usize::MAX - 1) {
+            break;
+        }
+    }
+    last
+}
+
+/// Lane `l` of the series `one` laid out in `s` for the products at order `k`, as they are
+/// read order by order (the variation usually stops well below the series' order): `q[k]`,
+/// `W[k + 1]` and `W'[k]`, and at order 0 also `W[0]`.
+fn lay_out(s: &mut Coefficients, one: &MidpointSeries, l: usize, k: usize) {
+    let q = &one.q[k];
+    for (i, x) in [q.w, q.i, q.j, q.k].into_iter().enumerate() {
+        s.q[k][i][l] = x;
+    }
+    if k == 0 {
+        for i in 0..3 {
+            s.w[0][i][l] = one.w[0][i];
+        }
+    }
+    if k < one.order {
+        for i in 0..3 {
+            let w = one.w[k + 1][i];
+            s.w[k + 1][i][l] = w;
+            s.a[k][i][l] = w * (k + 1) as f64;
+        }
+    }
+}
+
+/// At order `k`, in each lane: `sum_j s.q[j] (0, v.w[k - j]) + v.q[j] (0, s.w[k - j])` and
+/// `sum_j s.a[j] x v.w[k - j] + v.a[j] x s.w[k - j]`, the first variations of [`products`].
+#[inline(always)]
+fn variation_products<V: Lanes>(s: &Coefficients, v: &Coefficients, k: usize) -> ([V; 4], [V; 3]) {
+    assert!(k < ORDER);
+    let mut sums = ([V::zero(); 4], [V::zero(); 3]);
+    for j in 0..=k {
+        add_terms(s, v, j, k, &mut sums);
+        add_terms(v, s, j, k, &mut sums);
+    }
+    sums.0[0] = V::zero() - sums.0[0];
+    sums
+}
+
+/// [`correct_in`] in `F64x4` lanes where the CPU has AVX and FMA, else in [`F64x2x2`].
+fn correct_here(
+    work: &mut Corrections,
+    series: &[Option<&mut MidpointSeries>; BATCH],
+    change: &[[Vector3<f64>; 3]; BATCH],
+) -> [usize; BATCH] {
+    #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+    if avx_and_fma() {
+        // SAFETY: the CPU has AVX and FMA.
+        return unsafe { correct_avx(work, series, change) };
+    }
+    correct_in::<F64x2x2>(work, series, change)
+}
+
+/// [`correct_in`] compiled with AVX and FMA enabled.
+///
+/// # Safety
+/// The CPU must have AVX and FMA.
+#[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
+#[target_feature(enable = "avx,fma")]
+unsafe fn correct_avx(
+    work: &mut Corrections,
+    series: &[Option<&mut MidpointSeries>; BATCH],
+    change: &[[Vector3<f64>; 3]; BATCH],
+) -> [usize; BATCH] {
+    correct_in::<F64x4>(work, series, change)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -563,6 +763,37 @@ mod tests {
         assert_eq!((bits(&b), bits(&f)), (bits(&back), bits(&forward)));
         assert!(series(&mids, &c, [true; BATCH], ACCURATE)[2].is_none());
         assert!(ends.iter().all(Option::is_some));
+    }
+
+    #[test]
+    fn corrections_side_by_side_agree_with_one_at_a_time() {
+        // Against `MidpointSeries::correct` (another summation order): the same corrected
+        // coefficients to rounding; a lane left out unchanged.
+        let live = [true; BATCH];
+        let (mids, c) = batch_of([0, 1, 2, 3]);
+        let mut batched = series(&mids, &c, live, ACCURATE).map(|s| s.expect("covered"));
+        let mut one = batched.clone();
+        let change: [[Vector3<f64>; 3]; BATCH] = std::array::from_fn(|l| {
+            let (d, dc) = lane(l + 30);
+            [d.w * 1e-6, d.a * 1e-6, dc * 1e-6]
+        });
+        let original = batched.clone();
+        let untouched = batched[2].clone();
+        let mut given = batched.each_mut().map(|s| Some(&mut **s));
+        given[2] = None;
+        correct(given, &change);
+        for l in [0, 1, 3] {
+            one[l].correct(change[l].each_ref());
+            let (b, o) = (&batched[l], &one[l]);
+            for m in 0..=o.order {
+                let q = (b.q[m].coords - o.q[m].coords).amax();
+                let w = (b.w[m] - o.w[m]).amax();
+                assert!(q.max(w) < 1e-16, "lane {l}, coefficient {m}: {q:e}, {w:e}");
+            }
+            let moved = (b.w[2] - original[l].w[2]).amax();
+            assert!(moved > 1e-9, "lane {l} corrected: {moved:e}");
+        }
+        assert_eq!(batched[2].w, untouched.w);
     }
 
     #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
