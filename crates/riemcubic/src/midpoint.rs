@@ -5,14 +5,16 @@
 //! the relative rotation `x(0)^-1 x(1) = x0^-1 x1`, and the curve is then left-multiplied onto
 //! `x0`. One expansion at the midpoint serves both halves, at a lower order than an expansion
 //! at the start needs for the whole interval (on the benchmark's intervals mostly 17-18 in one
-//! step, where from the start an expansion of the highest order, 20, usually falls short and
-//! a second step follows), at the price of nine unknowns instead of six. Newton as in
-//! [`crate::hermite`]: rough shots from the fourth-order guess moved to the midpoint, then
-//! accurate flows with the rough Jacobian. Where one expansion covers the interval, the first
-//! accurate flow is the last: the Newton corrections of its residual are added to its series
-//! as their first variation instead of integrated again ([`corrected_in_series`]). The C2
-//! iteration ([`crate::spline`]) takes the same shots and accurate flows, with the end
-//! accelerations and their derivatives ([`Accelerations`]).
+//! step, where from the start an expansion of order 20, the highest before session 15,
+//! usually fell short and a second step followed), at the price of nine unknowns instead of
+//! six. The Hermite spline solves its intervals by defect correction with the fourth-order
+//! model, four at a time ([`defect_corrected`]); where that does not converge, Newton as in
+//! [`crate::hermite`]: rough shots from the fourth-order guess, then accurate flows with the
+//! rough Jacobian. Where one expansion covers the interval, the first accurate flow is the
+//! last: the corrections of its residual are added to its series as their first variation
+//! instead of integrated again ([`corrected_in_series`]). The C2 iteration ([`crate::spline`])
+//! takes the same shots and accurate flows, with the end accelerations and their derivatives
+//! ([`Accelerations`]).
 
 use nalgebra::{Quaternion, SMatrix, SVector, UnitQuaternion, Vector3};
 
@@ -214,7 +216,11 @@ pub(crate) type AccurateSeries = (Residual, [Vector3<f64>; 2], Box<MidpointSerie
 /// does not cover the interval (or the flow fails).
 pub(crate) fn accurate_series(data: &HermiteData, p: &Unknowns) -> Option<AccurateSeries> {
     let (mid, c) = midpoint(p);
-    let series = MidpointSeries::expanded(&mid, &c, ACCURATE)?;
+    with_residual(data, MidpointSeries::expanded(&mid, &c, ACCURATE)?)
+}
+
+/// The series with its residual and `W'(0)`, `W'(1)`; `None` if not finite.
+fn with_residual(data: &HermiteData, series: Box<MidpointSeries>) -> Option<AccurateSeries> {
     let (residual, accelerations) = series_residual(data, &series)?;
     Some((residual, accelerations, series))
 }
@@ -230,11 +236,9 @@ pub(crate) fn accurate_series_batch<'a>(
     let mids: [(State, Vector3<f64>); BATCH] =
         std::array::from_fn(|l| midpoint(&p[if live[l] { l } else { 0 }]));
     let series = taylor::batch::series(&mids.map(|m| m.0), &mids.map(|m| m.1), live, ACCURATE);
-    data.iter().zip(series).map(|(data, series)| {
-        let series = series?;
-        let (residual, accelerations) = series_residual(data, &series)?;
-        Some((residual, accelerations, series))
-    })
+    data.iter()
+        .zip(series)
+        .map(|(data, series)| with_residual(data, series?))
 }
 
 /// The residual of a series and its `W'(0)`, `W'(1)`; `None` if not finite.

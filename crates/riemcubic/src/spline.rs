@@ -640,6 +640,12 @@ impl C2Problem<'_> {
     }
 
     /// The first guess of every interval's unknowns at the knot velocities `v`, in parallel.
+    /// [`Self::data`] of the `n` intervals from `first` (at most [`BATCH`]), the last repeated
+    /// to fill a batch.
+    fn batch_data(&self, v: &[Vector3<f64>], first: usize, n: usize) -> [HermiteData; BATCH] {
+        std::array::from_fn(|i| self.data(v, first + i.min(n - 1)))
+    }
+
     fn first_guesses(&self, v: &[Vector3<f64>]) -> Vec<Unknowns> {
         (0..self.h.len())
             .into_par_iter()
@@ -730,8 +736,9 @@ impl C2Problem<'_> {
     /// last rough fill, each keeping its dense output and its `kappa` for [`Self::corrected`]:
     /// its landing over the step of its unknowns and knot velocities (relative to its
     /// velocity scale) squared, Newton's quadratic term or more. The steps are taken in the
-    /// same pass (one of their own cost 12-13 ms of the natural spline at N = 1e5). False if
-    /// any flow fails.
+    /// same pass (one of their own cost 12-13 ms of the natural spline at N = 1e5). Four
+    /// intervals at a time: their expansions side by side
+    /// ([`midpoint::accurate_series_batch`]). False if any flow fails.
     fn accurate(&self, (v, step): (&[Vector3<f64>], &[Vector3<f64>]), sweep: &mut Sweep) -> bool {
         sweep.fill_accurate(|first, slots| {
             let (mut unknowns, mut sizes) = ([Unknowns::zeros(); BATCH], [0.0; BATCH]);
@@ -744,8 +751,7 @@ impl C2Problem<'_> {
                 unknowns[i] = interval.unknowns + change;
             }
             let n = slots.len();
-            let data: [HermiteData; BATCH] =
-                std::array::from_fn(|i| self.data(v, first + i.min(n - 1)));
+            let data = self.batch_data(v, first, n);
             let series = midpoint::accurate_series_batch(&data[..n], &unknowns[..n]);
             for (i, (slot, accurate)) in slots.iter_mut().zip(series).enumerate() {
                 let response = &slot.response;
@@ -812,12 +818,12 @@ impl C2Problem<'_> {
     /// [`midpoint::LINEARISATION`] times the Hermite target (`kappa` is the interval's
     /// curvature from the accurate sweep, see [`Self::accurate`]; the same curvature is taken
     /// to bound the linearised accelerations, whose C2 target is ten times looser); any other
-    /// is integrated again. False if any flow fails.
+    /// is integrated again. Four intervals at a time: the series' corrections side by side
+    /// ([`midpoint::correct_batch`]). False if any flow fails.
     fn corrected(&self, (v, step): (&[Vector3<f64>], &[Vector3<f64>]), sweep: &mut Sweep) -> bool {
         sweep.fill_accurate(|first, slots| {
             let n = slots.len();
-            let data: [HermiteData; BATCH] =
-                std::array::from_fn(|i| self.data(v, first + i.min(n - 1)));
+            let data = self.batch_data(v, first, n);
             let (mut unknowns, mut changes) =
                 ([Unknowns::zeros(); BATCH], [Unknowns::zeros(); BATCH]);
             let mut in_series = [false; BATCH];

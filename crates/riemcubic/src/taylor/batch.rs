@@ -1,5 +1,6 @@
-//! [`BATCH`] expansions at once, one in each of four lanes ("vertically"), for the flows and
-//! the series of the Hermite intervals' defect correction.
+//! [`BATCH`] expansions, or corrections of series, at once, one in each of four lanes
+//! ("vertically"): for the flows and the series of the Hermite spline's defect correction and
+//! for the series and their corrections in the C2 iteration's accurate sweeps.
 //!
 //! [`Expansion::expand`](super::Expansion) runs its Cauchy products over the coefficients of
 //! one expansion four at a time, summing the lanes at every order, and spends as much again
@@ -25,8 +26,9 @@ use super::{
 pub(crate) const BATCH: usize = 4;
 
 /// The coefficients of a batch, each entry the four lanes' values: `q` as `(w, x, y, z)`, `W`,
-/// and `W'` (`a[m] = (m + 1) w[m + 1]`). Every entry is written before it is read, so the
-/// workspace is reused without clearing.
+/// and `W'` (`a[m] = (m + 1) w[m + 1]`). Every entry is written before any result kept reads
+/// it (a lane past its own order may read what an earlier batch left, into results never
+/// read), so the workspace is reused without clearing.
 struct Coefficients {
     q: [[[f64; BATCH]; 4]; ORDER + 1],
     w: [[[f64; BATCH]; 3]; ORDER + 1],
