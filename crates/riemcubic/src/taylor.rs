@@ -405,21 +405,17 @@ impl Expansion {
             let order = k + 1;
             powers = (powers.1, powers.1 * target);
             if order >= MIN_ORDER {
-                let last = size(&q[order], &w[order]);
-                let before = size(&q[order - 1], &w[order - 1]);
-                if before * powers.0 <= tolerance && last * powers.1 <= tolerance {
+                let sizes = (
+                    size(&q[order - 1], &w[order - 1]),
+                    size(&q[order], &w[order]),
+                );
+                if truncated(sizes, powers, tolerance) {
                     self.order = order;
                     return target;
                 }
                 if order == accuracy.max_order {
-                    let mut bound = f64::INFINITY;
-                    for (m, size) in [(order - 1, before), (order, last)] {
-                        if size > 0.0 {
-                            bound = bound.min((tolerance / size).powf(1.0 / m as f64));
-                        }
-                    }
                     self.order = order;
-                    return bound.min(target);
+                    return step_allowed(order, sizes, tolerance).min(target);
                 }
             }
         }
@@ -450,6 +446,25 @@ impl Expansion {
             a,
         }
     }
+}
+
+/// Whether a series stops at an order: the sizes of its coefficients of the order before and
+/// of the order itself, times the step's powers `(h^(order - 1), h^order)`, within the
+/// tolerance (Jorba and Zou).
+fn truncated((before, last): (f64, f64), powers: (f64, f64), tolerance: f64) -> bool {
+    before * powers.0 <= tolerance && last * powers.1 <= tolerance
+}
+
+/// The step a series that stops at `order` allows, from the sizes of its coefficients of the
+/// order before and of the order itself: the largest within the tolerance.
+fn step_allowed(order: usize, (before, last): (f64, f64), tolerance: f64) -> f64 {
+    let mut bound = f64::INFINITY;
+    for (m, size) in [(order - 1, before), (order, last)] {
+        if size > 0.0 {
+            bound = bound.min((tolerance / size).powf(1.0 / m as f64));
+        }
+    }
+    bound
 }
 
 /// The largest entry of the coefficients `q` and `w` of one order, `w`'s relative to the

@@ -18,8 +18,8 @@ use crate::lanes::{avx_and_fma, F64x4};
 use crate::lanes::{F64x2x2, Lanes};
 
 use super::{
-    flow_both_ways, states_from_parts, velocity_scale, with_scratch, Accuracy, MidpointSeries,
-    State, MIN_ORDER, ORDER,
+    flow_both_ways, states_from_parts, step_allowed, truncated, velocity_scale, with_scratch,
+    Accuracy, MidpointSeries, State, MIN_ORDER, ORDER,
 };
 
 /// Expansions in a batch: the lanes of [`F64x4`] (or of two pairs, [`F64x2x2`]).
@@ -142,26 +142,17 @@ fn expand<V: Lanes>(
             sizes(e, order - 1, inverse_scale),
         );
         for l in 0..BATCH {
-            if stops.order[l] == 0
-                && before[l] * powers.0 <= tolerance
-                && last[l] * powers.1 <= tolerance
-            {
+            if stops.order[l] == 0 && truncated((before[l], last[l]), powers, tolerance) {
                 stops.order[l] = order;
             }
         }
         if order == accuracy.max_order {
             for l in 0..BATCH {
-                if stops.order[l] != 0 {
-                    continue;
+                if stops.order[l] == 0 {
+                    stops.order[l] = order;
+                    let sizes = (before[l], last[l]);
+                    stops.step[l] = step_allowed(order, sizes, tolerance).min(target);
                 }
-                let mut bound = f64::INFINITY;
-                for (m, size) in [(order - 1, before[l]), (order, last[l])] {
-                    if size > 0.0 {
-                        bound = bound.min((tolerance / size).powf(1.0 / m as f64));
-                    }
-                }
-                stops.order[l] = order;
-                stops.step[l] = bound.min(target);
             }
         }
         if stops.order.iter().all(|&o| o != 0) {
@@ -548,9 +539,7 @@ fn correct_in<V: Lanes>(
             if last[l] != usize::MAX - 1 {
                 continue;
             }
-            if order >= MIN_ORDER
-                && before[l] * powers.0 <= one.tolerance
-                && latest[l] * powers.1 <= one.tolerance
+            if order >= MIN_ORDER && truncated((before[l], latest[l]), powers, one.tolerance)
                 || order == one.order
             {
                 last[l] = order;
