@@ -755,7 +755,8 @@ impl C2Problem<'_> {
             let series = midpoint::accurate_series_batch(&data[..n], &unknowns[..n]);
             for (i, (slot, accurate)) in slots.iter_mut().zip(series).enumerate() {
                 let response = &slot.response;
-                let Some(flown) = self.flow_from(v, first + i, &unknowns[i], response, accurate)
+                let Some(flown) =
+                    self.flow_from(&data[i], first + i, &unknowns[i], response, accurate)
                 else {
                     return false;
                 };
@@ -766,36 +767,34 @@ impl C2Problem<'_> {
         })
     }
 
-    /// Interval `k` integrated accurately from `unknowns`, linearised with `response`, keeping
-    /// its series where one expansion covers it, else its segments.
+    /// Interval `k`, with its `data`, integrated accurately from `unknowns`, linearised with
+    /// `response`, keeping its series where one expansion covers it, else its segments.
     fn flow(
         &self,
-        v: &[Vector3<f64>],
+        data: &HermiteData,
         k: usize,
         unknowns: &Unknowns,
         response: &Response,
     ) -> Option<Interval> {
-        let accurate = midpoint::accurate_series(&self.data(v, k), unknowns);
-        self.flow_from(v, k, unknowns, response, accurate)
+        let accurate = midpoint::accurate_series(data, unknowns);
+        self.flow_from(data, k, unknowns, response, accurate)
     }
 
     /// [`Self::flow`] with its series already expanded (`accurate`), if one covers it.
     fn flow_from(
         &self,
-        v: &[Vector3<f64>],
+        data: &HermiteData,
         k: usize,
         unknowns: &Unknowns,
         response: &Response,
         accurate: Option<midpoint::AccurateSeries>,
     ) -> Option<Interval> {
-        let data = self.data(v, k);
         let (residual, accelerations, dense) = match accurate {
             Some((residual, accelerations, series)) => {
                 (residual, accelerations, Dense::Series(series, *unknowns))
             }
             None => {
-                let (residual, accelerations, segments) =
-                    midpoint::accurate(&data, unknowns, true)?;
+                let (residual, accelerations, segments) = midpoint::accurate(data, unknowns, true)?;
                 (residual, accelerations, Dense::Segments(segments))
             }
         };
@@ -805,7 +804,7 @@ impl C2Problem<'_> {
             &accelerations,
             response,
             dense,
-            &data,
+            data,
             self.h[k],
         )
     }
@@ -871,7 +870,7 @@ impl C2Problem<'_> {
                         return false;
                     }
                 } else {
-                    let Some(flown) = self.flow(v, k, &unknowns[i], &slot.response) else {
+                    let Some(flown) = self.flow(&data[i], k, &unknowns[i], &slot.response) else {
                         return false;
                     };
                     *interval = Interval {
