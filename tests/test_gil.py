@@ -37,19 +37,24 @@ def longest_pause(call) -> tuple[float, float]:
     return end - start, gaps.max()
 
 
-@pytest.mark.parametrize("kind", ["natural", "hermite", "evaluation"])
-def test_other_threads_run_during_a_long_call(rng, kind):
+def long_call(rng, kind):
+    """A call of about a tenth of a second here: a construction of 2e4 keyframes, or the
+    angular velocities of such a spline at 2e6 times."""
     n = 20000
     times, rotations = random_keyframes(rng, n, 0.5)
     w = rng.normal(size=(n, 3)) * 0.3
+    if kind == "natural":
+        return lambda: RotationSpline(times, rotations)
+    if kind == "hermite":
+        return lambda: RotationSpline(times, rotations, w)
     spline = RotationSpline(times, rotations, w)
     t = np.sort(rng.uniform(times[0], times[-1], 2_000_000))
-    calls = {
-        "natural": lambda: RotationSpline(times, rotations),
-        "hermite": lambda: RotationSpline(times, rotations, w),
-        "evaluation": lambda: spline(t, 1),
-    }
+    return lambda: spline(t, 1)
+
+
+@pytest.mark.parametrize("kind", ["natural", "hermite", "evaluation"])
+def test_other_threads_run_during_a_long_call(rng, kind):
     # Held, the GIL would stop this thread for the whole call (checked: `sorted` of a long list,
     # which holds it, gives a pause of 96 % of its duration; `time.sleep`, which does not, 0.2 %).
-    duration, pause = longest_pause(calls[kind])
+    duration, pause = longest_pause(long_call(rng, kind))
     assert pause < 0.5 * duration, f"this thread stopped for {pause:.3f} s of a {duration:.3f} s call"
