@@ -13,15 +13,8 @@ use nalgebra::allocator::Allocator;
 use nalgebra::{DMatrix, DVector, DefaultAllocator, Dim, DimMin, Dyn, OMatrix, OVector};
 
 use crate::block_tridiagonal::{BlockTridiagonal, Factored};
+use crate::descent;
 use crate::error::{Error, Result};
-
-/// C2 residuals relative to this (with the intervals' acceleration scales as floor) end the
-/// iteration.
-const C2_TARGET: f64 = 1e-13;
-/// C2 residuals relative to this count as converged.
-const C2_ACCEPT: f64 = 1e-10;
-const MAX_ITERATIONS: usize = 50;
-const MIN_DAMPING: f64 = 1.0 / 1024.0;
 
 /// Which knot velocities are unknown and which conditions close the system.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -148,6 +141,14 @@ impl Sensitivity {
     }
 }
 
+/// The velocities at the two knots of an interval.
+pub(crate) type Pair<'a> = [&'a DVector<f64>; 2];
+
+/// The velocities at the knots of interval `k`.
+pub(crate) fn pair(v: &[DVector<f64>], k: usize) -> Pair<'_> {
+    [&v[k], &v[k + 1]]
+}
+
 /// The per-interval solves of one space, as the assembly sees them.
 pub(crate) trait Intervals {
     /// Tangent dimension `d`.
@@ -156,13 +157,12 @@ pub(crate) trait Intervals {
     fn count(&self) -> usize;
     /// The linearised model of interval `k` at knot velocities `v` (the first guess).
     fn chord_model(&self, k: usize, v: &[DVector<f64>]) -> Linearisation;
-    /// Solves interval `k` at knot velocities `v`, started from `guess` if given.
-    fn solve(
-        &self,
-        k: usize,
-        v: &[DVector<f64>],
-        guess: Option<DVector<f64>>,
-    ) -> Result<Sensitivity>;
+    /// Solves interval `k` at knot velocities `v`: with a `guess`, by Newton from it alone (a
+    /// descent step whose pieces do not solve so is too long); without, by whatever the space's
+    /// Hermite solve needs.
+    fn solve(&self, k: usize, v: Pair, guess: Option<DVector<f64>>) -> Result<Sensitivity>;
+    /// `Phi` on interval `k` (unscaled time) of the solution `unknowns` at knot velocities `v`.
+    fn energy(&self, k: usize, v: Pair, unknowns: &DVector<f64>) -> Result<f64>;
     /// The length of interval `k`.
     fn length(&self, k: usize) -> f64;
 }
@@ -184,7 +184,7 @@ impl Layout {
     }
 
     /// The intervals ending and starting at knot `k` (cyclically if periodic).
-    fn neighbours(&self, k: usize) -> (Option<usize>, Option<usize>) {
+    pub fn neighbours(&self, k: usize) -> (Option<usize>, Option<usize>) {
         let before = match (k, self.ends) {
             (0, Ends::Periodic) => Some(self.intervals - 1),
             (0, _) => None,
@@ -338,65 +338,24 @@ impl Layout {
     }
 }
 
-/// The residuals, Jacobian, squared norm, worst row and its relative size at one iterate.
-struct Measure {
-    residuals: Vec<DVector<f64>>,
-    system: BlockTridiagonal<Dyn>,
-    norm2: f64,
-    worst: usize,
-    relative: f64,
-}
-
-impl Layout {
-    fn measure(&self, solved: &[Sensitivity], d: usize) -> Measure {
-        let lin: Vec<&Linearisation> = solved.iter().map(|s| &s.linearisation).collect();
-        let (residuals, system, scales) = self.assemble(&lin, Dyn(d));
-        let norm2 = residuals.iter().map(|r| r.norm_squared()).sum();
-        let (worst, relative) = residuals
-            .iter()
-            .zip(&scales)
-            .map(|(r, s)| r.amax() / s)
-            .enumerate()
-            .fold(
-                (0, 0.0),
-                |best, (i, x)| if x > best.1 { (i, x) } else { best },
-            );
-        Measure {
-            residuals,
-            system,
-            norm2,
-            worst,
-            relative,
-        }
-    }
-}
-
 /// Solves the C2 conditions for the knot velocities: `velocities` holds the given ones (clamped
-/// ends) and zeros elsewhere. Returns the knot velocities and each interval's solution.
-pub(crate) fn knot_velocities<I: Intervals>(
+/// ends) and zeros elsewhere. The minimum of `Phi` reached from the Euclidean cubic spline of the
+/// chords (one Newton step on the linearised problem). Returns the knot velocities and each
+/// interval's solution.
+pub(crate) fn knot_velocities<I: Intervals + Sync>(
     intervals: &I,
     ends: Ends,
-    mut velocities: Vec<DVector<f64>>,
+    velocities: Vec<DVector<f64>>,
 ) -> Result<(Vec<DVector<f64>>, Vec<Sensitivity>)> {
     let n = intervals.count();
     let d = intervals.dimension();
     let layout = Layout { ends, intervals: n };
-    let solve_all = |v: &[DVector<f64>], guesses: Option<Vec<DVector<f64>>>| {
-        let mut guesses = guesses.map(|g| g.into_iter());
-        (0..n)
-            .map(|k| intervals.solve(k, v, guesses.as_mut().and_then(|g| g.next())))
-            .collect::<Result<Vec<_>>>()
-    };
     if layout.unknown_knots().is_empty() {
-        return Ok((velocities.clone(), solve_all(&velocities, None)?));
+        let solved = (0..n)
+            .map(|k| intervals.solve(k, pair(&velocities, k), None))
+            .collect::<Result<Vec<_>>>()?;
+        return Ok((velocities, solved));
     }
-    let failure = |m: &Measure| Error::SplineFailed {
-        knot: layout.unknown_knots().start + m.worst,
-        residual: m.residuals[m.worst].amax(),
-    };
-
-    // First guess: one Newton step on the linearised problem (the Euclidean cubic spline of the
-    // chords).
     let models: Vec<Linearisation> = (0..n)
         .map(|k| intervals.chord_model(k, &velocities))
         .collect();
@@ -409,55 +368,7 @@ pub(crate) fn knot_velocities<I: Intervals>(
             knot: 0,
             residual: f64::NAN,
         })?;
-    velocities = layout.apply(&velocities, &step, 1.0);
-
-    let mut solved = solve_all(&velocities, None)?;
-    let mut m = layout.measure(&solved, d);
-    for _ in 0..MAX_ITERATIONS {
-        if m.relative <= C2_TARGET {
-            break;
-        }
-        let rhs: Vec<DVector<f64>> = m.residuals.iter().map(|r| -r).collect();
-        let Some(step) = layout
-            .factor(&m.system)
-            .and_then(|system| system.solve(&rhs))
-        else {
-            return Err(failure(&m));
-        };
-        let zeros = vec![DVector::zeros(d); n + 1];
-        let full_step = layout.apply(&zeros, &step, 1.0);
-        let mut damping = 1.0;
-        let mut accepted = false;
-        while damping >= MIN_DAMPING {
-            let trial = layout.apply(&velocities, &step, damping);
-            // First-order prediction of each interval's unknowns from its sensitivities.
-            let guesses = (0..n)
-                .map(|k| {
-                    solved[k].predict(
-                        &(&full_step[k] * damping),
-                        &(&full_step[k + 1] * damping),
-                        intervals.length(k),
-                    )
-                })
-                .collect();
-            if let Ok(next) = solve_all(&trial, Some(guesses)) {
-                let trial_measure = layout.measure(&next, d);
-                if trial_measure.norm2 < m.norm2 {
-                    velocities = trial;
-                    solved = next;
-                    m = trial_measure;
-                    accepted = true;
-                    break;
-                }
-            }
-            damping *= 0.5;
-        }
-        if !accepted {
-            break;
-        }
-    }
-    if m.relative > C2_ACCEPT {
-        return Err(failure(&m));
-    }
-    Ok((velocities, solved))
+    let start = layout.apply(&velocities, &step, 1.0);
+    let it = descent::descend(intervals, &layout, start, descent::Start::Scratch)?;
+    Ok((it.velocities, it.solved))
 }

@@ -572,7 +572,10 @@ fn damped_newton<const D: usize>(
 /// Newton from `guess`: rough iterations to [`ROUGH_TARGET`] and one more step, then accurate
 /// residuals with the rough Jacobian; if that stalls, accurate Newton.
 /// `Err` carries the smallest residual reached.
-fn newton<const D: usize>(data: &HermiteData, guess: Unknowns) -> Result<HermiteSolution<D>, f64> {
+pub(crate) fn newton<const D: usize>(
+    data: &HermiteData,
+    guess: Unknowns,
+) -> Result<HermiteSolution<D>, f64> {
     let scale = data.velocity_scale();
     let (p, rough, reached) = damped_newton::<D>(data, guess, ROUGH, ROUGH_TARGET * scale)?;
     // The Newton step from the last rough shot comes before any accurate flow: it lands within

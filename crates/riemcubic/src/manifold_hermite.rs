@@ -168,7 +168,7 @@ pub(crate) struct HermiteSolution {
 }
 
 /// Damped Newton from `guess`; `Err` carries the smallest residual reached.
-fn newton<M: Manifold>(
+pub(crate) fn newton<M: Manifold>(
     data: &HermiteData<'_, M>,
     guess: DVector<f64>,
     with_velocity: bool,

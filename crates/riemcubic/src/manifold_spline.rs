@@ -3,7 +3,7 @@
 use nalgebra::DVector;
 
 use crate::ambient::Trajectory;
-use crate::assembly::{self, Ends, Intervals, Linearisation, Sensitivity};
+use crate::assembly::{self, Ends, Intervals, Linearisation, Pair, Sensitivity};
 use crate::error::{Error, Result};
 use crate::manifold::{Manifold, MEMBERSHIP_TOLERANCE};
 use crate::manifold_hermite::{self, HermiteData, Knot};
@@ -152,15 +152,15 @@ struct ManifoldIntervals<'a, M: Manifold> {
 }
 
 impl<M: Manifold> ManifoldIntervals<'_, M> {
-    fn data(&self, k: usize, v: &[DVector<f64>]) -> HermiteData<'_, M> {
+    fn data(&self, k: usize, [v0, v1]: Pair) -> HermiteData<'_, M> {
         let h = self.length(k);
         let (start, end) = (&self.knots[k], &self.knots[k + 1]);
         HermiteData {
             manifold: self.manifold,
             start,
             end,
-            w0: &start.basis * &v[k] * h,
-            w1: &end.basis * &v[k + 1] * h,
+            w0: &start.basis * v0 * h,
+            w1: &end.basis * v1 * h,
         }
     }
 }
@@ -195,18 +195,17 @@ impl<M: Manifold> Intervals for ManifoldIntervals<'_, M> {
         )
     }
 
-    fn solve(
-        &self,
-        k: usize,
-        v: &[DVector<f64>],
-        guess: Option<DVector<f64>>,
-    ) -> Result<Sensitivity> {
+    fn solve(&self, k: usize, v: Pair, guess: Option<DVector<f64>>) -> Result<Sensitivity> {
         let failed = |residual| Error::HermiteFailed {
             interval: k,
             residual,
         };
         let data = self.data(k, v);
-        let solution = manifold_hermite::solve(&data, guess, true).map_err(failed)?;
+        let solution = match guess {
+            Some(guess) => manifold_hermite::newton(&data, guess, true),
+            None => manifold_hermite::solve(&data, None, true),
+        }
+        .map_err(failed)?;
         let shot = &solution.shot;
         Sensitivity::new(
             solution.unknowns.clone(),
@@ -217,6 +216,14 @@ impl<M: Manifold> Intervals for ManifoldIntervals<'_, M> {
             data.velocity_scale(),
         )
         .ok_or(failed(f64::NAN))
+    }
+
+    fn energy(&self, k: usize, v: Pair, unknowns: &DVector<f64>) -> Result<f64> {
+        let scaled = self
+            .data(k, v)
+            .trajectory(unknowns)
+            .acceleration_energy(self.manifold);
+        Ok(scaled / self.length(k).powi(3))
     }
 }
 
@@ -321,7 +328,11 @@ impl<M: Manifold> ManifoldSpline<M> {
         let pieces = solved
             .iter()
             .enumerate()
-            .map(|(k, s)| intervals.data(k, &velocities).trajectory(&s.unknowns))
+            .map(|(k, s)| {
+                intervals
+                    .data(k, assembly::pair(&velocities, k))
+                    .trajectory(&s.unknowns)
+            })
             .collect();
         let knot_velocities = knots
             .iter()

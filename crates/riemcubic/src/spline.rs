@@ -4,15 +4,16 @@ use nalgebra::{
     DMatrix, DVector, Matrix3, Quaternion, SMatrix, SVector, UnitQuaternion, Vector3, U3,
 };
 
-use crate::assembly::{self, Ends, Intervals, Sensitivity};
+use crate::assembly::{self, Ends, Intervals, Pair, Sensitivity};
 use crate::block_tridiagonal::Factored;
-use crate::continuation::continuation;
 use crate::dense::{PackedChunk, PackedSegments, Polynomials, CHUNK_INTERVALS};
+use crate::descent;
 use crate::error::{Error, Result};
 use crate::hermite::{self, largest, HermiteData};
 use crate::midpoint::{self, Unknowns};
 use crate::piece::{Piece, Solved};
 use crate::right_division::right_divide_into;
+use crate::rotation_vector_spline;
 use crate::so3;
 use crate::taylor::{batch::BATCH, Accuracy, MidpointSeries, Segment, ROUGH};
 use crate::validate;
@@ -84,8 +85,10 @@ const ROUGH_C2_TARGET: f64 = 1e-5;
 const DIRECT_C2_TARGET: f64 = 1e-2;
 /// Newton steps after the accurate sweep of the joint iteration, with the last rough derivatives.
 const POLISH_ITERATIONS: usize = 4;
-/// Continuation in the data gives up below this step in its parameter.
-const MIN_CONTINUATION_STEP: f64 = 1e-3;
+/// Splines whose intervals all turn through less than this (rad), between their keyframes and
+/// at their knot velocities over their length, are taken as the joint iteration solves them;
+/// harder ones are also descended from other starts (see [`RotationSpline::interpolate`]).
+const HARD_ANGLE: f64 = std::f64::consts::FRAC_PI_2;
 /// Iterations on the model for the first guess of the knot velocities: the first from rest
 /// (the Euclidean spline of the chords; at rest the fourth-order model is the second-order
 /// one, every term along the chord), then one on the fourth-order model. On the benchmark's
@@ -966,58 +969,6 @@ impl C2Problem<'_> {
         Some((v, intervals))
     }
 
-    /// Continuation in the data: the chords between consecutive rotations (and the clamped end
-    /// velocities) scaled by `lambda` from near 0, where the first guess is excellent, to 1,
-    /// each step solved by [`Self::joint`] from the solution of the step before scaled to the
-    /// new `lambda`. Periodic data stay closed: the gap the scaling opens between the last and
-    /// the first rotation is shared out along the keyframes.
-    fn continued(&self, first_guess: &[Vector3<f64>]) -> Option<(Vec<Vector3<f64>>, Sweep)> {
-        let n = self.h.len();
-        let chords = chords(self.rotations);
-        let scaled = |lambda: f64| {
-            let mut rotations = Vec::with_capacity(n + 1);
-            rotations.push(self.rotations[0]);
-            for chord in &chords {
-                let last = rotations[rotations.len() - 1];
-                rotations.push(last * so3::exp(&(chord * lambda)));
-            }
-            if self.layout.ends == EndConditions::Periodic {
-                let gap = so3::log(&(rotations[n].inverse() * rotations[0]));
-                for (k, x) in rotations.iter_mut().enumerate().skip(1) {
-                    *x *= so3::exp(&(gap * (k as f64 / n as f64)));
-                }
-                rotations[n] = rotations[0];
-            }
-            rotations
-        };
-        let mut solved: Option<(Vec<Vector3<f64>>, Sweep)> = None;
-        let reached = continuation(0.25, 0.5, MIN_CONTINUATION_STEP, |lambda, next| {
-            let rotations = if next < 1.0 {
-                scaled(next)
-            } else {
-                self.rotations.to_vec()
-            };
-            let problem = C2Problem {
-                rotations: &rotations,
-                ..*self
-            };
-            // Clamped end velocities scale with the data; the unknown ones start from the
-            // previous solution, scaled.
-            let mut guess: Vec<Vector3<f64>> = match &solved {
-                Some((v, _)) => v.iter().map(|v| v * (next / lambda)).collect(),
-                None => first_guess.iter().map(|v| v * next).collect(),
-            };
-            if let EndConditions::Clamped { start, end } = self.layout.ends {
-                (guess[0], guess[n]) = (start * next, end * next);
-            }
-            problem
-                .joint((guess, None), MIN_DAMPING)
-                .map(|s| solved = Some(s))
-                .is_some()
-        });
-        solved.filter(|_| reached)
-    }
-
     /// Knot velocities and interval unknowns from overlapping windows of the spline, each
     /// solved on its own as a natural spline (in parallel): a first guess for the joint
     /// iteration on the whole when that fails from the model's guess. A periodic spline's
@@ -1083,25 +1034,20 @@ impl C2Problem<'_> {
         (v, unknowns)
     }
 
-    /// Newton on the knot velocities with every Hermite problem solved to convergence inside
-    /// (with its own damping and continuation), by the assembly shared with every space:
-    /// slower, but it holds on harder data. The unknowns are those of [`crate::hermite`],
-    /// shot from each interval's start.
-    fn nested(&self, v: &[Vector3<f64>]) -> Result<(Vec<Vector3<f64>>, Vec<hermite::Unknowns>)> {
-        let intervals = So3Intervals {
-            times: self.times,
-            rotations: self.rotations,
+    /// The knot rates of scipy's `RotationSpline` (its end chords over their intervals as the
+    /// natural ends; the given ones if clamped); `None` if periodic, which scipy has not.
+    fn rotation_vector_rates(&self) -> Option<Vec<Vector3<f64>>> {
+        let n = self.h.len();
+        let (start, end) = match self.layout.ends {
+            EndConditions::Natural => {
+                let chord =
+                    |k: usize| so3::log(&(self.rotations[k].inverse() * self.rotations[k + 1]));
+                (chord(0) / self.h[0], chord(n - 1) / self.h[n - 1])
+            }
+            EndConditions::Clamped { start, end } => (start, end),
+            EndConditions::Periodic => return None,
         };
-        let given = v.iter().map(dynamic).collect();
-        let (velocities, solved) =
-            assembly::knot_velocities(&intervals, self.layout.shared.ends, given)?;
-        Ok((
-            velocities.iter().map(fixed).collect(),
-            solved
-                .iter()
-                .map(|s| hermite::Unknowns::from_column_slice(s.unknowns.as_slice()))
-                .collect(),
-        ))
+        rotation_vector_spline::knot_rates(self.times, self.rotations, start, end)
     }
 
     /// The dense output of every interval of a solution.
@@ -1177,8 +1123,7 @@ fn model_guess(
 }
 
 /// The knot velocities and interval unknowns of the natural spline through a window's
-/// keyframes, by the joint iteration, continuation or the nested iteration; `None` if none
-/// converges.
+/// keyframes, by the joint iteration; `None` if it does not converge.
 fn solve_natural(
     times: &[f64],
     rotations: &[UnitQuaternion<f64>],
@@ -1194,16 +1139,8 @@ fn solve_natural(
         layout: &layout,
     };
     problem
-        .joint((velocities.clone(), None), MIN_DAMPING)
-        .or_else(|| problem.continued(&velocities))
+        .joint((velocities, None), MIN_DAMPING)
         .map(|(v, intervals)| (v, intervals.iter().map(|i| i.unknowns).collect()))
-        .or_else(|| {
-            let (v, unknowns) = problem.nested(&velocities).ok()?;
-            let unknowns = (0..unknowns.len())
-                .map(|k| midpoint::moved_to_midpoint(&problem.data(&v, k), &unknowns[k]))
-                .collect::<Option<Vec<_>>>()?;
-            Some((v, unknowns))
-        })
 }
 
 /// The intervals of a rotation spline for the shared assembly, solved by the reduced equation:
@@ -1211,6 +1148,19 @@ fn solve_natural(
 struct So3Intervals<'a> {
     times: &'a [f64],
     rotations: &'a [UnitQuaternion<f64>],
+}
+
+impl So3Intervals<'_> {
+    /// Interval `k`'s Hermite problem at knot velocities `v`.
+    fn data(&self, k: usize, [v0, v1]: Pair) -> HermiteData {
+        let h = self.length(k);
+        HermiteData {
+            x0: self.rotations[k],
+            x1: self.rotations[k + 1],
+            w0: fixed(v0) * h,
+            w1: fixed(v1) * h,
+        }
+    }
 }
 
 impl Intervals for So3Intervals<'_> {
@@ -1244,22 +1194,16 @@ impl Intervals for So3Intervals<'_> {
         )
     }
 
-    fn solve(
-        &self,
-        k: usize,
-        v: &[DVector<f64>],
-        guess: Option<DVector<f64>>,
-    ) -> Result<Sensitivity> {
+    fn solve(&self, k: usize, v: Pair, guess: Option<DVector<f64>>) -> Result<Sensitivity> {
         let h = self.length(k);
-        let v: Vec<Vector3<f64>> = v[k..k + 2].iter().map(fixed).collect();
-        let data = HermiteData {
-            x0: self.rotations[k],
-            x1: self.rotations[k + 1],
-            w0: v[0] * h,
-            w1: v[1] * h,
-        };
-        let guess = guess.map(|g| hermite::Unknowns::from_column_slice(g.as_slice()));
-        let solution = hermite::solve::<9>(&data, guess).map_err(hermite_failure(k))?;
+        let data = self.data(k, v);
+        let solution = match guess {
+            Some(g) => {
+                hermite::newton::<9>(&data, hermite::Unknowns::from_column_slice(g.as_slice()))
+            }
+            None => hermite::solve::<9>(&data, None),
+        }
+        .map_err(hermite_failure(k))?;
         let derivatives = &solution.derivatives;
         Sensitivity::new(
             DVector::from_column_slice(solution.unknowns.as_slice()),
@@ -1273,6 +1217,20 @@ impl Intervals for So3Intervals<'_> {
             interval: k,
             residual: f64::NAN,
         })
+    }
+
+    fn energy(&self, k: usize, v: Pair, unknowns: &DVector<f64>) -> Result<f64> {
+        let data = self.data(k, v);
+        let p = hermite::Unknowns::from_column_slice(unknowns.as_slice());
+        let (_, _, segments) = hermite::accurate(&data, &p, true).ok_or(Error::HermiteFailed {
+            interval: k,
+            residual: f64::NAN,
+        })?;
+        let scaled: f64 = segments
+            .iter()
+            .map(|s| s.polynomials().acceleration_energy())
+            .sum();
+        Ok(scaled / self.length(k).powi(3))
     }
 }
 
@@ -1338,7 +1296,7 @@ impl RotationSpline {
             h: &h,
             layout: &layout,
         };
-        let solved = if n > WINDOW_THRESHOLD {
+        let fast = if n > WINDOW_THRESHOLD {
             problem
                 .joint((velocities.clone(), None), IMPATIENT_DAMPING)
                 .or_else(|| {
@@ -1348,25 +1306,73 @@ impl RotationSpline {
         } else {
             problem.joint((velocities.clone(), None), MIN_DAMPING)
         }
-        .or_else(|| problem.continued(&velocities));
-        let (velocities, dense) = match solved {
-            Some((velocities, intervals)) => (
-                velocities,
-                PackedSegments::new(
-                    intervals
-                        .into_intervals()
-                        .zip(rotations)
-                        .map(|(i, x0)| i.dense.into_solved(x0))
-                        .collect(),
-                ),
-            ),
-            None => {
-                let (velocities, unknowns) = problem.nested(&velocities)?;
-                let dense = problem.pieces(&velocities, &unknowns)?;
-                (velocities, dense)
+        .map(|(velocities, intervals)| {
+            let dense = intervals
+                .into_intervals()
+                .zip(rotations)
+                .map(|(i, x0)| i.dense.into_solved(x0))
+                .collect();
+            Self::assemble(times, velocities, PackedSegments::new(dense))
+        });
+        if let Some(fast) = &fast {
+            if !fast.is_hard(rotations) {
+                return Ok(fast.clone());
             }
-        };
-        Ok(Self::assemble(times, velocities, dense))
+        }
+        // Hard data: the joint iteration's critical point need not be the minimum. Descend
+        // from the model's guess and from scipy's curve, and keep the lowest of those minima
+        // and the joint iteration's solution.
+        let mut starts = vec![(
+            velocities.iter().map(dynamic).collect(),
+            descent::Start::Scratch,
+        )];
+        if let Some(rates) = problem.rotation_vector_rates() {
+            let chords = chords(rotations);
+            let guesses = (0..n)
+                .map(|k| {
+                    let (w0, w1) = (rates[k] * h[k], rates[k + 1] * h[k]);
+                    let guess = rotation_vector_spline::piece_guess(&chords[k], &w0, &w1);
+                    DVector::from_column_slice(&guess)
+                })
+                .collect();
+            starts.push((
+                rates.iter().map(dynamic).collect(),
+                descent::Start::Guesses(guesses),
+            ));
+        }
+        let intervals = So3Intervals { times, rotations };
+        let descended = descent::lowest(&intervals, &layout.shared, starts);
+        match (fast, descended) {
+            (Some(fast), Ok(lowest)) if fast.energy() <= lowest.energy => Ok(fast),
+            (Some(fast), Err(_)) => Ok(fast),
+            (_, Ok(lowest)) => {
+                let velocities: Vec<Vector3<f64>> = lowest.velocities.iter().map(fixed).collect();
+                let unknowns: Vec<hermite::Unknowns> = lowest
+                    .solved
+                    .iter()
+                    .map(|s| hermite::Unknowns::from_column_slice(s.unknowns.as_slice()))
+                    .collect();
+                let dense = problem.pieces(&velocities, &unknowns)?;
+                Ok(Self::assemble(times, velocities, dense))
+            }
+            (None, Err(error)) => Err(error),
+        }
+    }
+
+    /// Whether the spline is hard enough that the joint iteration may have found a critical
+    /// point above the minimum: an interval turns through more than [`HARD_ANGLE`] between its
+    /// keyframes, or its knot velocities do over its length.
+    fn is_hard(&self, rotations: &[UnitQuaternion<f64>]) -> bool {
+        let chords = chords(rotations);
+        (0..chords.len()).any(|k| {
+            let h = self.times[k + 1] - self.times[k];
+            let v = &self.knot_velocities;
+            chords[k]
+                .norm()
+                .max(h * v[k].norm())
+                .max(h * v[k + 1].norm())
+                > HARD_ANGLE
+        })
     }
 
     fn assemble(times: &[f64], knot_velocities: Vec<Vector3<f64>>, dense: PackedSegments) -> Self {

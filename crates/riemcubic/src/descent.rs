@@ -1,0 +1,309 @@
+//! The C2 spline as the minimiser of `Phi` over the knot velocities, shared by every space.
+//!
+//! With the keyframes fixed, `Phi(v) = sum_k Phi_k(v_k, v_(k+1))` is the energy of the Hermite
+//! spline through them with knot velocities `v`, and its gradient is twice the C2 residuals of
+//! [`Layout::residuals`] (`dPhi/dv_k = 2 (w'(t_k^-) - w'(t_k^+))`, natural ends as zero outer
+//! accelerations), so its Hessian is twice their block tridiagonal Jacobian. A Levenberg-Marquardt
+//! iteration on that Newton system takes only steps that lower `Phi` (or, once `Phi`'s changes
+//! fall below its rounding, the residuals), so it converges to a minimum from any start where
+//! the Hermite pieces exist, instead of to whichever critical point is nearest. Each trial's
+//! pieces are solved by Newton from their first-order prediction alone: a step whose pieces do
+//! not solve that way is too long and is shortened, which keeps each piece in its winding class.
+//! From several starts the lowest minimum wins.
+
+use nalgebra::{DMatrix, DVector, Dyn};
+use rayon::prelude::*;
+
+use crate::assembly::{pair, Ends, Intervals, Layout, Linearisation, Pair, Sensitivity};
+use crate::block_tridiagonal::BlockTridiagonal;
+use crate::continuation::continuation;
+use crate::error::{Error, Result};
+
+/// C2 residuals relative to this (with the intervals' acceleration scales as floor) end the
+/// iteration.
+const C2_TARGET: f64 = 1e-13;
+/// C2 residuals relative to this count as converged.
+pub(crate) const C2_ACCEPT: f64 = 1e-10;
+/// A piece followed to new knot velocities gives up below this step of its continuation.
+const MIN_FOLLOW_STEP: f64 = 1.0 / 64.0;
+/// Steps tried, accepted or not, from one start.
+const MAX_TRIALS: usize = 500;
+/// The damping that is first tried once a Newton step is rejected, and the largest: beyond it
+/// a step is about `1e-12` of the gradient step and the iteration has stalled.
+const MIN_DAMPING: f64 = 1e-4;
+const MAX_DAMPING: f64 = 1e12;
+/// An accepted step must lower `Phi` by at least this fraction of the model's prediction.
+const SUFFICIENT_DECREASE: f64 = 1e-4;
+/// `Phi` is summed from interval energies each good to about this, relative: changes below it
+/// are rounding, and the residuals judge such steps instead.
+const ENERGY_ROUNDING: f64 = 1e-12;
+
+/// How an iterate's intervals are solved.
+pub(crate) enum Start<'a> {
+    /// Each by its own solve from scratch.
+    Scratch,
+    /// Each from the given unknowns, else from scratch.
+    Guesses(Vec<DVector<f64>>),
+    /// Each followed from its solution in this iterate.
+    Follow(&'a Iterate),
+}
+
+/// Interval `k` solved at the knot velocities `to`, followed from its solution in `it`: by
+/// Newton from the first-order prediction, and where that fails by continuation along the
+/// straight line between the two pairs of velocities, each step predicted from the last
+/// solution. So the piece stays in its winding class; `Err` if the path folds.
+fn follow<I: Intervals>(intervals: &I, k: usize, it: &Iterate, to: Pair) -> Result<Sensitivity> {
+    let h = intervals.length(k);
+    let from = pair(&it.velocities, k);
+    let change = [to[0] - from[0], to[1] - from[1]];
+    let mut current = it.solved[k].clone();
+    let mut error = None;
+    let reached = continuation(1.0, 1.0, MIN_FOLLOW_STEP, |lambda, next| {
+        let step = next - lambda;
+        let guess = current.predict(&(&change[0] * step), &(&change[1] * step), h);
+        let v = if next >= 1.0 {
+            [to[0].clone(), to[1].clone()]
+        } else {
+            [from[0] + &change[0] * next, from[1] + &change[1] * next]
+        };
+        match intervals.solve(k, [&v[0], &v[1]], Some(guess)) {
+            Ok(solved) => {
+                current = solved;
+                true
+            }
+            Err(e) => {
+                error = Some(e);
+                false
+            }
+        }
+    });
+    if reached {
+        Ok(current)
+    } else {
+        Err(error.unwrap_or(Error::HermiteFailed {
+            interval: k,
+            residual: f64::NAN,
+        }))
+    }
+}
+
+/// One iterate: knot velocities, each interval's solution and energy, and the C2 residuals.
+pub(crate) struct Iterate {
+    pub velocities: Vec<DVector<f64>>,
+    pub solved: Vec<Sensitivity>,
+    /// `Phi` of the Hermite spline through the keyframes with these knot velocities.
+    pub energy: f64,
+    residuals: Vec<DVector<f64>>,
+    system: BlockTridiagonal<Dyn>,
+    norm2: f64,
+    /// The knot (index among the unknown ones) of the largest relative residual, and its size.
+    worst: usize,
+    relative: f64,
+}
+
+impl Iterate {
+    /// Solves every interval at `velocities`: from scratch (as the interval's own solve
+    /// chooses) at a start, or followed from the solution of the iterate `from`. `Err` names
+    /// an interval that does not solve.
+    fn at<I: Intervals + Sync>(
+        intervals: &I,
+        layout: &Layout,
+        velocities: Vec<DVector<f64>>,
+        from: Start<'_>,
+    ) -> Result<Self> {
+        let n = intervals.count();
+        let solved: Vec<(Sensitivity, f64)> = (0..n)
+            .into_par_iter()
+            .map(|k| {
+                let v = pair(&velocities, k);
+                let solved = match &from {
+                    Start::Scratch => intervals.solve(k, v, None)?,
+                    Start::Guesses(guesses) => intervals
+                        .solve(k, v, Some(guesses[k].clone()))
+                        .or_else(|_| intervals.solve(k, v, None))?,
+                    Start::Follow(it) => follow(intervals, k, it, v)?,
+                };
+                let energy = intervals.energy(k, v, &solved.unknowns)?;
+                Ok((solved, energy))
+            })
+            .collect::<Result<_>>()?;
+        let energy = solved.iter().map(|(_, e)| e).sum();
+        let solved: Vec<Sensitivity> = solved.into_iter().map(|(s, _)| s).collect();
+        let lin: Vec<&Linearisation> = solved.iter().map(|s| &s.linearisation).collect();
+        let d = Dyn(intervals.dimension());
+        let (residuals, system, scales) = layout.assemble(&lin, d);
+        let norm2 = residuals.iter().map(|r| r.norm_squared()).sum();
+        let (worst, relative) = residuals
+            .iter()
+            .zip(&scales)
+            .map(|(r, s)| r.amax() / s)
+            .enumerate()
+            .fold((0, 0.0), |best, (i, x)| {
+                if x > best.1 || x.is_nan() {
+                    (i, x)
+                } else {
+                    best
+                }
+            });
+        Ok(Self {
+            velocities,
+            solved,
+            energy,
+            residuals,
+            system,
+            norm2,
+            worst,
+            relative,
+        })
+    }
+
+    /// The error naming the knot of the largest C2 residual.
+    fn failure(&self, layout: &Layout) -> Error {
+        Error::SplineFailed {
+            knot: layout.unknown_knots().start + self.worst,
+            residual: self.residuals[self.worst].amax(),
+        }
+    }
+
+    /// Whether the C2 conditions hold to the accepted tolerance.
+    pub fn converged(&self) -> bool {
+        self.relative <= C2_ACCEPT
+    }
+
+    /// The step `-(J + damping D)^-1 r`, with `J` the residuals' Jacobian (half the Hessian of
+    /// `Phi`) and `D` the chord model's diagonal `4 (1/h_(k-1) + 1/h_k)` at each knot, which
+    /// makes `damping` the same at every time scale. `None` if the system is singular.
+    fn step(&self, layout: &Layout, lengths: &[f64], damping: f64) -> Option<Vec<DVector<f64>>> {
+        let mut system = BlockTridiagonal {
+            lower: self.system.lower.clone(),
+            diag: self.system.diag.clone(),
+            upper: self.system.upper.clone(),
+        };
+        if damping > 0.0 {
+            for (diag, k) in system.diag.iter_mut().zip(layout.unknown_knots()) {
+                let (before, after) = layout.neighbours(k);
+                let weight: f64 = [before, after]
+                    .iter()
+                    .flatten()
+                    .map(|&i| 4.0 / lengths[i])
+                    .sum();
+                let d = diag.nrows();
+                *diag += DMatrix::identity(d, d) * (damping * weight);
+            }
+        }
+        let rhs: Vec<DVector<f64>> = self.residuals.iter().map(|r| -r).collect();
+        let step = layout.factor(&system)?.solve(&rhs)?;
+        step.iter()
+            .all(|s| s.iter().all(|x| x.is_finite()))
+            .then_some(step)
+    }
+
+    /// The change of `Phi / 2` that its quadratic model predicts for `step`: `r.s + s.J s / 2`.
+    fn predicted(&self, layout: &Layout, step: &[DVector<f64>]) -> f64 {
+        let n = step.len();
+        let cyclic = layout.ends == Ends::Periodic;
+        let mut total = 0.0;
+        for i in 0..n {
+            let mut js = &self.system.diag[i] * &step[i];
+            if i > 0 || (cyclic && n > 1) {
+                js += &self.system.lower[i] * &step[(i + n - 1) % n];
+            }
+            if i + 1 < n || (cyclic && n > 1) {
+                js += &self.system.upper[i] * &step[(i + 1) % n];
+            }
+            total += self.residuals[i].dot(&step[i]) + 0.5 * step[i].dot(&js);
+        }
+        total
+    }
+}
+
+/// The minimum of `Phi` reached from the knot velocities `start` (given ones included), with
+/// the intervals there solved as `from` says. `Err` names the knot of the largest C2
+/// residual where the descent stalls, or the interval whose Hermite problem does not solve at
+/// the start.
+pub(crate) fn descend<I: Intervals + Sync>(
+    intervals: &I,
+    layout: &Layout,
+    start: Vec<DVector<f64>>,
+    from: Start<'_>,
+) -> Result<Iterate> {
+    let lengths: Vec<f64> = (0..intervals.count())
+        .map(|k| intervals.length(k))
+        .collect();
+    let mut it = Iterate::at(intervals, layout, start, from)?;
+    // Newton's step first; damping only once a step is rejected.
+    let mut damping = 0.0_f64;
+    for _ in 0..MAX_TRIALS {
+        if it.relative <= C2_TARGET || damping > MAX_DAMPING {
+            break;
+        }
+        let raised = (damping * 4.0).max(MIN_DAMPING);
+        let Some(step) = it.step(layout, &lengths, damping) else {
+            damping = raised;
+            continue;
+        };
+        let predicted = it.predicted(layout, &step);
+        if predicted.is_nan() || predicted >= 0.0 {
+            // Not a descent direction: the Hessian is not positive definite along it.
+            damping = raised;
+            continue;
+        }
+        let trial = layout.apply(&it.velocities, &step, 1.0);
+        let Ok(next) = Iterate::at(intervals, layout, trial, Start::Follow(&it)) else {
+            damping = raised;
+            continue;
+        };
+        let actual = (next.energy - it.energy) / 2.0;
+        let rounding = ENERGY_ROUNDING * it.energy.abs().max(next.energy.abs());
+        let lower = actual <= SUFFICIENT_DECREASE * predicted;
+        let flat = actual.abs() <= rounding && predicted.abs() <= rounding;
+        if lower || (flat && next.norm2 < it.norm2) {
+            let ratio = actual / predicted;
+            it = next;
+            if flat || ratio > 0.5 {
+                damping = if damping / 4.0 < MIN_DAMPING {
+                    0.0
+                } else {
+                    damping / 4.0
+                };
+            } else if ratio < 0.25 {
+                damping = raised;
+            }
+        } else {
+            damping = raised;
+        }
+    }
+    if !it.converged() {
+        return Err(it.failure(layout));
+    }
+    Ok(it)
+}
+
+/// The lowest of the minima reached from each of `starts`; `Err` is the first start's error
+/// if none converges.
+pub(crate) fn lowest<I: Intervals + Sync>(
+    intervals: &I,
+    layout: &Layout,
+    starts: impl IntoIterator<Item = (Vec<DVector<f64>>, Start<'static>)>,
+) -> Result<Iterate> {
+    let mut best: Option<Iterate> = None;
+    let mut first_error = None;
+    for (start, from) in starts {
+        match descend(intervals, layout, start, from) {
+            Ok(it) => {
+                if best.as_ref().is_none_or(|b| it.energy < b.energy) {
+                    best = Some(it);
+                }
+            }
+            Err(e) => {
+                first_error.get_or_insert(e);
+            }
+        }
+    }
+    best.ok_or_else(|| {
+        first_error.unwrap_or(Error::SplineFailed {
+            knot: 0,
+            residual: f64::NAN,
+        })
+    })
+}
