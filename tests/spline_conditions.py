@@ -25,6 +25,7 @@ TOLERANCE = 1e-9
 SOLVER_ERROR = re.compile(
     r"^the Hermite solve on interval (?P<interval>\d+) did not converge \(residual \S+\)$"
     r"|^the C2 conditions did not converge at knot (?P<knot>\d+) \(residual \S+\)$"
+    r"|^interval (?P<reach>\d+) would need \|w\| h = \S+ rad at a knot, beyond the \S+ rad \(five turns\) .+$"
 )
 INTERIOR = np.array([1e-3, 0.1, 0.37, 0.5, 0.81, 0.999])
 FLOW_STEPS = 16
@@ -35,8 +36,9 @@ def check_solver_error(error: Exception, n_knots: int) -> str:
     message = str(error)
     match = SOLVER_ERROR.match(message)
     assert match, f"SolverError message not in the documented form: {message!r}"
-    if match["interval"] is not None:
-        assert int(match["interval"]) < n_knots - 1, message
+    interval = match["interval"] or match["reach"]
+    if interval is not None:
+        assert int(interval) < n_knots - 1, message
         return "interval"
     assert int(match["knot"]) < n_knots, message
     return "knot"

@@ -51,7 +51,7 @@ fn pool(workers: isize) -> PyResult<Arc<rayon::ThreadPool>> {
 
 fn to_py_err(error: Error) -> PyErr {
     match error {
-        Error::HermiteFailed { .. } | Error::SplineFailed { .. } => {
+        Error::HermiteFailed { .. } | Error::BeyondReach { .. } | Error::SplineFailed { .. } => {
             SolverError::new_err(error.to_string())
         }
         _ => PyValueError::new_err(error.to_string()),

@@ -123,6 +123,14 @@ pub enum Error {
         /// The residual reached (max-norm, scaled velocity and rotation in radians).
         residual: f64,
     },
+    /// The Hermite problem on one knot interval asks for more turns than the solver follows
+    /// ([`crate::MAX_TURN`]): keyframes too close in time for the rotation between them.
+    BeyondReach {
+        /// The interval index `k` (between knots `k` and `k + 1`).
+        interval: usize,
+        /// The larger of `|w| h` at its two knots (rad).
+        turn: f64,
+    },
     /// The C2 conditions of an interpolating spline did not converge.
     SplineFailed {
         /// The knot with the largest C2 residual.
@@ -214,6 +222,13 @@ impl fmt::Display for Error {
             Error::HermiteFailed { interval, residual } => write!(
                 f,
                 "the Hermite solve on interval {interval} did not converge (residual {residual:e})"
+            ),
+            Error::BeyondReach { interval, turn } => write!(
+                f,
+                "interval {interval} would need |w| h = {turn:.3e} rad at a knot, beyond the {:.1} \
+                 rad (five turns) the Hermite solver follows: keyframes near it are too close in \
+                 time for the rotation between them",
+                crate::MAX_TURN
             ),
             Error::SplineFailed { knot, residual } => write!(
                 f,

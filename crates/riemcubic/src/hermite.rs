@@ -4,7 +4,8 @@
 //! velocities `W0`, `W1`, find `A0 = W'(0)` and the constant `C` of `W'' = W' x W + C` such that
 //! `W(1) = W1` and `x(1) = x1`. Newton shooting with the Jacobian from the variational
 //! equations, started at the Lie-algebra cubic corrected to fourth order in the data; damped by
-//! backtracking, and if that fails, continued in the data from the trivial problem.
+//! backtracking, and if that fails, continued in the data from the trivial problem, or along
+//! smooth curves meeting the data (beyond `|W|` of about 2 pi, where the first path folds).
 
 use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
 
@@ -13,9 +14,25 @@ use crate::continuation;
 use crate::lanes::{avx_and_fma, F64x4};
 use crate::lanes::{splat_vector, F64x2x2, Lanes};
 use crate::newton;
+use crate::rotation_vector_spline::RotationVectorCubic;
 use crate::so3;
 use crate::symmetries;
 use crate::taylor::{self, Accuracy, Segment, State, ACCURATE, ROUGH};
+
+/// The largest `|w| h` (rad) at either knot of an interval that the Hermite solver of SO(3)
+/// takes on: five turns. Up to four it is tested to solve; beyond, the paths it follows fold
+/// ever more often and each try costs more, so the data is refused at once.
+pub const MAX_TURN: f64 = 10.0 * std::f64::consts::PI;
+
+/// `Err` with the larger of `|W0|` and `|W1|` if that exceeds [`MAX_TURN`].
+pub(crate) fn within_reach(data: &HermiteData) -> Result<(), f64> {
+    let turn = data.w0.norm().max(data.w1.norm());
+    if turn > MAX_TURN {
+        Err(turn)
+    } else {
+        Ok(())
+    }
+}
 
 /// Residuals below this (times the data's velocity scale) end the iteration.
 pub(crate) const TARGET: f64 = 1e-14;
@@ -625,9 +642,116 @@ fn continued<const D: usize>(data: &HermiteData) -> Result<HermiteSolution<D>, f
     )
 }
 
+/// First, largest and smallest steps of [`along_cubic`] in the head's length.
+const FIRST_HEAD: f64 = 0.125;
+const MAX_HEAD_STEP: f64 = 0.25;
+const MIN_HEAD_STEP: f64 = 1.0 / 256.0;
+
+/// Windings of the rotation-vector cubics [`along_cubic`] follows, in the order tried, about
+/// the one nearest the data's mean velocity.
+const WINDINGS: [f64; 7] = [0.0, -1.0, 1.0, -2.0, 2.0, -3.0, 3.0];
+
+/// Continuation along smooth curves that meet the data, the interval's
+/// [`RotationVectorCubic`]s: the head `[0, sigma]` of one is a Hermite problem of its own,
+/// nearly the Lie-algebra cubic for small `sigma`, and each longer head is solved from the last
+/// one's solution in unscaled time (`W'(0) / sigma^2`, `C / sigma^3`). Where the path of
+/// solutions folds before `sigma = 1` (speeds beyond about 2 pi), the same is tried on the
+/// time-reversed problem, then on the cubics of the next windings of the chord.
+pub(crate) fn along_cubic<const D: usize>(data: &HermiteData) -> Result<HermiteSolution<D>, f64> {
+    // Reversed, `x(1 - s)` has velocity `-W(1 - s)`, so `W'(0) = W'_rev(1)` and `C = -C_rev`.
+    let reversed = HermiteData {
+        x0: data.x1,
+        x1: data.x0,
+        w0: -data.w1,
+        w1: -data.w0,
+    };
+    let mut best = f64::INFINITY;
+    for winding in WINDINGS {
+        let forwards = along_winding::<D>(data, winding);
+        let solved = forwards.or_else(|first| {
+            let back = along_winding::<6>(&reversed, winding).map_err(|r| first.min(r))?;
+            let c = -back.unknowns.fixed_rows::<3>(3);
+            newton::<D>(data, unknowns(&back.end_acceleration, &c))
+        });
+        match solved {
+            Ok(solved) => return Ok(solved),
+            Err(residual) => best = best.min(residual),
+        }
+    }
+    Err(best)
+}
+
+/// [`along_cubic`] on the cubic that ends at the chord's rotation vector lengthened by
+/// `2 pi (j + winding)` about its axis, where `j` makes it nearest the mean velocity
+/// `(W0 + W1) / 2` (which a smooth cubic's end is near).
+fn along_winding<const D: usize>(
+    data: &HermiteData,
+    winding: f64,
+) -> Result<HermiteSolution<D>, f64> {
+    use std::f64::consts::TAU;
+    let chord = data.chord();
+    let mean = (data.w0 + data.w1) / 2.0;
+    let axis = chord
+        .try_normalize(f64::EPSILON)
+        .unwrap_or_else(|| mean.try_normalize(f64::EPSILON).unwrap_or_else(Vector3::x));
+    let nearest = ((mean.dot(&axis) - chord.norm()) / TAU).round();
+    let end = chord + axis * (TAU * (nearest + winding));
+    following(data, &RotationVectorCubic::new(&end, &data.w0, &data.w1))
+}
+
+/// [`along_cubic`] on one cubic, which must meet the data.
+pub(crate) fn following<const D: usize>(
+    data: &HermiteData,
+    cubic: &RotationVectorCubic,
+) -> Result<HermiteSolution<D>, f64> {
+    let head = |sigma: f64| {
+        if sigma >= 1.0 {
+            return *data;
+        }
+        let (r, w) = cubic.at(sigma);
+        HermiteData {
+            x0: data.x0,
+            x1: data.x0 * so3::exp(&r),
+            w0: data.w0 * sigma,
+            w1: w * sigma,
+        }
+    };
+    let mut last: Option<(f64, HermiteSolution<D>)> = None;
+    let mut best = f64::INFINITY;
+    let reached =
+        continuation::continuation(FIRST_HEAD, MAX_HEAD_STEP, MIN_HEAD_STEP, |_, next| {
+            let problem = head(next);
+            let guess = match &last {
+                None => problem.first_guess(),
+                Some((sigma, solved)) => {
+                    let ratio = next / sigma;
+                    let mut p = solved.unknowns;
+                    p.fixed_rows_mut::<3>(0).scale_mut(ratio * ratio);
+                    p.fixed_rows_mut::<3>(3).scale_mut(ratio * ratio * ratio);
+                    p
+                }
+            };
+            match newton::<D>(&problem, guess) {
+                Ok(solved) => {
+                    last = Some((next, solved));
+                    true
+                }
+                Err(residual) => {
+                    best = best.min(residual);
+                    false
+                }
+            }
+        });
+    match last {
+        Some((_, solved)) if reached => Ok(solved),
+        _ => Err(best),
+    }
+}
+
 /// Solves the Hermite problem from `guess`; if `None`, from the fourth-order guess, or where
 /// Newton fails from it (large data, beyond the reach of the series), from the second-order
-/// cubic. `Err` carries the smallest residual reached.
+/// cubic, then by continuation from rest, then along rotation-vector cubics. `Err` carries
+/// the smallest residual reached.
 pub(crate) fn solve<const D: usize>(
     data: &HermiteData,
     guess: Option<Unknowns>,
@@ -638,7 +762,9 @@ pub(crate) fn solve<const D: usize>(
             newton::<D>(data, data.second_order_guess()).map_err(|second| first.min(second))
         }),
     };
-    first.or_else(|first| continued::<D>(data).map_err(|second| first.min(second)))
+    first
+        .or_else(|first| continued::<D>(data).map_err(|second| first.min(second)))
+        .or_else(|first| along_cubic::<D>(data).map_err(|second| first.min(second)))
 }
 
 #[cfg(test)]
@@ -680,6 +806,28 @@ pub(crate) mod tests {
             let (residual, _, _) = accurate(&data, &solution.unknowns, false).unwrap();
             assert!(residual.amax() < 1e-12);
         }
+    }
+
+    #[test]
+    fn converges_up_to_four_turns_per_interval() {
+        // Relative rotations up to pi - 1e-9 and |W| up to 8 pi: beyond 2 pi the continuation
+        // from rest folds on some intervals and the rotation-vector cubics are followed. A few
+        // in a thousand (2 of 2000 seeds) still fold on every cubic tried and raise.
+        use std::f64::consts::PI;
+        let mut raised = 0;
+        for seed in 0..400 {
+            let data = random_data(seed, PI - 1e-9, 8.0 * PI);
+            let Ok(solution) = solve::<6>(&data, None) else {
+                raised += 1;
+                continue;
+            };
+            let (residual, _, _) = accurate(&data, &solution.unknowns, false).unwrap();
+            assert!(
+                residual.amax() < ACCEPT * data.velocity_scale(),
+                "seed {seed}"
+            );
+        }
+        assert!(raised <= 1, "{raised} of 400 raised");
     }
 
     #[test]

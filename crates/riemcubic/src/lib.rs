@@ -65,6 +65,7 @@ mod taylor;
 mod validate;
 
 pub use error::{Error, Result};
+pub use hermite::MAX_TURN;
 pub use manifold::{Euclidean, Hyperbolic, Manifold, Sphere, MEMBERSHIP_TOLERANCE};
 pub use manifold_spline::{CurveQuantity, ManifoldEnds, ManifoldSpline};
 pub use pose::{PoseEnds, PoseSpline};

@@ -568,7 +568,13 @@ pub(crate) fn solve(data: &[HermiteData]) -> impl Iterator<Item = Result<Solved,
                         .map_err(|second| first.min(second))
                 })
                 .map(|(_, solved)| solved)
-                .or_else(|first| continued(data).map_err(|second| first.min(second))),
+                .or_else(|first| continued(data).map_err(|second| first.min(second)))
+                .or_else(|first| {
+                    hermite::along_cubic::<6>(data)
+                        .and_then(|solved| newton_from(data, &solved.unknowns))
+                        .map(|(_, solved)| solved)
+                        .map_err(|second| first.min(second))
+                }),
         })
 }
 

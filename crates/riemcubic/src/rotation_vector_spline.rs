@@ -127,15 +127,63 @@ pub(crate) fn knot_rates(
         .then_some(knots)
 }
 
-/// The unknowns `(W'(0), C)` of the Hermite problem (scaled time) that start Newton on the
-/// Riemannian cubic nearest the rotation-vector cubic of the interval with chord `r` and scaled
-/// knot velocities `w0`, `w1`: that cubic `R(s) = C0 s^3 + C1 s^2 + w0 s` has `W'(0) = 2 C1`
-/// and `W''(0) = 6 C0 - w0 x C1`, and the reduced equation `W'' = W' x W + C` gives `C`.
-pub(crate) fn piece_guess(r: &Vector3<f64>, w0: &Vector3<f64>, w1: &Vector3<f64>) -> [f64; 6] {
-    let end = rotvec_dot_per_rate(r) * w1;
-    let c0 = -2.0 * r + w0 + end;
-    let c1 = 3.0 * r - 2.0 * w0 - end;
-    let a0 = 2.0 * c1;
-    let c = 6.0 * c0 - w0.cross(&c1) - a0.cross(w0);
-    [a0.x, a0.y, a0.z, c.x, c.y, c.z]
+/// The rotation-vector cubic of one interval in scaled time: `r(s) = c0 s^3 + c1 s^2 + w0 s`,
+/// the rotation vector of `x0^-1 x(s)`, from `r(0) = 0` with body velocity `w0` to `r(1) =`
+/// the chord with body velocity `w1` (scipy's piece, with its rates). A smooth curve meeting
+/// the Hermite data, whose heads `[0, sigma]` are Hermite problems trivial for small `sigma`.
+pub(crate) struct RotationVectorCubic {
+    w0: Vector3<f64>,
+    c0: Vector3<f64>,
+    c1: Vector3<f64>,
+}
+
+impl RotationVectorCubic {
+    /// The cubic with chord `r` and scaled knot velocities `w0`, `w1`.
+    pub fn new(r: &Vector3<f64>, w0: &Vector3<f64>, w1: &Vector3<f64>) -> Self {
+        let end = rotvec_dot_per_rate(r) * w1;
+        Self {
+            w0: *w0,
+            c0: -2.0 * r + w0 + end,
+            c1: 3.0 * r - 2.0 * w0 - end,
+        }
+    }
+
+    /// The rotation vector and the body velocity at `s`.
+    pub fn at(&self, s: f64) -> (Vector3<f64>, Vector3<f64>) {
+        let r = ((self.c0 * s + self.c1) * s + self.w0) * s;
+        let r_dot = (self.c0 * (3.0 * s) + self.c1 * 2.0) * s + self.w0;
+        (r, rate_per_rotvec_dot(&r) * r_dot)
+    }
+
+    /// The unknowns `(W'(0), C)` of the Hermite problem that start Newton on the Riemannian
+    /// cubic nearest this curve: `W'(0) = 2 c1` and `W''(0) = 6 c0 - w0 x c1`, and the reduced
+    /// equation `W'' = W' x W + C` gives `C`.
+    pub fn unknowns(&self) -> [f64; 6] {
+        let a0 = 2.0 * self.c1;
+        let c = 6.0 * self.c0 - self.w0.cross(&self.c1) - a0.cross(&self.w0);
+        [a0.x, a0.y, a0.z, c.x, c.y, c.z]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cubic_meets_its_data_and_its_derivative_is_its_velocity() {
+        let r = Vector3::new(1.2, -0.7, 2.1);
+        let (w0, w1) = (Vector3::new(3.0, 1.0, -2.0), Vector3::new(-4.0, 0.5, 6.0));
+        let cubic = RotationVectorCubic::new(&r, &w0, &w1);
+        let (start, v0) = cubic.at(0.0);
+        let (end, v1) = cubic.at(1.0);
+        assert!(start.norm() == 0.0 && (v0 - w0).norm() < 1e-14);
+        assert!((end - r).norm() < 1e-14 && (v1 - w1).norm() < 1e-13);
+        // The body velocity is x^-1 x' of x = exp(r(s)), by central differences.
+        let s = 0.37;
+        let d = 1e-6;
+        let (a, _) = cubic.at(s - d);
+        let (b, _) = cubic.at(s + d);
+        let numeric = so3::log(&(so3::exp(&a).inverse() * so3::exp(&b))) / (2.0 * d);
+        assert!((numeric - cubic.at(s).1).norm() < 1e-7);
+    }
 }

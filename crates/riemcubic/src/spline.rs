@@ -13,7 +13,7 @@ use crate::hermite::{self, largest, HermiteData};
 use crate::midpoint::{self, Unknowns};
 use crate::piece::{Piece, Solved};
 use crate::right_division::right_divide_into;
-use crate::rotation_vector_spline;
+use crate::rotation_vector_spline::{self, RotationVectorCubic};
 use crate::so3;
 use crate::taylor::{batch::BATCH, Accuracy, MidpointSeries, Segment, ROUGH};
 use crate::validate;
@@ -1197,6 +1197,7 @@ impl Intervals for So3Intervals<'_> {
     fn solve(&self, k: usize, v: Pair, guess: Option<DVector<f64>>) -> Result<Sensitivity> {
         let h = self.length(k);
         let data = self.data(k, v);
+        hermite::within_reach(&data).map_err(|turn| Error::BeyondReach { interval: k, turn })?;
         let solution = match guess {
             Some(g) => {
                 hermite::newton::<9>(&data, hermite::Unknowns::from_column_slice(g.as_slice()))
@@ -1244,6 +1245,10 @@ impl RotationSpline {
     ) -> Result<Self> {
         validate::keyframes(times, rotations.len())?;
         validate::vectors("angular_velocities", angular_velocities, times.len())?;
+        for k in 0..times.len() - 1 {
+            hermite::within_reach(&interval_data(times, rotations, angular_velocities, k))
+                .map_err(|turn| Error::BeyondReach { interval: k, turn })?;
+        }
         let dense = solve_packed(times.len() - 1, |intervals| {
             let data: Vec<HermiteData> = intervals
                 .clone()
@@ -1327,12 +1332,18 @@ impl RotationSpline {
             descent::Start::Scratch,
         )];
         if let Some(rates) = problem.rotation_vector_rates() {
+            // Each piece followed along scipy's from a short head of it, so in its winding.
             let chords = chords(rotations);
             let guesses = (0..n)
+                .into_par_iter()
                 .map(|k| {
-                    let (w0, w1) = (rates[k] * h[k], rates[k + 1] * h[k]);
-                    let guess = rotation_vector_spline::piece_guess(&chords[k], &w0, &w1);
-                    DVector::from_column_slice(&guess)
+                    let data = interval_data(times, rotations, &rates, k);
+                    let cubic = RotationVectorCubic::new(&chords[k], &data.w0, &data.w1);
+                    let guess = hermite::within_reach(&data)
+                        .ok()
+                        .and_then(|()| hermite::following::<6>(&data, &cubic).ok())
+                        .map_or_else(|| cubic.unknowns().into(), |solved| solved.unknowns);
+                    DVector::from_column_slice(guess.as_slice())
                 })
                 .collect();
             starts.push((
