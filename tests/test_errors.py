@@ -49,7 +49,7 @@ def test_bad_query_times(hermite):
     spline = RotationSpline(TIMES, ROTATIONS, W if hermite else None)
     with pytest.raises(ValueError, match=r"`t\[1\]` is not finite"):
         spline([0.5, np.nan])
-    with pytest.raises(ValueError, match=r"`t\[2\]` = 3.5 is outside the spline's span \[0, 3\]"):
+    with pytest.raises(ValueError, match=r"`t\[2\]` = 3.5 is outside the spline's span \[0\.0, 3\.0\]"):
         spline.angular_velocity([0.5, 1.0, 3.5])
     with pytest.raises(ValueError, match=r"`t\[0\]` = -1"):
         spline(-1.0)

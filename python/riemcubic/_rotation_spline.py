@@ -95,6 +95,7 @@ class RotationSpline:
         rots = check.rotations(rotations, t.size)
         frame = check.frame(frame)
         quats = np.ascontiguousarray(rots.as_quat())
+        self._rotations = rots
         if angular_velocities is not None:
             if bc is not None or end_angular_velocities is not None:
                 raise ValueError("`bc` and `end_angular_velocities` do not apply when `angular_velocities` are given")
@@ -124,12 +125,19 @@ class RotationSpline:
     def _from_core(cls, core: RotationSplineCore, kind: str) -> RotationSpline:
         spline = cls.__new__(cls)
         spline._core, spline._kind = core, kind
+        # The keyframes of a spline built elsewhere (a pose's orientation) are its knot values.
+        spline._rotations = Rotation.from_quat(core.evaluate(core.times(), "rotation", "body"))
         return spline
 
     @property
     def times(self) -> np.ndarray:
         """Knot times (s), shape (N,)."""
         return self._core.times()
+
+    @property
+    def rotations(self) -> Rotation:
+        """Keyframe rotations, length N, as given."""
+        return self._rotations
 
     @property
     def kind(self) -> str:
@@ -141,12 +149,12 @@ class RotationSpline:
         values = self._core.evaluate(arr, quantity, check.frame(frame))
         return values[0] if scalar else values
 
-    def __call__(self, t, order: int = 0):
+    def __call__(self, times, order: int = 0):
         """Evaluate the spline, as scipy's ``RotationSpline.__call__``.
 
         Parameters
         ----------
-        t : float or array_like, shape (M,)
+        times : float or array_like, shape (M,)
             Times in ``[times[0], times[-1]]`` (s).
         order : {0, 1, 2}, optional
             0: rotations; 1: body angular velocity (rad/s); 2: body angular acceleration
@@ -155,15 +163,15 @@ class RotationSpline:
         Returns
         -------
         Rotation or ndarray
-            A ``Rotation`` (a single one for scalar ``t``) for order 0; otherwise an array of
-            shape (3,) or (M, 3).
+            A ``Rotation`` (a single one for scalar ``times``) for order 0; otherwise an
+            array of shape (3,) or (M, 3).
         """
         if order == 0:
-            return Rotation.from_quat(self._sample(t, "rotation", "body"))
+            return Rotation.from_quat(self._sample(times, "rotation", "body"))
         if order == 1:
-            return self.angular_velocity(t)
+            return self.angular_velocity(times)
         if order == 2:
-            return self.angular_acceleration(t)
+            return self.angular_acceleration(times)
         raise ValueError(f"`order` must be 0, 1 or 2, got {order!r}")
 
     def angular_velocity(self, t, frame: str = "body") -> np.ndarray:

@@ -36,6 +36,9 @@ def rotations(rotations, n: int) -> Rotation:
     """A scipy ``Rotation`` holding ``n`` rotations."""
     if not isinstance(rotations, Rotation):
         raise ValueError(f"`rotations` must be a scipy.spatial.transform.Rotation, got {type(rotations).__name__}")
+    shape = np.shape(rotations.as_quat())[:-1]
+    if len(shape) > 1:
+        raise ValueError(f"`rotations` must be a one-dimensional stack of rotations, got shape {shape}")
     if rotations.single or len(rotations) != n:
         got = 1 if rotations.single else len(rotations)
         raise ValueError(f"`rotations` must hold {n} rotations (one per time), got {got}")

@@ -178,7 +178,7 @@ impl fmt::Display for Error {
                 end,
             } => write!(
                 f,
-                "query time `t[{index}]` = {time} is outside the spline's span [{start}, {end}]"
+                "query time `t[{index}]` = {time:?} is outside the spline's span [{start:?}, {end:?}]"
             ),
             Error::NotPeriodic { angle } => write!(
                 f,
