@@ -5,6 +5,7 @@ import re
 import numpy as np
 import pytest
 from conftest import angle_about_z, random_keyframes
+from energies import phi
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
 from scipy.spatial.transform import RotationSpline as ScipyRotationSpline
@@ -73,22 +74,13 @@ def test_natural_spline_is_stationary_on_every_interval(rng):
         assert variation < 1e-5, f"interval {k}: relative first variation {variation:.2e}"
 
 
-def scipy_phi(spline, times, nodes_per_interval=24):
-    """Phi of scipy's spline: Gauss-Legendre quadrature of |order-2 output|^2 on each interval."""
-    nodes, weights = np.polynomial.legendre.leggauss(nodes_per_interval)
-    h = np.diff(times)
-    t = (times[:-1, None] + h[:, None] * (nodes + 1) / 2).ravel()
-    squared = np.sum(spline(t, 2) ** 2, axis=1).reshape(len(h), -1)
-    return float(np.sum(squared * weights * h[:, None] / 2))
-
-
 def test_natural_and_clamped_never_exceed_scipys_phi(rng):
     natural_ratios, clamped_ratios = [], []
     for _ in range(50):
         n = rng.integers(4, 12)
         times, rotations = random_keyframes(rng, n, np.radians(120))
         peer = ScipyRotationSpline(times, rotations)
-        peer_phi = scipy_phi(peer, times)
+        peer_phi = phi(lambda t: peer(t, 2), times)
         natural = RotationSpline(times, rotations)
         ends = peer(times[[0, -1]], 1)
         clamped = RotationSpline(times, rotations, bc="clamped", end_angular_velocities=ends)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from energies import phi
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
@@ -21,21 +22,10 @@ from spline_conditions import check_solver_error, check_spline
 
 from riemcubic import RotationSpline, SolverError
 
-NODES, WEIGHTS = np.polynomial.legendre.leggauss(24)
-PANELS = 4
 # Quadrature of the same integrand on finer panels changes Phi by less than this, relative.
 QUADRATURE = 1e-9
 # |w| h the SO(3) Hermite solver takes on (five turns): riemcubic.MAX_TURN in the Rust core.
 MAX_TURN = 10 * np.pi
-
-
-def phi(acceleration, times) -> float:
-    """Phi = integral |w'|^2 dt by quadrature of `acceleration(t)` on PANELS panels per interval."""
-    edges = np.linspace(times[:-1], times[1:], PANELS + 1)
-    lo, hi = edges[:-1].ravel(), edges[1:].ravel()
-    t = lo[:, None] + (hi - lo)[:, None] * (NODES + 1) / 2
-    squared = np.sum(acceleration(t.ravel()) ** 2, axis=1).reshape(t.shape)
-    return float(np.sum(squared @ WEIGHTS * (hi - lo) / 2))
 
 
 def scipy_curve(times, rotations):

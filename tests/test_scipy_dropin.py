@@ -6,7 +6,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 from scipy.spatial.transform import RotationSpline as ScipyRotationSpline
 
-from riemcubic import RotationSpline
+from riemcubic import PoseSpline, RotationSpline
 
 TIMES = np.array([0.0, 1.0, 2.5, 3.0])
 ROTATIONS = Rotation.from_rotvec([[0, 0, 0], [0.5, 0.2, 0], [0.4, 1.0, -0.3], [0, 1.2, 0.2]])
@@ -38,3 +38,10 @@ def test_a_time_outside_the_span_is_named_briefly(t):
     with pytest.raises(ValueError, match=r"outside the spline's span \[0\.0, 3\.0\]") as error:
         spline(t)
     assert len(str(error.value)) < 100, str(error.value)
+
+
+def test_a_poses_orientation_has_its_keyframe_rotations():
+    positions = np.arange(12.0).reshape(4, 3) ** 0.5
+    pose = PoseSpline(TIMES, positions, ROTATIONS)
+    angles = (ROTATIONS.inv() * pose.orientation_spline.rotations).magnitude()
+    assert angles.max() < 1e-12

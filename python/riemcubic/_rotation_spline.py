@@ -125,8 +125,7 @@ class RotationSpline:
     def _from_core(cls, core: RotationSplineCore, kind: str) -> RotationSpline:
         spline = cls.__new__(cls)
         spline._core, spline._kind = core, kind
-        # The keyframes of a spline built elsewhere (a pose's orientation) are its knot values.
-        spline._rotations = Rotation.from_quat(core.evaluate(core.times(), "rotation", "body"))
+        spline._rotations = None
         return spline
 
     @property
@@ -137,6 +136,9 @@ class RotationSpline:
     @property
     def rotations(self) -> Rotation:
         """Keyframe rotations, length N, as given."""
+        if self._rotations is None:
+            # A spline built elsewhere (a pose's orientation): its keyframes are its knot values.
+            self._rotations = Rotation.from_quat(self._core.evaluate(self.times, "rotation", "body"))
         return self._rotations
 
     @property

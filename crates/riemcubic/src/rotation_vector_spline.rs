@@ -1,17 +1,18 @@
 //! The knot rates of scipy's `RotationSpline`: on each interval a cubic in the rotation vector
 //! `r(t)` of `x_k^-1 x(t)`, C2 in the angular velocity at the knots, with the end rates given
-//! (scipy takes the end chords over their intervals). The Hermite spline through the keyframes
-//! with these rates is in the winding class of scipy's curve, and a descent of `Phi` from it
-//! ends below its energy: the start that makes the C2 spline never worse than scipy's curve.
+//! (scipy takes the end chords over their intervals), and the cubic of each interval
+//! ([`RotationVectorCubic`]). The Hermite spline through the keyframes with these rates, its
+//! pieces followed along scipy's, is in the winding class of scipy's curve, and a descent of
+//! `Phi` from it ends below scipy's energy: the start that keeps the C2 spline below scipy's
+//! curve wherever those pieces solve.
 //!
 //! The system is that of scipy's reference (Smooth Attitude Interpolation, N. Mayorov, 2019):
 //! the C2 conditions are linear in the rates but for a term quadratic in the rotation vectors'
 //! derivatives, which a fixed-point iteration updates.
 
-use nalgebra::{Matrix3, UnitQuaternion, Vector3, U3};
+use nalgebra::{Matrix3, Vector3, U3};
 
 use crate::block_tridiagonal::BlockTridiagonal;
-use crate::so3;
 
 /// Fixed-point iterations and their relative tolerance (scipy's).
 const ITERATIONS: usize = 10;
@@ -64,21 +65,16 @@ fn quadratic_term(r: &Vector3<f64>, r_dot: &Vector3<f64>) -> Vector3<f64> {
     r.dot(r_dot) * (cp * k1 + r.cross(&cp) * k2) + r_dot.cross(&cp) * k3
 }
 
-/// The body angular velocity at every knot (rad/s) of the rotation-vector spline with end
-/// rates `start` and `end`; `None` if its linear system is singular (it is diagonally dominant,
-/// so only for non-finite data).
+/// The body angular velocity at every knot (rad/s) of the rotation-vector spline with interval
+/// lengths `h`, chords `r` (`log(x_k^-1 x_(k+1))`) and end rates `start` and `end`; `None` if
+/// its linear system is singular (it is diagonally dominant, so only for non-finite data).
 pub(crate) fn knot_rates(
-    times: &[f64],
-    rotations: &[UnitQuaternion<f64>],
+    h: &[f64],
+    r: &[Vector3<f64>],
     start: Vector3<f64>,
     end: Vector3<f64>,
 ) -> Option<Vec<Vector3<f64>>> {
-    let m = times.len() - 1;
-    let h: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).collect();
-    let r: Vec<Vector3<f64>> = rotations
-        .windows(2)
-        .map(|pair| so3::log(&(pair[0].inverse() * pair[1])))
-        .collect();
+    let m = h.len();
     if m == 1 {
         return Some(vec![start, end]);
     }
@@ -168,6 +164,7 @@ impl RotationVectorCubic {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::so3;
 
     #[test]
     fn cubic_meets_its_data_and_its_derivative_is_its_velocity() {

@@ -554,6 +554,11 @@ fn interval_data(
     }
 }
 
+/// [`hermite::within_reach`], as the error naming interval `k`.
+fn within_reach(data: &HermiteData, k: usize) -> Result<()> {
+    hermite::within_reach(data).map_err(|turn| Error::BeyondReach { interval: k, turn })
+}
+
 /// The intervals `0..n` solved by `solve` and packed, on the current rayon thread pool, a
 /// chunk of [`CHUNK_INTERVALS`] intervals at a time: each is packed while its intervals' series
 /// are still in cache. The first failure by index is the one returned, so results and errors
@@ -1036,18 +1041,14 @@ impl C2Problem<'_> {
 
     /// The knot rates of scipy's `RotationSpline` (its end chords over their intervals as the
     /// natural ends; the given ones if clamped); `None` if periodic, which scipy has not.
-    fn rotation_vector_rates(&self) -> Option<Vec<Vector3<f64>>> {
+    fn rotation_vector_rates(&self, chords: &[Vector3<f64>]) -> Option<Vec<Vector3<f64>>> {
         let n = self.h.len();
         let (start, end) = match self.layout.ends {
-            EndConditions::Natural => {
-                let chord =
-                    |k: usize| so3::log(&(self.rotations[k].inverse() * self.rotations[k + 1]));
-                (chord(0) / self.h[0], chord(n - 1) / self.h[n - 1])
-            }
+            EndConditions::Natural => (chords[0] / self.h[0], chords[n - 1] / self.h[n - 1]),
             EndConditions::Clamped { start, end } => (start, end),
             EndConditions::Periodic => return None,
         };
-        rotation_vector_spline::knot_rates(self.times, self.rotations, start, end)
+        rotation_vector_spline::knot_rates(self.h, chords, start, end)
     }
 
     /// The dense output of every interval of a solution.
@@ -1078,16 +1079,17 @@ fn chords(rotations: &[UnitQuaternion<f64>]) -> Vec<Vector3<f64>> {
 
 /// The first guess of the knot velocities (the unknown ones of `velocities`, updated in place):
 /// the C2 spline of the second-order model of each interval. Its first iterate from rest is the
-/// Euclidean cubic spline of the chords (as scipy's first guess).
+/// Euclidean cubic spline of the chords (as scipy's first guess). `chords` are those of the
+/// keyframes ([`chords`]).
 fn model_guess(
     times: &[f64],
     rotations: &[UnitQuaternion<f64>],
+    chords: &[Vector3<f64>],
     layout: &Layout,
     h: &[f64],
     velocities: &mut [Vector3<f64>],
 ) -> Result<()> {
     let n = h.len();
-    let chords = chords(rotations);
     let model = |velocities: &[Vector3<f64>], k: usize, fourth_order: bool| {
         Linearisation::model(
             &interval_data(times, rotations, velocities, k),
@@ -1131,7 +1133,15 @@ fn solve_natural(
     let layout = Layout::new(EndConditions::Natural, times.len() - 1);
     let h: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).collect();
     let mut velocities = vec![Vector3::zeros(); times.len()];
-    model_guess(times, rotations, &layout, &h, &mut velocities).ok()?;
+    model_guess(
+        times,
+        rotations,
+        &chords(rotations),
+        &layout,
+        &h,
+        &mut velocities,
+    )
+    .ok()?;
     let problem = C2Problem {
         times,
         rotations,
@@ -1197,7 +1207,7 @@ impl Intervals for So3Intervals<'_> {
     fn solve(&self, k: usize, v: Pair, guess: Option<DVector<f64>>) -> Result<Sensitivity> {
         let h = self.length(k);
         let data = self.data(k, v);
-        hermite::within_reach(&data).map_err(|turn| Error::BeyondReach { interval: k, turn })?;
+        within_reach(&data, k)?;
         let solution = match guess {
             Some(g) => {
                 hermite::newton::<9>(&data, hermite::Unknowns::from_column_slice(g.as_slice()))
@@ -1246,8 +1256,7 @@ impl RotationSpline {
         validate::keyframes(times, rotations.len())?;
         validate::vectors("angular_velocities", angular_velocities, times.len())?;
         for k in 0..times.len() - 1 {
-            hermite::within_reach(&interval_data(times, rotations, angular_velocities, k))
-                .map_err(|turn| Error::BeyondReach { interval: k, turn })?;
+            within_reach(&interval_data(times, rotations, angular_velocities, k), k)?;
         }
         let dense = solve_packed(times.len() - 1, |intervals| {
             let data: Vec<HermiteData> = intervals
@@ -1294,7 +1303,8 @@ impl RotationSpline {
             return Self::hermite(times, rotations, &velocities);
         }
 
-        model_guess(times, rotations, &layout, &h, &mut velocities)?;
+        let chords = chords(rotations);
+        model_guess(times, rotations, &chords, &layout, &h, &mut velocities)?;
         let problem = C2Problem {
             times,
             rotations,
@@ -1319,11 +1329,10 @@ impl RotationSpline {
                 .collect();
             Self::assemble(times, velocities, PackedSegments::new(dense))
         });
-        if let Some(fast) = &fast {
-            if !fast.is_hard(rotations) {
-                return Ok(fast.clone());
-            }
-        }
+        let fast = match fast {
+            Some(fast) if !fast.is_hard(&chords) => return Ok(fast),
+            fast => fast,
+        };
         // Hard data: the joint iteration's critical point need not be the minimum. Descend
         // from the model's guess and from scipy's curve, and keep the lowest of those minima
         // and the joint iteration's solution.
@@ -1331,15 +1340,14 @@ impl RotationSpline {
             velocities.iter().map(dynamic).collect(),
             descent::Start::Scratch,
         )];
-        if let Some(rates) = problem.rotation_vector_rates() {
+        if let Some(rates) = problem.rotation_vector_rates(&chords) {
             // Each piece followed along scipy's from a short head of it, so in its winding.
-            let chords = chords(rotations);
             let guesses = (0..n)
                 .into_par_iter()
                 .map(|k| {
                     let data = interval_data(times, rotations, &rates, k);
                     let cubic = RotationVectorCubic::new(&chords[k], &data.w0, &data.w1);
-                    let guess = hermite::within_reach(&data)
+                    let guess = within_reach(&data, k)
                         .ok()
                         .and_then(|()| hermite::following::<6>(&data, &cubic).ok())
                         .map_or_else(|| cubic.unknowns().into(), |solved| solved.unknowns);
@@ -1373,8 +1381,8 @@ impl RotationSpline {
     /// Whether the spline is hard enough that the joint iteration may have found a critical
     /// point above the minimum: an interval turns through more than [`HARD_ANGLE`] between its
     /// keyframes, or its knot velocities do over its length.
-    fn is_hard(&self, rotations: &[UnitQuaternion<f64>]) -> bool {
-        let chords = chords(rotations);
+    /// `chords` are those of the keyframes ([`chords`]).
+    fn is_hard(&self, chords: &[Vector3<f64>]) -> bool {
         (0..chords.len()).any(|k| {
             let h = self.times[k + 1] - self.times[k];
             let v = &self.knot_velocities;
