@@ -5,9 +5,8 @@
 //! the relative rotation `x(0)^-1 x(1) = x0^-1 x1`, and the curve is then left-multiplied onto
 //! `x0`. One expansion at the midpoint serves both halves, at a lower order than an expansion
 //! at the start needs for the whole interval (on the benchmark's intervals mostly 17-18 in one
-//! step, where from the start an expansion of order 20, the highest before session 15,
-//! usually fell short and a second step followed), at the price of nine unknowns instead of
-//! six. The Hermite spline solves its intervals by defect correction with the fourth-order
+//! step, where from the start an expansion of order 20 usually falls short and a second step
+//! follows), at the price of nine unknowns instead of six. The Hermite spline solves its intervals by defect correction with the fourth-order
 //! model, four at a time ([`defect_corrected`]); where that does not converge, Newton as in
 //! [`crate::hermite`]: rough shots from the fourth-order guess, then accurate flows with the
 //! rough Jacobian. Where one expansion covers the interval, the first accurate flow is the

@@ -48,13 +48,14 @@ impl Tally {
         }
     }
 
-    /// Counts one case; every 5 000 cases prints the tally so far.
+    /// Counts one case; every `RIEMCUBIC_TALLY_EVERY` cases (default 5 000) prints the tally
+    /// so far.
     fn count(&self, solved: bool) {
         let counter = if solved { &self.solved } else { &self.raised };
         counter.fetch_add(1, Ordering::Relaxed);
         let s = self.solved.load(Ordering::Relaxed);
         let r = self.raised.load(Ordering::Relaxed);
-        if (s + r).is_multiple_of(5_000) {
+        if (s + r).is_multiple_of(tally_every()) {
             eprintln!(
                 "{}: {} cases, {s} solved, {r} raised SolverError",
                 self.name,
@@ -62,6 +63,14 @@ impl Tally {
             );
         }
     }
+}
+
+fn tally_every() -> usize {
+    std::env::var("RIEMCUBIC_TALLY_EVERY")
+        .ok()
+        .and_then(|c| c.parse().ok())
+        .filter(|&n| n > 0)
+        .unwrap_or(5_000)
 }
 
 fn slow() -> bool {
@@ -176,6 +185,10 @@ fn check_error(error: &Error, n: usize) {
                 "the Hermite solve on interval {interval} did not converge"
             )));
         }
+        Error::BeyondReach { interval, .. } => {
+            assert!(*interval < n - 1, "{message}");
+            assert!(message.starts_with(&format!("interval {interval} would need |w| h")));
+        }
         Error::SplineFailed { knot, .. } => {
             assert!(*knot < n, "{message}");
             assert!(message.starts_with(&format!(
@@ -189,7 +202,9 @@ fn check_error(error: &Error, n: usize) {
 /// A Hermite failure must lie outside the documented guarantee.
 fn check_hermite_error(error: &Error, d: &Data) {
     check_error(error, d.times.len());
-    if let Error::HermiteFailed { interval: k, .. } = *error {
+    if let Error::HermiteFailed { interval: k, .. } | Error::BeyondReach { interval: k, .. } =
+        *error
+    {
         let angle = d.rotations[k].angle_to(&d.rotations[k + 1]);
         let h = d.times[k + 1] - d.times[k];
         let spin = d.velocities[k].norm().max(d.velocities[k + 1].norm()) * h;
