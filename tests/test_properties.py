@@ -126,7 +126,8 @@ def test_hermite_meets_its_data_or_names_the_interval(data):
         spline = RotationSpline(times, rotations, w)
     except SolverError as error:
         check_solver_error(error, times.size)
-        k = int(SOLVER_ERROR.match(str(error))["interval"])
+        named = SOLVER_ERROR.match(str(error))
+        k = int(named["interval"] or named["reach"])
         angle = (rotations[k].inv() * rotations[k + 1]).magnitude()
         spin = max(np.linalg.norm(w[k]), np.linalg.norm(w[k + 1])) * (times[k + 1] - times[k])
         assert angle > GUARANTEED_ANGLE or spin > GUARANTEED_SPIN, f"{error} within the guarantee"
