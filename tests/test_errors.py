@@ -46,7 +46,7 @@ def test_bad_construction_names_the_argument(kwargs, message):
 
 @pytest.mark.parametrize("hermite", [False, True])
 def test_bad_query_times(hermite):
-    spline = RotationSpline(TIMES, ROTATIONS, W if hermite else None)
+    spline = RotationSpline(TIMES, ROTATIONS, W if hermite else None, extrapolate="raise")
     with pytest.raises(ValueError, match=r"`t\[1\]` is not finite"):
         spline([0.5, np.nan])
     with pytest.raises(ValueError, match=r"`t\[2\]` = 3.5 is outside the spline's span \[0\.0, 3\.0\]"):

@@ -324,7 +324,7 @@ def test_bad_hyperboloid_points_and_spaces():
 
 
 def test_bad_query_times():
-    spline = ManifoldSpline(Sphere(2), S2_TIMES, S2_POINTS)
+    spline = ManifoldSpline(Sphere(2), S2_TIMES, S2_POINTS, extrapolate="raise")
     with pytest.raises(ValueError, match=r"`t\[1\]` = 3.5 is outside"):
         spline([1.0, 3.5])
     with pytest.raises(ValueError, match=r"`t\[0\]` is not finite"):

@@ -10,11 +10,20 @@ Beyond SO(3): `ManifoldSpline` on `Euclidean`, `Sphere` and `Hyperbolic` space (
 coordinates), and `PoseSpline` for rigid-body poses in ``R^3 x SO(3)``.
 """
 
+from importlib.metadata import PackageNotFoundError
+from importlib.metadata import version as _distribution_version
+
 from riemcubic._core import SolverError
 from riemcubic._manifold_spline import Euclidean, Hyperbolic, ManifoldSpline, Sphere
 from riemcubic._pose_spline import PoseSpline
 from riemcubic._reduced import ReducedSolution, integrate_reduced
 from riemcubic._rotation_spline import RotationSpline
+
+# The one version number is the Cargo workspace's, which maturin writes into the package metadata.
+try:
+    __version__: str = _distribution_version("riemcubic")
+except PackageNotFoundError:  # imported from a source tree that was never installed
+    __version__ = "0+unknown"
 
 __all__ = [
     "Euclidean",

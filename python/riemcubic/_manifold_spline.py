@@ -158,6 +158,12 @@ class ManifoldSpline:
         Project points onto the manifold and velocities onto its tangent spaces. Default False:
         a point off the manifold by more than 1e-9 or a velocity that is not tangent (to 1e-9
         relative) raises ``ValueError`` naming its index.
+    extrapolate : bool or {"periodic", "raise"}, optional
+        What times outside ``[times[0], times[-1]]`` give, as in scipy's ``CubicSpline``.
+        True: the end intervals' Riemannian cubics continue, integrated exactly as inside the
+        span (on `Euclidean` space, the end cubic polynomials). False: NaN rows. "periodic":
+        times wrap with period ``times[-1] - times[0]``. "raise": a ``ValueError`` naming the
+        first such time. Default: "periodic" for ``bc="periodic"``, else True.
 
     Raises
     ------
@@ -170,8 +176,9 @@ class ManifoldSpline:
     -----
     Each interval stores the Taylor coefficients of its integration steps, so evaluation is
     O(1) per query after locating the interval. At a knot, values are those of the interval
-    starting there (at the last knot, of the last interval). Query times must lie in
-    ``[times[0], times[-1]]``.
+    starting there (at the last knot, of the last interval). Continued beyond the span, a
+    natural end's cubic is not a geodesic: its covariant acceleration is zero at the knot only.
+    Continuing takes up to 20000 integration steps; a time further out raises ``ValueError``.
 
     Examples
     --------
@@ -198,6 +205,7 @@ class ManifoldSpline:
         end_velocities=None,
         *,
         project: bool = False,
+        extrapolate=None,
     ):
         if not isinstance(manifold, _ModelSpace):
             raise ValueError(
@@ -208,6 +216,7 @@ class ManifoldSpline:
         x = _rows(points, t.size, m, "points")
         space = (manifold._kind, manifold.dimension)
         self._manifold = manifold
+        self._extrapolate = check.extrapolation(extrapolate, bc)
         if bc not in BOUNDARY_CONDITIONS:
             raise ValueError(f"`bc` must be one of {BOUNDARY_CONDITIONS}, got {bc!r}")
         if velocities is not None:
@@ -229,9 +238,10 @@ class ManifoldSpline:
         self._kind = bc
 
     @classmethod
-    def _from_core(cls, manifold, core, kind: str) -> ManifoldSpline:
+    def _from_core(cls, manifold, core, kind: str, extrapolate: str) -> ManifoldSpline:
         spline = cls.__new__(cls)
         spline._manifold, spline._core, spline._kind = manifold, core, kind
+        spline._extrapolate = extrapolate
         return spline
 
     @property
@@ -249,14 +259,23 @@ class ManifoldSpline:
         """``"hermite"``, ``"natural"``, ``"clamped"`` or ``"periodic"``."""
         return self._kind
 
-    def _sample(self, t, quantity: str) -> np.ndarray:
+    @property
+    def extrapolate(self):
+        """What times outside the span give by default: True, False, "periodic" or "raise"."""
+        return check.extrapolation_as_given(self._extrapolate)
+
+    def _sample(self, t, quantity: str, extrapolate=None) -> np.ndarray:
         arr, scalar = check.query_times(t)
-        values = self._core.evaluate(arr, quantity)
+        how = self._extrapolate if extrapolate is None else check.extrapolation(extrapolate, self._kind)
+        values = self._core.evaluate(arr, quantity, how)
         return values[0] if scalar else values
 
-    def __call__(self, t) -> np.ndarray:
-        """Points at ``t`` (ambient coordinates), shape (m,) for a scalar ``t`` or (M, m)."""
-        return self._sample(t, "point")
+    def __call__(self, t, extrapolate=None) -> np.ndarray:
+        """Points at ``t`` (ambient coordinates), shape (m,) for a scalar ``t`` or (M, m).
+
+        ``extrapolate`` overrides the spline's for this call.
+        """
+        return self._sample(t, "point", extrapolate)
 
     def velocity(self, t) -> np.ndarray:
         """Velocity ``x'(t)`` (ambient coordinates), shape (m,) or (M, m)."""

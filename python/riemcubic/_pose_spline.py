@@ -52,6 +52,11 @@ class PoseSpline:
         ``(start, end)`` velocities for ``bc="clamped"``.
     frame : {"body", "spatial"}, optional
         Frame of the given angular velocities. Default "body".
+    extrapolate : bool or {"periodic", "raise"}, optional
+        What times outside the span give, as for `RotationSpline`: True (default unless
+        ``bc="periodic"``) continues the end intervals' cubics, False gives NaN positions,
+        velocities and accelerations (and raises for rotations, which cannot be NaN),
+        "periodic" wraps, "raise" raises.
 
     Raises
     ------
@@ -90,8 +95,10 @@ class PoseSpline:
         end_linear_velocities=None,
         end_angular_velocities=None,
         frame: str = "body",
+        extrapolate=None,
     ):
         t = check.knot_times(times)
+        self._extrapolate = check.extrapolation(extrapolate, bc)
         if RigidTransform is not None and isinstance(positions, RigidTransform):
             if rotations is not None:
                 raise ValueError("`rotations` must be None when `positions` is a RigidTransform")
@@ -149,21 +156,29 @@ class PoseSpline:
     @property
     def position_spline(self) -> ManifoldSpline:
         """The position part: the classical cubic spline, a `ManifoldSpline` on ``Euclidean(3)``."""
-        return ManifoldSpline._from_core(Euclidean(3), self._core.position(), self._kind)
+        return ManifoldSpline._from_core(Euclidean(3), self._core.position(), self._kind, self._extrapolate)
 
     @property
     def orientation_spline(self) -> RotationSpline:
         """The orientation part: a `RotationSpline`."""
-        return RotationSpline._from_core(self._core.orientation(), self._kind)
+        return RotationSpline._from_core(self._core.orientation(), self._kind, self._extrapolate)
 
     @property
     def times(self) -> np.ndarray:
         """Knot times (s), shape (N,)."""
         return self.orientation_spline.times
 
-    def __call__(self, t):
-        """Poses at ``t``: ``(positions, rotations)``, positions of shape (3,) or (M, 3) (m)."""
-        return self.position_spline(t), self.orientation_spline(t)
+    @property
+    def extrapolate(self):
+        """What times outside the span give by default: True, False, "periodic" or "raise"."""
+        return check.extrapolation_as_given(self._extrapolate)
+
+    def __call__(self, t, extrapolate=None):
+        """Poses at ``t``: ``(positions, rotations)``, positions of shape (3,) or (M, 3) (m).
+
+        ``extrapolate`` overrides the spline's for this call.
+        """
+        return self.position_spline(t, extrapolate), self.orientation_spline(t, extrapolate=extrapolate)
 
     def transform(self, t):
         """Poses at ``t`` as a scipy ``RigidTransform`` (needs scipy >= 1.16)."""

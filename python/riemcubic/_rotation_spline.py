@@ -42,6 +42,12 @@ class RotationSpline:
         ``rotations[0] == rotations[-1]`` to 1e-12 rad.
     end_angular_velocities : tuple of two array_like of shape (3,), optional
         ``(w_start, w_end)`` in rad/s, for ``bc="clamped"``.
+    extrapolate : bool or {"periodic", "raise"}, optional
+        What times outside ``[times[0], times[-1]]`` give, as in scipy's ``CubicSpline``.
+        True: the end intervals' Riemannian cubics continue (see Notes). False: NaN rows of
+        rates and accelerations; rotations there raise ``ValueError`` (a scipy ``Rotation``
+        holds no NaN). "periodic": times wrap with period ``times[-1] - times[0]``. "raise": a ``ValueError``
+        naming the first such time. Default: "periodic" for ``bc="periodic"``, else True.
     workers : int, optional
         Threads for construction and for evaluating long inputs (as in scipy: default 1, -1
         for one per CPU). The result is the same for every number of threads. The GIL is
@@ -61,7 +67,14 @@ class RotationSpline:
     paper, see `integrate_reduced`). Each interval stores the Taylor coefficients of its
     integration steps, so evaluation is O(1) per query after locating the interval. At a knot,
     values are those of the interval starting there (at the last knot, of the last interval).
-    Query times must lie in ``[times[0], times[-1]]``: the spline does not extrapolate.
+
+    Extrapolated, the curve before ``times[0]`` is the first interval's Riemannian cubic
+    continued backwards and the curve after ``times[-1]`` the last one's continued forwards,
+    integrated exactly as inside the span: C-infinity across the ends. A natural end has zero
+    angular acceleration at the knot only; the continued curve is that cubic, not a geodesic,
+    so far from the span it turns as the cubic does (as scipy's extrapolation continues its
+    end polynomials). Continuing costs one integration step per end interval length or so, up
+    to ``20000`` steps; a time further out raises ``ValueError``.
 
     Examples
     --------
@@ -88,9 +101,11 @@ class RotationSpline:
         frame: str = "body",
         bc: str | None = None,
         end_angular_velocities=None,
+        extrapolate=None,
         workers: int = 1,
     ):
         workers = check.workers(workers)
+        self._extrapolate = check.extrapolation(extrapolate, bc)
         t = check.knot_times(times)
         rots = check.rotations(rotations, t.size)
         frame = check.frame(frame)
@@ -122,9 +137,9 @@ class RotationSpline:
         self._kind = bc
 
     @classmethod
-    def _from_core(cls, core: RotationSplineCore, kind: str) -> RotationSpline:
+    def _from_core(cls, core: RotationSplineCore, kind: str, extrapolate: str) -> RotationSpline:
         spline = cls.__new__(cls)
-        spline._core, spline._kind = core, kind
+        spline._core, spline._kind, spline._extrapolate = core, kind, extrapolate
         spline._rotations = None
         return spline
 
@@ -142,25 +157,35 @@ class RotationSpline:
         return self._rotations
 
     @property
+    def extrapolate(self):
+        """What times outside the span give by default: True, False, "periodic" or "raise"."""
+        return check.extrapolation_as_given(self._extrapolate)
+
+    @property
     def kind(self) -> str:
         """``"hermite"``, ``"natural"``, ``"clamped"`` or ``"periodic"``."""
         return self._kind
 
-    def _sample(self, t, quantity: str, frame: str):
+    def _sample(self, t, quantity: str, frame: str, extrapolate=None):
         arr, scalar = check.query_times(t)
-        values = self._core.evaluate(arr, quantity, check.frame(frame))
+        how = self._extrapolate if extrapolate is None else check.extrapolation(extrapolate, self._kind)
+        if how == "nan" and quantity == "rotation":
+            how = "refuse"  # a Rotation cannot hold NaN
+        values = self._core.evaluate(arr, quantity, check.frame(frame), how)
         return values[0] if scalar else values
 
-    def __call__(self, times, order: int = 0):
+    def __call__(self, times, order: int = 0, extrapolate=None):
         """Evaluate the spline, as scipy's ``RotationSpline.__call__``.
 
         Parameters
         ----------
         times : float or array_like, shape (M,)
-            Times in ``[times[0], times[-1]]`` (s).
+            Times (s).
         order : {0, 1, 2}, optional
             0: rotations; 1: body angular velocity (rad/s); 2: body angular acceleration
             (rad/s^2). Default 0.
+        extrapolate : bool or {"periodic", "raise"}, optional
+            Overrides the spline's ``extrapolate`` for this call.
 
         Returns
         -------
@@ -168,13 +193,11 @@ class RotationSpline:
             A ``Rotation`` (a single one for scalar ``times``) for order 0; otherwise an
             array of shape (3,) or (M, 3).
         """
-        if order == 0:
-            return Rotation.from_quat(self._sample(times, "rotation", "body"))
-        if order == 1:
-            return self.angular_velocity(times)
-        if order == 2:
-            return self.angular_acceleration(times)
-        raise ValueError(f"`order` must be 0, 1 or 2, got {order!r}")
+        if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order not in (0, 1, 2):
+            raise ValueError(f"`order` must be 0, 1 or 2, got {order!r}")
+        quantity = ("rotation", "angular_velocity", "angular_acceleration")[order]
+        values = self._sample(times, quantity, "body", extrapolate)
+        return Rotation.from_quat(values) if order == 0 else values
 
     def angular_velocity(self, t, frame: str = "body") -> np.ndarray:
         """Angular velocity ``w`` (rad/s), shape (3,) or (M, 3).

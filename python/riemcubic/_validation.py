@@ -78,3 +78,23 @@ def query_times(t) -> tuple[np.ndarray, bool]:
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"`t[{first_bad(~np.isfinite(arr))}]` is not finite")
     return np.ascontiguousarray(arr), scalar
+
+
+#: ``extrapolate`` as users give it, and what the compiled core calls it.
+_EXTRAPOLATION = {True: "continue", False: "nan", "periodic": "periodic", "raise": "refuse"}
+
+
+def extrapolation(value, bc: str | None) -> str:
+    """The core's name for ``extrapolate``; None is "periodic" for periodic splines, else True."""
+    if value is None:
+        value = "periodic" if bc == "periodic" else True
+    if isinstance(value, np.bool_):
+        value = bool(value)
+    if not isinstance(value, (bool, str)) or value not in _EXTRAPOLATION:
+        raise ValueError(f"`extrapolate` must be True, False, 'periodic' or 'raise', got {value!r}")
+    return _EXTRAPOLATION[value]
+
+
+def extrapolation_as_given(core_name: str):
+    """``extrapolate`` as users give it, from the core's name."""
+    return next(value for value, name in _EXTRAPOLATION.items() if name == core_name)

@@ -8,7 +8,7 @@ import sys
 
 from scipy.spatial.transform import Rotation
 
-from riemcubic import SolverError
+from riemcubic import SolverError, __version__
 
 EXAMPLES = {
     "interpolate": """examples:
@@ -111,6 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="examples:\n  riemcubic demo\n  riemcubic interpolate keys.csv -o motion.csv --rate 100\n  riemcubic COMMAND --help",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    parser.add_argument("--version", action="version", version=f"riemcubic {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def command(name: str, summary: str) -> argparse.ArgumentParser:

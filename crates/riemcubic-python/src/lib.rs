@@ -8,7 +8,7 @@ use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, P
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use riemcubic::{
-    CurveQuantity, EndConditions, Error, Euclidean, Frame, Hyperbolic, ManifoldEnds,
+    CurveQuantity, EndConditions, Error, Euclidean, Extrapolate, Frame, Hyperbolic, ManifoldEnds,
     ManifoldSpline, PoseEnds, PoseSpline, Quantity, RotationSpline, Sphere,
 };
 
@@ -120,6 +120,18 @@ fn parse_frame(frame: &str) -> PyResult<Frame> {
     }
 }
 
+fn parse_extrapolate(extrapolate: &str) -> PyResult<Extrapolate> {
+    match extrapolate {
+        "refuse" => Ok(Extrapolate::Refuse),
+        "continue" => Ok(Extrapolate::Continue),
+        "periodic" => Ok(Extrapolate::Periodic),
+        "nan" => Ok(Extrapolate::Nan),
+        _ => Err(PyValueError::new_err(format!(
+            "`extrapolate` must be 'refuse', 'continue', 'periodic' or 'nan', got {extrapolate:?}"
+        ))),
+    }
+}
+
 fn parse_quantity(quantity: &str) -> PyResult<Quantity> {
     match quantity {
         "rotation" => Ok(Quantity::Rotation),
@@ -203,25 +215,29 @@ impl RotationSplineCore {
     }
 
     /// Samples `quantity` at `times`: an (M, 4) array of (x, y, z, w) quaternions for
-    /// 'rotation', else (M, 3).
+    /// 'rotation', else (M, 3); `extrapolate` says what times outside the span give.
+    #[pyo3(signature = (times, quantity, frame, extrapolate="refuse"))]
     fn evaluate<'py>(
         &self,
         py: Python<'py>,
         times: PyReadonlyArray1<'py, f64>,
         quantity: &str,
         frame: &str,
+        extrapolate: &str,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let quantity = parse_quantity(quantity)?;
         let frame = parse_frame(frame)?;
+        let extrapolate = parse_extrapolate(extrapolate)?;
         let times = times.as_array().to_vec();
+        let spline = &self.inner;
         sampled(py, times.len(), quantity.width(), |buffer| {
             // One worker: evaluate here rather than wake the pool's thread (microseconds a call).
             if self.pool.current_num_threads() == 1 {
-                self.inner
-                    .evaluate_into_on_this_thread(&times, quantity, frame, buffer)
+                spline.extrapolate_into_on_this_thread(&times, quantity, frame, extrapolate, buffer)
             } else {
-                self.pool
-                    .install(|| self.inner.evaluate_into(&times, quantity, frame, buffer))
+                self.pool.install(|| {
+                    spline.extrapolate_into(&times, quantity, frame, extrapolate, buffer)
+                })
             }
         })
     }
@@ -405,21 +421,25 @@ impl ManifoldSplineCore {
         Ok(Self { inner })
     }
 
-    /// Samples `quantity` ('point', 'velocity', 'acceleration', 'jerk') at `times`: (M, m).
+    /// Samples `quantity` ('point', 'velocity', 'acceleration', 'jerk') at `times`: (M, m);
+    /// `extrapolate` says what times outside the span give.
+    #[pyo3(signature = (times, quantity, extrapolate="refuse"))]
     fn evaluate<'py>(
         &self,
         py: Python<'py>,
         times: PyReadonlyArray1<'py, f64>,
         quantity: &str,
+        extrapolate: &str,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let quantity = parse_curve_quantity(quantity)?;
+        let extrapolate = parse_extrapolate(extrapolate)?;
         let times = times.as_array().to_vec();
         let width = with_spline!(&self.inner, s => s.knot_velocities()[0].len());
         sampled(
             py,
             times.len(),
             width,
-            |buffer| with_spline!(&self.inner, s => s.evaluate_into(&times, quantity, buffer)),
+            |buffer| with_spline!(&self.inner, s => s.extrapolate_into(&times, quantity, extrapolate, buffer)),
         )
     }
 

@@ -333,6 +333,29 @@ impl Trajectory {
 pub(crate) fn flow<M: Manifold>(
     manifold: &M,
     start: &State,
+    variation: Option<Variation>,
+    record: bool,
+) -> Option<(State, Option<Variation>, Option<Trajectory>)> {
+    flow_over(manifold, start, 1.0, MAX_STEPS, variation, record)
+}
+
+/// The dense output of the flow from `start` over `s` in `[0, span]` (`span > 0`), in at most
+/// `max_steps` steps.
+pub(crate) fn record<M: Manifold>(
+    manifold: &M,
+    start: &State,
+    span: f64,
+    max_steps: usize,
+) -> Option<Trajectory> {
+    flow_over(manifold, start, span, max_steps, None, true)?.2
+}
+
+/// [`flow`] over `[0, span]` in at most `max_steps` steps.
+fn flow_over<M: Manifold>(
+    manifold: &M,
+    start: &State,
+    span: f64,
+    max_steps: usize,
     mut variation: Option<Variation>,
     record: bool,
 ) -> Option<(State, Option<Variation>, Option<Trajectory>)> {
@@ -341,13 +364,13 @@ pub(crate) fn flow<M: Manifold>(
     let mut state = start.clone();
     let mut segments = Vec::new();
     let mut s = 0.0;
-    for _ in 0..MAX_STEPS {
+    for _ in 0..max_steps {
         let e = Expansion::new(form, &state);
         let bound = e.step_bound(scale);
         if bound.is_nan() || bound <= 0.0 {
             return None;
         }
-        let remaining = 1.0 - s;
+        let remaining = span - s;
         let last = remaining <= bound;
         let h = if last { remaining } else { bound };
         if let Some(v) = variation.as_mut() {

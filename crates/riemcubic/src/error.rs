@@ -60,6 +60,19 @@ pub enum Error {
         /// The last knot time.
         end: f64,
     },
+    /// A query time so far outside the span that continuing the end interval's cubic to it
+    /// would take more than [`crate::MAX_EXTRAPOLATION_STEPS`] integration steps.
+    TooFarBeyond {
+        /// The index of the offending query.
+        index: usize,
+        /// Its value.
+        time: f64,
+    },
+    /// Bytes that are not a spline serialised by this version of the crate.
+    InvalidBytes {
+        /// What is wrong with them.
+        reason: String,
+    },
     /// A periodic spline whose first and last keyframes differ.
     NotPeriodic {
         /// The angle between the first and last keyframes, in radians.
@@ -180,6 +193,16 @@ impl fmt::Display for Error {
                 f,
                 "query time `t[{index}]` = {time:?} is outside the spline's span [{start:?}, {end:?}]"
             ),
+            Error::TooFarBeyond { index, time } => write!(
+                f,
+                "query time `t[{index}]` = {time:?} is too far outside the spline's span: \
+                 continuing the end interval's cubic there would take more than {} integration \
+                 steps",
+                crate::MAX_EXTRAPOLATION_STEPS
+            ),
+            Error::InvalidBytes { reason } => {
+                write!(f, "not a riemcubic spline: {reason}")
+            }
             Error::NotPeriodic { angle } => write!(
                 f,
                 "periodic ends need rotations[0] == rotations[-1]; they differ by {angle:e} rad"

@@ -324,7 +324,7 @@ impl HermiteData {
 
     /// The relative rotation `log(x0^-1 x1)` in the body frame of `x0`.
     pub fn chord(&self) -> Vector3<f64> {
-        so3::log(&(self.x0.inverse() * self.x1))
+        so3::log(&so3::between(&self.x0, &self.x1))
     }
 
     /// The cubic of the linearised (Lie-algebra) problem corrected to second order in the data:
@@ -413,7 +413,7 @@ impl HermiteData {
     /// The residual `[W(1) - W1, log(x(1)^-1 x1)]` at the end state, and that rotation error.
     fn residual(&self, end: &State) -> (SVector<f64, 6>, Vector3<f64>) {
         let x_end = UnitQuaternion::new_normalize(end.q);
-        let e = so3::log(&(x_end.inverse() * self.x1));
+        let e = so3::log(&so3::between(&x_end, &self.x1));
         let mut residual = SVector::<f64, 6>::zeros();
         residual
             .fixed_rows_mut::<3>(0)

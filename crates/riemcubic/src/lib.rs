@@ -41,11 +41,13 @@
 
 mod ambient;
 mod assembly;
+mod beyond;
 mod block_tridiagonal;
 mod continuation;
 mod dense;
 mod descent;
 mod error;
+mod extrapolate;
 mod hermite;
 mod lanes;
 pub mod manifold;
@@ -65,6 +67,7 @@ mod taylor;
 mod validate;
 
 pub use error::{Error, Result};
+pub use extrapolate::{Extrapolate, MAX_EXTRAPOLATION_STEPS};
 pub use hermite::MAX_TURN;
 pub use manifold::{Euclidean, Hyperbolic, Manifold, Sphere, MEMBERSHIP_TOLERANCE};
 pub use manifold_spline::{CurveQuantity, ManifoldEnds, ManifoldSpline};

@@ -2,9 +2,10 @@
 
 use nalgebra::DVector;
 
-use crate::ambient::Trajectory;
+use crate::ambient::{self, Trajectory};
 use crate::assembly::{self, Ends, Intervals, Linearisation, Pair, Sensitivity};
 use crate::error::{Error, Result};
+use crate::extrapolate::{self, Extrapolate, MAX_EXTRAPOLATION_STEPS};
 use crate::manifold::{Manifold, MEMBERSHIP_TOLERANCE};
 use crate::manifold_hermite::{self, HermiteData, Knot};
 use crate::validate;
@@ -64,6 +65,24 @@ pub struct ManifoldSpline<M: Manifold> {
     times: Vec<f64>,
     knot_velocities: Vec<DVector<f64>>,
     pieces: Vec<Trajectory>,
+}
+
+/// An end interval's cubic continued beyond the span, in the direction away from it.
+struct Continuation {
+    trajectory: Trajectory,
+    /// The knot where the continuation starts, `+1` after the span or `-1` before it, and the
+    /// end interval's length, whose scaled time the trajectory runs in.
+    origin: f64,
+    direction: f64,
+    h: f64,
+}
+
+impl Continuation {
+    fn at(&self, t: f64, quantity: CurveQuantity) -> DVector<f64> {
+        let order = quantity as usize;
+        let s = (t - self.origin) / self.h * self.direction;
+        self.trajectory.component(order, s) * (self.direction / self.h).powi(order as i32)
+    }
 }
 
 /// Checks (or, with `project`, projects) the points.
@@ -362,25 +381,39 @@ impl<M: Manifold> ManifoldSpline<M> {
         &self.knot_velocities
     }
 
-    /// `quantity` at `t` (ambient coordinates).
+    /// `quantity` at `t` (ambient coordinates), which must lie in `[t_0, t_N]`.
     pub fn evaluate(&self, t: f64, quantity: CurveQuantity) -> Result<DVector<f64>> {
-        self.sample(t, 0, quantity)
+        let mut out = DVector::zeros(self.manifold.ambient_dimension());
+        self.evaluate_into(&[t], quantity, out.as_mut_slice())?;
+        Ok(out)
     }
 
-    fn sample(&self, t: f64, index: usize, quantity: CurveQuantity) -> Result<DVector<f64>> {
-        let (k, s) = validate::locate(&self.times, t, index)?;
+    /// `quantity` at `t` in the span: `(k, s)` its interval and scaled time there.
+    fn sample(&self, (k, s): (usize, f64), quantity: CurveQuantity) -> DVector<f64> {
         let h = self.times[k + 1] - self.times[k];
         // The discriminant is the order: the component of the state `(x, V1, V2, V3)`.
         let order = quantity as usize;
-        Ok(self.pieces[k].component(order, s) / h.powi(order as i32))
+        self.pieces[k].component(order, s) / h.powi(order as i32)
     }
 
     /// Evaluates `quantity` at every time in `times`, writing `m` values per time (the ambient
-    /// dimension) into `out`. Times must lie in `[t_0, t_N]`.
+    /// dimension) into `out`. Times must lie in `[t_0, t_N]` (see [`Self::extrapolate_into`]
+    /// for times beyond).
     pub fn evaluate_into(
         &self,
         times: &[f64],
         quantity: CurveQuantity,
+        out: &mut [f64],
+    ) -> Result<()> {
+        self.extrapolate_into(times, quantity, Extrapolate::Refuse, out)
+    }
+
+    /// [`Self::evaluate_into`] with times outside `[t_0, t_N]` treated as `extrapolate` says.
+    pub fn extrapolate_into(
+        &self,
+        times: &[f64],
+        quantity: CurveQuantity,
+        extrapolate: Extrapolate,
         out: &mut [f64],
     ) -> Result<()> {
         let width = self.manifold.ambient_dimension();
@@ -391,10 +424,65 @@ impl<M: Manifold> ManifoldSpline<M> {
                 got: out.len(),
             });
         }
-        for (i, (&t, chunk)) in times.iter().zip(out.chunks_exact_mut(width)).enumerate() {
-            chunk.copy_from_slice(self.sample(t, i, quantity)?.as_slice());
+        let times = extrapolate::queries(&self.times, times, extrapolate)?;
+        let [before, after] = match extrapolate {
+            Extrapolate::Continue => {
+                let [before, after] = extrapolate::reach(&self.times, &times);
+                let last = self.pieces.len() - 1;
+                [
+                    before.map(|q| self.continued(q, 0, true)).transpose()?,
+                    after.map(|q| self.continued(q, last, false)).transpose()?,
+                ]
+            }
+            _ => [None, None],
+        };
+        let (first, last) = (self.times[0], self.times[self.times.len() - 1]);
+        for (&t, chunk) in times.iter().zip(out.chunks_exact_mut(width)) {
+            let side = if t < first { &before } else { &after };
+            if t >= first && t <= last {
+                let k = validate::interval(&self.times, t, 0);
+                let s = (t - self.times[k]) / (self.times[k + 1] - self.times[k]);
+                chunk.copy_from_slice(self.sample((k, s), quantity).as_slice());
+            } else if let Some(continuation) = side {
+                chunk.copy_from_slice(continuation.at(t, quantity).as_slice());
+            } else {
+                chunk.fill(f64::NAN);
+            }
         }
         Ok(())
+    }
+
+    /// The cubic of the end interval `k` (the first if `backwards`) continued to the query
+    /// `time` (number `index`).
+    fn continued(
+        &self,
+        (index, time): (usize, f64),
+        k: usize,
+        backwards: bool,
+    ) -> Result<Continuation> {
+        let (start, end) = (self.times[k], self.times[k + 1]);
+        let h = end - start;
+        let (origin, direction, s): (f64, f64, f64) = if backwards {
+            (start, -1.0, 0.0)
+        } else {
+            (end, 1.0, 1.0)
+        };
+        // Run backwards, `(x, -V1, V2, -V3)` is again a cubic: both ends continue forwards.
+        let y = std::array::from_fn(|i| self.pieces[k].component(i, s) * direction.powi(i as i32));
+        let span = (time - origin) / h * direction;
+        let trajectory = ambient::record(
+            &self.manifold,
+            &ambient::State { y },
+            span,
+            MAX_EXTRAPOLATION_STEPS,
+        )
+        .ok_or(Error::TooFarBeyond { index, time })?;
+        Ok(Continuation {
+            trajectory,
+            origin,
+            direction,
+            h,
+        })
     }
 
     /// `Phi` on each interval: `integral <D_t x', D_t x'> dt`.
@@ -415,10 +503,23 @@ impl<M: Manifold> ManifoldSpline<M> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::manifold::{Hyperbolic, Sphere};
+    use crate::manifold::{Euclidean, Hyperbolic, Sphere};
 
     fn on_sphere(v: [f64; 3]) -> DVector<f64> {
         DVector::from_column_slice(&v).normalize()
+    }
+
+    /// Four points of S^2 a quarter to a half turn apart, for the knots [0, 1, 2.2, 3].
+    fn four_sphere_points() -> Vec<DVector<f64>> {
+        [
+            [1.0, 0.0, 0.0],
+            [0.3, 1.0, 0.2],
+            [-0.5, 0.4, 1.0],
+            [0.2, -1.0, 0.5],
+        ]
+        .iter()
+        .map(|v| on_sphere(*v))
+        .collect()
     }
 
     fn check_c2<M: Manifold>(spline: &ManifoldSpline<M>, points: &[DVector<f64>]) {
@@ -437,17 +538,102 @@ mod tests {
         }
     }
 
+    fn continued<M: Manifold>(
+        spline: &ManifoldSpline<M>,
+        t: f64,
+        q: CurveQuantity,
+    ) -> DVector<f64> {
+        let mut out = DVector::zeros(spline.manifold().ambient_dimension());
+        spline
+            .extrapolate_into(&[t], q, Extrapolate::Continue, out.as_mut_slice())
+            .unwrap();
+        out
+    }
+
+    #[test]
+    fn the_continued_ends_are_the_cubics_a_hermite_solve_finds() {
+        // On the sphere and in hyperbolic space, the last interval [2.2, 3] continued to 3.4,
+        // and the first [0, 1] back to -0.5, against the Hermite spline with the continued
+        // values at its outer knot: the same cubic, found independently of the continuation.
+        let sphere = Sphere::new(2);
+        let hyperbolic = Hyperbolic::new(2);
+        let on_hyperboloid = |v: [f64; 2]| {
+            DVector::from_column_slice(&[(1.0 + v[0] * v[0] + v[1] * v[1]).sqrt(), v[0], v[1]])
+        };
+        let times = [0.0, 1.0, 2.2, 3.0];
+        let sphere_points = four_sphere_points();
+        let hyperbolic_points: Vec<_> = [[0.0, 0.0], [0.5, 0.2], [0.1, 0.9], [-0.6, 0.4]]
+            .iter()
+            .map(|v| on_hyperboloid(*v))
+            .collect();
+        fn check<M: Manifold + Clone>(m: M, times: &[f64], points: &[DVector<f64>]) {
+            let s =
+                ManifoldSpline::interpolate(m.clone(), times, points, ManifoldEnds::Natural, false)
+                    .unwrap();
+            for (knots, inner, outer) in [
+                ([0.0, 1.0, 2.2, 3.4], 2.2, 3.4),
+                ([-0.5, 1.0, 2.2, 3.0], 1.0, -0.5),
+            ] {
+                let points: Vec<_> = knots
+                    .iter()
+                    .map(|&t| continued(&s, t, CurveQuantity::Point))
+                    .collect();
+                let velocities: Vec<_> = knots
+                    .iter()
+                    .map(|&t| continued(&s, t, CurveQuantity::Velocity))
+                    .collect();
+                let hermite =
+                    ManifoldSpline::hermite(m.clone(), &knots, &points, &velocities, true).unwrap();
+                for f in [0.1, 0.5, 0.93] {
+                    let t = inner + f * (outer - inner);
+                    for q in [
+                        CurveQuantity::Point,
+                        CurveQuantity::Velocity,
+                        CurveQuantity::Acceleration,
+                    ] {
+                        let (a, b) = (continued(&s, t, q), hermite.evaluate(t, q).unwrap());
+                        assert!((&a - &b).amax() < 1e-10, "t = {t}, {q:?}: {a} against {b}");
+                    }
+                }
+            }
+        }
+        check(sphere, &times, &sphere_points);
+        check(hyperbolic, &times, &hyperbolic_points);
+    }
+
+    #[test]
+    fn a_euclidean_end_continues_as_its_cubic_polynomial() {
+        let times = [0.0, 1.0, 2.5];
+        let points: Vec<_> = [[0.0, 1.0], [2.0, -1.0], [1.0, 3.0]]
+            .iter()
+            .map(|p| DVector::from_column_slice(p))
+            .collect();
+        let s = ManifoldSpline::interpolate(
+            Euclidean::new(2),
+            &times,
+            &points,
+            ManifoldEnds::Natural,
+            false,
+        )
+        .unwrap();
+        for (end, t) in [(2.5, 4.0), (0.0, -2.0)] {
+            let at = |q| s.evaluate(end, q).unwrap();
+            let d = t - end;
+            let taylor = at(CurveQuantity::Point)
+                + at(CurveQuantity::Velocity) * d
+                + at(CurveQuantity::Acceleration) * (d * d / 2.0)
+                + at(CurveQuantity::Jerk) * (d * d * d / 6.0);
+            let value = continued(&s, t, CurveQuantity::Point);
+            assert!(
+                (&value - &taylor).amax() < 1e-12,
+                "{value} against {taylor}"
+            );
+        }
+    }
+
     #[test]
     fn natural_and_periodic_splines_are_c2_on_the_sphere() {
-        let points: Vec<_> = [
-            [1.0, 0.0, 0.0],
-            [0.3, 1.0, 0.2],
-            [-0.5, 0.4, 1.0],
-            [0.2, -1.0, 0.5],
-        ]
-        .iter()
-        .map(|v| on_sphere(*v))
-        .collect();
+        let points = four_sphere_points();
         let times = [0.0, 1.0, 2.2, 3.0];
         let natural = ManifoldSpline::interpolate(
             Sphere::new(2),

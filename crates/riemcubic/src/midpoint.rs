@@ -83,7 +83,7 @@ fn residual(
     forward: &State,
 ) -> (Residual, Vector3<f64>, UnitQuaternion<f64>) {
     let relative = relative_rotation(back, forward);
-    let e = so3::log(&(relative * data.x0.inverse() * data.x1));
+    let e = so3::log(&(relative * so3::between(&data.x0, &data.x1)));
     let r = stack(&(back.w - data.w0), &(forward.w - data.w1), &e);
     (r, e, relative)
 }
@@ -92,7 +92,10 @@ fn residual(
 fn relative_rotation(back: &State, forward: &State) -> UnitQuaternion<f64> {
     // The flows' end states are normalised already (to rounding, which `log` and the
     // rotations after this do not magnify).
-    UnitQuaternion::new_unchecked(forward.q).inverse() * UnitQuaternion::new_unchecked(back.q)
+    so3::between(
+        &UnitQuaternion::new_unchecked(forward.q),
+        &UnitQuaternion::new_unchecked(back.q),
+    )
 }
 
 /// A shot with the derivative of its residual along the directions `B` (the columns of
@@ -471,7 +474,7 @@ impl<'a> Defect<'a> {
         Self {
             data,
             guess,
-            near: data.x0.inverse() * data.x1,
+            near: so3::between(&data.x0, &data.x1),
             angle: chord.norm(),
             p: guess,
         }

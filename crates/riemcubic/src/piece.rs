@@ -19,7 +19,7 @@ impl Piece {
     }
 
     /// The segment holding `s` and the local variable in it.
-    fn segment_at(&self, s: f64) -> (&Segment, f64) {
+    pub fn segment_at(&self, s: f64) -> (&Segment, f64) {
         let i = self.segments.partition_point(|seg| seg.lower() <= s);
         let seg = &self.segments[i.saturating_sub(1)];
         (seg, (s - seg.start) * seg.inverse_length)

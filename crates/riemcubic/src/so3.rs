@@ -9,6 +9,16 @@ pub fn exp(v: &Vector3<f64>) -> UnitQuaternion<f64> {
     UnitQuaternion::from_scaled_axis(*v)
 }
 
+/// `a^-1 b`, written out so that it is exactly the identity when `a == b`: nalgebra's product
+/// of the inverse leaves a rounding error of 1e-17 there, which constant keyframes turned into
+/// an angular velocity of 1e-16 rad/s instead of zero.
+pub fn between(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
+    let (a, b) = (a.quaternion(), b.quaternion());
+    let (u, v) = (a.imag(), b.imag());
+    let imag = v * a.w - u * b.w - u.cross(&v);
+    UnitQuaternion::new_unchecked(Quaternion::from_parts(a.w * b.w + u.dot(&v), imag))
+}
+
 /// The rotation vector of `q`, of angle in `[0, pi]`; accurate for small angles too.
 pub fn log(q: &UnitQuaternion<f64>) -> Vector3<f64> {
     let (w, v) = half_turn(q);

@@ -5,10 +5,12 @@ use nalgebra::{
 };
 
 use crate::assembly::{self, Ends, Intervals, Pair, Sensitivity};
+use crate::beyond::Continuation;
 use crate::block_tridiagonal::Factored;
 use crate::dense::{PackedChunk, PackedSegments, Polynomials, CHUNK_INTERVALS};
 use crate::descent;
 use crate::error::{Error, Result};
+use crate::extrapolate::{self, Extrapolate};
 use crate::hermite::{self, largest, HermiteData};
 use crate::midpoint::{self, Unknowns};
 use crate::piece::{Piece, Solved};
@@ -1073,7 +1075,7 @@ impl C2Problem<'_> {
 fn chords(rotations: &[UnitQuaternion<f64>]) -> Vec<Vector3<f64>> {
     rotations
         .windows(2)
-        .map(|pair| so3::log(&(pair[0].inverse() * pair[1])))
+        .map(|pair| so3::log(&so3::between(&pair[0], &pair[1])))
         .collect()
 }
 
@@ -1189,9 +1191,10 @@ impl Intervals for So3Intervals<'_> {
     /// The Lie-algebra cubic: the chord `log(x_k^-1 x_(k+1))` has the same body coordinates at
     /// both knots.
     fn chord_model(&self, k: usize, v: &[DVector<f64>]) -> assembly::Linearisation {
-        let chord = dynamic(&so3::log(
-            &(self.rotations[k].inverse() * self.rotations[k + 1]),
-        ));
+        let chord = dynamic(&so3::log(&so3::between(
+            &self.rotations[k],
+            &self.rotations[k + 1],
+        )));
         let identity = DMatrix::identity(3, 3);
         assembly::Linearisation::chord_model(
             &chord,
@@ -1245,6 +1248,32 @@ impl Intervals for So3Intervals<'_> {
     }
 }
 
+/// How evaluation treats the queries outside the knot span (there are none unless the
+/// extrapolation allows them).
+enum Beyond {
+    Nan,
+    Continued {
+        before: Option<Continuation>,
+        after: Option<Continuation>,
+    },
+}
+
+impl Beyond {
+    /// The polynomials, local variable and `1 / h` for the time `t` outside the span that
+    /// starts at `first`; `None` for NaN.
+    #[inline]
+    fn at(&self, t: f64, first: f64) -> Option<(Polynomials<'_>, f64, f64)> {
+        match self {
+            Beyond::Nan => None,
+            Beyond::Continued { before, after } => {
+                let side = if t < first { before } else { after };
+                let continuation = side.as_ref().expect("continued to every query beyond");
+                Some(continuation.at(t))
+            }
+        }
+    }
+}
+
 impl RotationSpline {
     /// The Hermite spline of the paper: on each interval the Riemannian cubic with the given
     /// rotations and body angular velocities (rad/s) at its ends; C1 at the knots.
@@ -1290,7 +1319,7 @@ impl RotationSpline {
                 velocities[n] = end;
             }
             EndConditions::Periodic => {
-                let angle = so3::log(&(rotations[0].inverse() * rotations[n])).norm();
+                let angle = so3::log(&so3::between(&rotations[0], &rotations[n])).norm();
                 if angle > 1e-12 {
                     return Err(Error::NotPeriodic { angle });
                 }
@@ -1432,9 +1461,11 @@ impl RotationSpline {
         &self,
         times: &[f64],
         parallel: bool,
+        beyond: &Beyond,
         out: &mut [f64],
         value: impl Fn(&Polynomials, f64, f64) -> [f64; W] + Sync,
     ) {
+        let (first, last) = (self.times[0], self.times[self.times.len() - 1]);
         let run = |times: &[f64], out: &mut [f64]| {
             let mut hint = 0;
             // The last interval and its segment if it has only one: sorted times mostly stay
@@ -1443,6 +1474,15 @@ impl RotationSpline {
             // -6 to -11 %).
             let mut only = (usize::MAX, None);
             for (&t, chunk) in times.iter().zip(out.chunks_exact_mut(W)) {
+                if !(t >= first && t <= last) {
+                    match beyond.at(t, first) {
+                        Some((polynomials, u, r)) => {
+                            chunk.copy_from_slice(&value(&polynomials, u, r))
+                        }
+                        None => chunk.fill(f64::NAN),
+                    }
+                    continue;
+                }
                 let (k, s) = self.locate(t, hint);
                 hint = k;
                 if only.0 != k {
@@ -1473,22 +1513,24 @@ impl RotationSpline {
         &self,
         times: &[f64],
         parallel: bool,
+        beyond: &Beyond,
         frame: Frame,
         out: &mut [f64],
         body: impl Fn(&Polynomials, f64, f64) -> Vector3<f64> + Sync,
     ) {
         match frame {
-            Frame::Body => self.fill(times, parallel, out, |p, u, r| body(p, u, r).into()),
-            Frame::Spatial => self.fill(times, parallel, out, |p, u, r| {
+            Frame::Body => self.fill(times, parallel, beyond, out, |p, u, r| body(p, u, r).into()),
+            Frame::Spatial => self.fill(times, parallel, beyond, out, |p, u, r| {
                 (UnitQuaternion::new_normalize(p.quaternion(u)) * body(p, u, r)).into()
             }),
         }
     }
 
     /// Evaluates `quantity` at every time in `times`, writing `quantity.width()` values per
-    /// time into `out` (rotations as `(x, y, z, w)`). Times must lie in `[t_0, t_N]`; in any
-    /// order, but sorted times are fastest. Long inputs are split across the current rayon
-    /// thread pool; the result does not depend on the number of threads.
+    /// time into `out` (rotations as `(x, y, z, w)`). Times must lie in `[t_0, t_N]` (see
+    /// [`Self::extrapolate_into`] for times beyond); in any order, but sorted times are
+    /// fastest. Long inputs are split across the current rayon thread pool; the result does
+    /// not depend on the number of threads.
     pub fn evaluate_into(
         &self,
         times: &[f64],
@@ -1496,7 +1538,7 @@ impl RotationSpline {
         frame: Frame,
         out: &mut [f64],
     ) -> Result<()> {
-        self.evaluate(times, quantity, frame, true, out)
+        self.evaluate(times, quantity, frame, Extrapolate::Refuse, true, out)
     }
 
     /// [`Self::evaluate_into`] on the calling thread alone, with the same result: for callers
@@ -1508,7 +1550,32 @@ impl RotationSpline {
         frame: Frame,
         out: &mut [f64],
     ) -> Result<()> {
-        self.evaluate(times, quantity, frame, false, out)
+        self.evaluate(times, quantity, frame, Extrapolate::Refuse, false, out)
+    }
+
+    /// [`Self::evaluate_into`] with times outside `[t_0, t_N]` treated as `extrapolate` says.
+    /// Inside the span the values are those of [`Self::evaluate_into`], to the last bit.
+    pub fn extrapolate_into(
+        &self,
+        times: &[f64],
+        quantity: Quantity,
+        frame: Frame,
+        extrapolate: Extrapolate,
+        out: &mut [f64],
+    ) -> Result<()> {
+        self.evaluate(times, quantity, frame, extrapolate, true, out)
+    }
+
+    /// [`Self::extrapolate_into`] on the calling thread alone, with the same result.
+    pub fn extrapolate_into_on_this_thread(
+        &self,
+        times: &[f64],
+        quantity: Quantity,
+        frame: Frame,
+        extrapolate: Extrapolate,
+        out: &mut [f64],
+    ) -> Result<()> {
+        self.evaluate(times, quantity, frame, extrapolate, false, out)
     }
 
     fn evaluate(
@@ -1516,6 +1583,7 @@ impl RotationSpline {
         times: &[f64],
         quantity: Quantity,
         frame: Frame,
+        extrapolate: Extrapolate,
         parallel: bool,
         out: &mut [f64],
     ) -> Result<()> {
@@ -1527,28 +1595,51 @@ impl RotationSpline {
                 got: out.len(),
             });
         }
-        validate::all_in_span(&self.times, times)?;
+        let times = extrapolate::queries(&self.times, times, extrapolate)?;
+        let beyond = self.beyond(&times, extrapolate)?;
+        let (times, beyond) = (&*times, &beyond);
         match quantity {
-            Quantity::Rotation => self.fill(times, parallel, out, |p, u, _| {
+            Quantity::Rotation => self.fill(times, parallel, beyond, out, |p, u, _| {
                 UnitQuaternion::new_normalize(p.quaternion(u)).coords.into()
             }),
             Quantity::AngularVelocity => {
-                self.fill_vector(times, parallel, frame, out, |p, u, r| {
+                self.fill_vector(times, parallel, beyond, frame, out, |p, u, r| {
                     p.velocity_derivative::<0>(u) * r
                 })
             }
             Quantity::AngularAcceleration => {
-                self.fill_vector(times, parallel, frame, out, |p, u, r| {
+                self.fill_vector(times, parallel, beyond, frame, out, |p, u, r| {
                     p.velocity_derivative::<1>(u) * (r * r)
                 })
             }
-            Quantity::AngularJerk => self.fill_vector(times, parallel, frame, out, |p, u, r| {
-                let w = p.velocity_derivative::<0>(u) * r;
-                let dw = p.velocity_derivative::<1>(u) * (r * r);
-                p.velocity_derivative::<2>(u) * (r * r * r) + 0.5 * w.cross(&dw)
-            }),
+            Quantity::AngularJerk => {
+                self.fill_vector(times, parallel, beyond, frame, out, |p, u, r| {
+                    let w = p.velocity_derivative::<0>(u) * r;
+                    let dw = p.velocity_derivative::<1>(u) * (r * r);
+                    p.velocity_derivative::<2>(u) * (r * r * r) + 0.5 * w.cross(&dw)
+                })
+            }
         }
         Ok(())
+    }
+
+    /// What the queries outside the span (after [`extrapolate::queries`]) evaluate to: NaN,
+    /// or the end intervals continued as far as the queries reach.
+    fn beyond(&self, times: &[f64], extrapolate: Extrapolate) -> Result<Beyond> {
+        if extrapolate == Extrapolate::Nan {
+            return Ok(Beyond::Nan);
+        }
+        let [before, after] = extrapolate::reach(&self.times, times);
+        let last = self.inverse_lengths.len() - 1;
+        let continued = |(index, time): (usize, f64), k: usize, from: f64| {
+            let (origin, r) = (self.times[k], self.inverse_lengths[k]);
+            Continuation::new(self.dense.at(k, from), from, (time - origin) * r, origin, r)
+                .ok_or(Error::TooFarBeyond { index, time })
+        };
+        Ok(Beyond::Continued {
+            before: before.map(|q| continued(q, 0, 0.0)).transpose()?,
+            after: after.map(|q| continued(q, last, 1.0)).transpose()?,
+        })
     }
 
     /// The rotation at `t`.

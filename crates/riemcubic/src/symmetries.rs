@@ -69,8 +69,10 @@ fn responses_of_symmetries(
     let (w, a) = (end.w, end.a);
     let jerk = a.cross(&w) + c;
     // r^-1 v with r = x(0)^-1 x(1), from states normalised already.
-    let relative =
-        UnitQuaternion::new_unchecked(end.q).inverse() * UnitQuaternion::new_unchecked(start.q);
+    let relative = crate::so3::between(
+        &UnitQuaternion::new_unchecked(end.q),
+        &UnitQuaternion::new_unchecked(start.q),
+    );
     let turn = |zeta: Vector3<f64>| {
         stack(
             &-zeta.cross(&w),

@@ -55,6 +55,12 @@ pub(crate) const ACCURATE_LONG: Accuracy = Accuracy {
     max_steps: 10_000_000,
     ..ACCURATE
 };
+/// [`ACCURATE`] for continuing a spline's end interval beyond its span, whose every step is
+/// kept as dense output (about 1 kB each).
+pub(crate) const EXTRAPOLATION: Accuracy = Accuracy {
+    max_steps: crate::MAX_EXTRAPOLATION_STEPS,
+    ..ACCURATE
+};
 /// For the first Newton iterations, whose only job is to get within about 1e-8 of the solution.
 /// The order may go up to 16: a step then often spans the whole interval, and the series of
 /// the variations stops by its own tolerance, usually well below that order. From residuals of

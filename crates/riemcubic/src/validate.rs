@@ -108,10 +108,3 @@ pub(crate) fn interval(times: &[f64], t: f64, hint: usize) -> usize {
             .min(last)
     }
 }
-
-/// The interval holding the query `t` (number `index` of the queries) and the scaled time in it.
-pub(crate) fn locate(times: &[f64], t: f64, index: usize) -> Result<(usize, f64)> {
-    in_span(times, t, index)?;
-    let k = interval(times, t, 0);
-    Ok((k, (t - times[k]) / (times[k + 1] - times[k])))
-}
