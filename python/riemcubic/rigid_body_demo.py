@@ -18,6 +18,17 @@ from riemcubic.comparison import Entry, format_table
 from riemcubic.curve_metrics import measure
 from riemcubic.output_files import TableWriter, atomic_output
 from riemcubic.peers import peer_curves
+from riemcubic.plots import (
+    AXIS_COLOURS,
+    TIME_LABEL,
+    draw_rates,
+    legend_outside,
+    mark_knots,
+    method_colours,
+    pyplot,
+    rate_panel_count,
+    save_figure,
+)
 from riemcubic.progress import ProgressBar
 
 INERTIA = np.array([1.0, 2.0, 3.0])
@@ -76,7 +87,7 @@ def run_demo(table_out=print, picture: str = "demo.png", keyframes_file: str = "
         reference = truth(t)
         errors = {entry.name: np.degrees((reference.inv() * entry.curve(t)).magnitude()) for entry in entries}
         bar.advance(1)
-        _plot(truth, times, t, entries, errors, picture)
+        save_figure(demo_figure(truth, times, t, entries, errors), picture)
         bar.advance(1)
         with atomic_output(keyframes_file) as temporary, open(temporary, "w") as stream:
             writer = TableWriter(stream, KEYFRAME_COLUMNS, "csv")
@@ -97,30 +108,65 @@ def run_demo(table_out=print, picture: str = "demo.png", keyframes_file: str = "
     return entries
 
 
-def _plot(truth: GroundTruth, knots, t, entries, errors, path: str) -> None:
-    from riemcubic.plots import pyplot, save_figure
+def _angles_from_momentum(truth: GroundTruth, times) -> np.ndarray:
+    """Angle (deg) of each body axis from the angular momentum at ``times``, shape (M, 3).
 
-    plt = pyplot()
-    figure, (flip, error_axes, acceleration_axes) = plt.subplots(3, 1, figsize=(10, 9.5), sharex=True)
+    Torque-free, the angular momentum is fixed in space, so these angles show the body turning over.
+    """
     momentum = truth(0.0).apply(INERTIA * W0)
-    direction = momentum / np.linalg.norm(momentum)
+    cosines = np.einsum("tik,i->tk", truth(times).as_matrix(), momentum / np.linalg.norm(momentum))
+    return np.degrees(np.arccos(np.clip(cosines, -1.0, 1.0)))
+
+
+def demo_figure(truth: GroundTruth, knots, t, entries, errors):
+    """The demo's figure: the flip, each method's orientation error, |w'|, and SLERP's impulses.
+
+    Parameters
+    ----------
+    truth : GroundTruth
+        The integrated motion.
+    knots : numpy.ndarray
+        The keyframe times (s).
+    t : numpy.ndarray
+        The times of the orientation errors (s).
+    entries : list of riemcubic.comparison.Entry
+        The ground truth first, then the interpolants.
+    errors : dict
+        Orientation error (deg) on ``t`` by entry name.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    plt = pyplot()
+    reference, methods = entries[0], entries[1:]
+    count = rate_panel_count(methods, knots)
+    ratios = (1, 1, 1, 0.6)[: 2 + count]
+    figure, panels = plt.subplots(2 + count, 1, figsize=(12, 4.5 + 2.9 * count), sharex=True, layout="constrained", gridspec_kw={"height_ratios": ratios})
+    flip, error_axes = panels[:2]
+    curve, at_knots = _angles_from_momentum(truth, t), _angles_from_momentum(truth, knots)
     for k, name in enumerate("xyz"):
-        flip.plot(t, truth(t).as_matrix()[:, :, k] @ direction, lw=1.4, label=f"body {name} axis")
-    flip.plot(knots, truth(knots).as_matrix()[:, :, 1] @ direction, "ko", ms=3.5, label="keyframes")
-    flip.set_ylabel("axis . (angular momentum)")
-    flip.set_title("ground truth: the intermediate (y) axis flips over and back", fontsize=10)
-    for entry in entries[1:]:
-        error_axes.semilogy(t, np.maximum(errors[entry.name], 1e-7), lw=1.2, label=entry.name)
-    error_axes.set_ylabel("orientation error (deg)")
-    error_axes.set_ylim(1e-6, None)
-    for k, entry in enumerate(entries):
-        m = entry.metrics
-        acceleration_axes.plot(m.t, m.acceleration, lw=2.4 if k == 0 else 1.1, color="k" if k == 0 else None, label=entry.name)
-    acceleration_axes.set_ylabel("|w'| (rad/s$^2$)")
-    acceleration_axes.set_xlabel("t (s)")
-    for axes in (flip, error_axes, acceleration_axes):
+        role = " (intermediate)" if k == 1 else ""
+        flip.plot(t, curve[:, k], color=AXIS_COLOURS[k], lw=1.5, label=f"body {name} axis{role}")
+        flip.plot(knots, at_knots[:, k], "o", color=AXIS_COLOURS[k], mec="k", mew=0.5, ms=4)
+    flip.plot([], [], "o", color="0.7", mec="k", mew=0.5, ms=4, label="keyframes")  # one legend entry for the dots of every axis
+    flip.set_yticks([0, 45, 90, 135, 180])
+    flip.set_ylabel("angle of body axis from\nangular momentum (deg)")
+    flip.set_title("ground truth: the body y axis turns from along the angular momentum to against it, and back", fontsize=10)
+    colours = method_colours(methods)
+    for entry in methods:
+        error_axes.semilogy(t, np.maximum(errors[entry.name], 1e-7), lw=1.2, color=colours[entry.name], label=entry.name)
+    error_axes.set_ylim(1e-5, None)
+    error_axes.set_ylabel("orientation error from\nthe ground truth (deg)")
+    error_axes.set_title("orientation error of each method (zero at the keyframes, which every method meets)", fontsize=10)
+    error_axes.set_title("lower is better", loc="right", fontsize=8)
+    draw_rates(panels[2:], methods, knots, colours, reference)
+    panels[2].set_title("angular acceleration (grey band: the ground truth)", fontsize=10)
+    for axes in panels[:2]:
+        mark_knots(axes, knots)
+        legend_outside(axes)
+    for axes in panels:
         axes.grid(alpha=0.3)
-        axes.legend(fontsize=7, loc="upper right", ncol=2)
-    figure.suptitle("riemcubic demo: keyframes of a tumbling body, interpolated")
-    figure.tight_layout()
-    save_figure(figure, path)
+    panels[-1].set_xlabel(TIME_LABEL)
+    figure.suptitle(f"riemcubic demo: keyframes every {KEYFRAME_STEP} s of a tumbling body, interpolated and compared with the true motion")
+    return figure
