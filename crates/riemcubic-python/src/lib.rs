@@ -7,9 +7,10 @@ use nalgebra::{DVector, Vector3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyTuple};
 use riemcubic::{
-    CurveQuantity, EndConditions, Error, Euclidean, Extrapolate, Frame, Hyperbolic, ManifoldEnds,
-    ManifoldSpline, PoseEnds, PoseSpline, Quantity, RotationSpline, Sphere,
+    CurveQuantity, EndConditions, Error, Euclidean, Extrapolate, Frame, Hyperbolic, Manifold,
+    ManifoldEnds, ManifoldSpline, PoseEnds, PoseSpline, Quantity, RotationSpline, Sphere,
 };
 
 pyo3::create_exception!(
@@ -267,6 +268,37 @@ impl RotationSplineCore {
     fn times<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         self.inner.times().to_vec().into_pyarray(py)
     }
+
+    /// The spline as versioned, checksummed bytes: its knots and solved dense output.
+    fn to_bytes<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
+        PyBytes::new(py, &self.inner.to_bytes())
+    }
+
+    /// The spline saved by `to_bytes`, evaluating with `workers` threads.
+    #[staticmethod]
+    #[pyo3(signature = (data, workers=1))]
+    fn from_bytes(data: &[u8], workers: isize) -> PyResult<Self> {
+        let inner = RotationSpline::from_bytes(data).map_err(to_py_err)?;
+        Ok(Self {
+            inner,
+            pool: pool(workers)?,
+        })
+    }
+
+    /// Pickles as its bytes and its number of threads.
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        let threads = self.pool.current_num_threads() as isize;
+        reduced::<Self>(py, (self.to_bytes(py), threads))
+    }
+}
+
+/// `(cls.from_bytes, args)`: how a core pickles.
+fn reduced<'py, T: pyo3::PyTypeInfo>(
+    py: Python<'py>,
+    args: impl IntoPyObject<'py>,
+) -> PyResult<Bound<'py, PyTuple>> {
+    let load = py.get_type::<T>().getattr("from_bytes")?;
+    (load, args).into_pyobject(py)
 }
 
 /// The rows of an (N, m) array as vectors.
@@ -467,6 +499,29 @@ impl ManifoldSplineCore {
     fn times<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         with_spline!(&self.inner, s => s.times().to_vec()).into_pyarray(py)
     }
+
+    /// The spline as versioned, checksummed bytes: its manifold, knots and solved dense output.
+    fn to_bytes<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
+        PyBytes::new(py, &with_spline!(&self.inner, s => s.to_bytes()))
+    }
+
+    /// The spline on the space `kind` of dimension `n` saved by `to_bytes`.
+    #[staticmethod]
+    fn from_bytes(kind: &str, n: usize, data: &[u8]) -> PyResult<Self> {
+        let inner = on_space!(parse_space(kind, n)?, m => ManifoldSpline::from_bytes(m, data))
+            .map_err(to_py_err)?;
+        Ok(Self { inner })
+    }
+
+    /// Pickles as its space and bytes.
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        let (kind, n) = match &self.inner {
+            AnySpline::Euclidean(s) => ("euclidean", s.manifold().dimension()),
+            AnySpline::Sphere(s) => ("sphere", s.manifold().dimension()),
+            AnySpline::Hyperbolic(s) => ("hyperbolic", s.manifold().dimension()),
+        };
+        reduced::<Self>(py, (kind, n, self.to_bytes(py)))
+    }
 }
 
 /// The compiled pose spline; `riemcubic.PoseSpline` wraps it.
@@ -574,6 +629,23 @@ impl PoseSplineCore {
     /// Phi = Phi_rotation + Phi_position / L^2 over the whole span.
     fn energy(&self) -> f64 {
         self.inner.energy()
+    }
+
+    /// The spline as versioned, checksummed bytes: both parts and the length scale.
+    fn to_bytes<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
+        PyBytes::new(py, &self.inner.to_bytes())
+    }
+
+    /// The spline saved by `to_bytes`.
+    #[staticmethod]
+    fn from_bytes(data: &[u8]) -> PyResult<Self> {
+        let inner = PoseSpline::from_bytes(data).map_err(to_py_err)?;
+        Ok(Self { inner })
+    }
+
+    /// Pickles as its bytes.
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        reduced::<Self>(py, (self.to_bytes(py),))
     }
 
     /// Phi on each interval.

@@ -22,7 +22,9 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use crate::error::Result;
 use crate::manifold::Manifold;
+use crate::serial::{invalid, Reader, Writer};
 
 /// Order of the Taylor series of each step.
 const ORDER: usize = 20;
@@ -316,6 +318,47 @@ impl Trajectory {
             .saturating_sub(1);
         let seg = &self.segments[k];
         seg.component(i, (s - seg.start) / seg.length)
+    }
+
+    /// Appends the segments to `w`, as [`Self::read_from`] reads them.
+    pub fn write_to(&self, w: &mut Writer) {
+        w.u64(self.segments.len());
+        for seg in &self.segments {
+            w.f64(seg.start);
+            w.f64(seg.length);
+            for c in seg.y.iter().flatten() {
+                w.f64s(c.iter().copied());
+            }
+        }
+    }
+
+    /// A trajectory in `R^width` written by [`Self::write_to`], its shape checked.
+    pub fn read_from(r: &mut Reader<'_>, width: usize) -> Result<Self> {
+        let coefficient_bytes = 4 * (ORDER + 1) * (8 + 8 * width);
+        let n = r.count("segments", 16 + coefficient_bytes)?;
+        if n == 0 {
+            return Err(invalid("an interval has no dense output"));
+        }
+        let mut segments = Vec::with_capacity(n);
+        for _ in 0..n {
+            let (start, length) = (r.f64("a segment's start")?, r.f64("a segment's length")?);
+            if length == 0.0 {
+                return Err(invalid("a segment has zero length"));
+            }
+            let mut component = || -> Result<Vec<DVector<f64>>> {
+                (0..=ORDER)
+                    .map(|_| {
+                        let c = r.f64s("a coefficient")?;
+                        (c.len() == width)
+                            .then(|| DVector::from_vec(c))
+                            .ok_or_else(|| invalid("a coefficient has the wrong dimension"))
+                    })
+                    .collect()
+            };
+            let y = [component()?, component()?, component()?, component()?];
+            segments.push(Segment { start, length, y });
+        }
+        Ok(Self { segments })
     }
 
     /// `integral_0^1 <V2, V2> ds`.

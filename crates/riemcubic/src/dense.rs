@@ -4,7 +4,9 @@
 
 use nalgebra::{Quaternion, SVector, Vector3, Vector4};
 
+use crate::error::Result;
 use crate::piece::Solved;
+use crate::serial::{invalid, Reader, Writer};
 use crate::taylor::{lower_end, MidpointSeries, ORDER};
 
 /// `k (k - 1) ... (k - n + 1)` for `n` = 0, 1, 2, at `ORDER - m` for `m` in `0..=ORDER`
@@ -204,6 +206,45 @@ impl PackedSegments {
         (&self.chunks[k / CHUNK_INTERVALS], k % CHUNK_INTERVALS)
     }
 
+    /// Appends the packed arrays to `w`, as [`Self::read_from`] reads them.
+    pub fn write_to(&self, w: &mut Writer) {
+        w.u64(self.chunks.len());
+        for chunk in &self.chunks {
+            w.u64(chunk.first.len());
+            chunk.first.iter().for_each(|&f| w.u64(f));
+            w.u64(chunk.headers.len());
+            for h in &chunk.headers {
+                w.f64(h.lower);
+                w.f64(h.start);
+                w.f64(h.inverse_length);
+                w.bool(h.both_ways);
+                w.u64(h.offset);
+                w.u64(h.len);
+            }
+            w.vectors(&chunk.q);
+            w.vectors(&chunk.w);
+        }
+    }
+
+    /// The dense output of `intervals` knot intervals written by [`Self::write_to`], with
+    /// every index that evaluation follows checked.
+    pub fn read_from(r: &mut Reader<'_>, intervals: usize) -> Result<Self> {
+        let expected = intervals.div_ceil(CHUNK_INTERVALS);
+        let n = r.count("chunks", 1)?;
+        if n != expected {
+            return Err(invalid(format!(
+                "{n} chunks of dense output for {intervals} intervals"
+            )));
+        }
+        let chunks = (0..n)
+            .map(|c| {
+                let held = (intervals - c * CHUNK_INTERVALS).min(CHUNK_INTERVALS);
+                PackedChunk::read_from(r, held)
+            })
+            .collect::<Result<_>>()?;
+        Ok(Self { chunks })
+    }
+
     /// The polynomials of the segments of interval `k`, in the order of `s`.
     pub fn segments(&self, k: usize) -> impl Iterator<Item = Polynomials<'_>> {
         let (chunk, k) = self.chunk(k);
@@ -318,6 +359,53 @@ impl PackedChunk {
             offset: self.w.len(),
             len,
         });
+    }
+
+    /// A chunk of `intervals` intervals from `r` (see [`PackedSegments::read_from`]).
+    fn read_from(r: &mut Reader<'_>, intervals: usize) -> Result<Self> {
+        let n = r.count("segment bounds", 8)?;
+        let first: Vec<usize> = (0..n).map(|_| r.u64()).collect::<Result<_>>()?;
+        let headers_len = r.count("segments", 41)?;
+        let mut headers = Vec::with_capacity(headers_len);
+        for _ in 0..headers_len {
+            headers.push(Header {
+                lower: r.f64("a segment's lower end")?,
+                start: r.f64("a segment's start")?,
+                inverse_length: r.f64("a segment's inverse length")?,
+                both_ways: r.bool()?,
+                offset: r.u64()?,
+                len: r.u64()?,
+            });
+        }
+        let q = r.vectors::<4>("a quaternion coefficient")?;
+        let w = r.vectors::<3>("a velocity coefficient")?;
+        let bounds_ok = first.len() == intervals + 1
+            && first.first() == Some(&0)
+            && first.last() == Some(&headers.len())
+            && first.windows(2).all(|f| f[0] < f[1]);
+        if !bounds_ok {
+            return Err(invalid(
+                "the segments of the dense output do not cover its intervals",
+            ));
+        }
+        let fits = |h: &Header| {
+            (1..=ORDER + 1).contains(&h.len)
+                && h.offset
+                    .checked_add(h.len)
+                    .is_some_and(|end| end <= w.len())
+                && h.inverse_length != 0.0
+        };
+        if q.len() != w.len() || !headers.iter().all(fits) {
+            return Err(invalid(
+                "a segment of the dense output lies outside its coefficients",
+            ));
+        }
+        Ok(Self {
+            first,
+            headers,
+            q,
+            w,
+        })
     }
 
     fn polynomials(&self, h: &Header) -> Polynomials<'_> {

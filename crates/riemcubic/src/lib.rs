@@ -60,6 +60,7 @@ mod pose;
 mod reduced;
 mod right_division;
 mod rotation_vector_spline;
+mod serial;
 pub mod so3;
 mod spline;
 mod symmetries;

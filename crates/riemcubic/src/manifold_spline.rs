@@ -8,6 +8,7 @@ use crate::error::{Error, Result};
 use crate::extrapolate::{self, Extrapolate, MAX_EXTRAPOLATION_STEPS};
 use crate::manifold::{Manifold, MEMBERSHIP_TOLERANCE};
 use crate::manifold_hermite::{self, HermiteData, Knot};
+use crate::serial::{self, Kind, Reader, Writer};
 use crate::validate;
 
 /// End conditions of a C2 interpolating spline on a manifold.
@@ -366,6 +367,65 @@ impl<M: Manifold> ManifoldSpline<M> {
         })
     }
 
+    /// The spline as bytes (its manifold's name, knots and solved dense output), which
+    /// [`Self::from_bytes`] reads back into a spline that evaluates bit for bit as this one.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut w = Writer::new(Kind::Manifold);
+        self.write_to(&mut w);
+        w.finish()
+    }
+
+    /// The spline on `manifold` saved by [`Self::to_bytes`]; [`Error::InvalidBytes`] for
+    /// anything else, including a spline saved on another manifold.
+    pub fn from_bytes(manifold: M, bytes: &[u8]) -> Result<Self> {
+        let mut r = Reader::new(bytes, Kind::Manifold)?;
+        let spline = Self::read_from(manifold, &mut r)?;
+        r.finish()?;
+        Ok(spline)
+    }
+
+    pub(crate) fn write_to(&self, w: &mut Writer) {
+        w.str(&self.manifold.name());
+        w.f64s(self.times.iter().copied());
+        w.u64(self.knot_velocities.len());
+        for v in &self.knot_velocities {
+            w.f64s(v.iter().copied());
+        }
+        self.pieces.iter().for_each(|p| p.write_to(w));
+    }
+
+    pub(crate) fn read_from(manifold: M, r: &mut Reader<'_>) -> Result<Self> {
+        let name = r.str()?;
+        if name != manifold.name() {
+            return Err(serial::invalid(format!(
+                "they hold a spline on {name}, not on {}",
+                manifold.name()
+            )));
+        }
+        let times = r.f64s("a knot time")?;
+        let width = manifold.ambient_dimension();
+        let n = r.count("knot velocities", 8 + 8 * width)?;
+        let knot_velocities = (0..n)
+            .map(|_| {
+                let v = r.f64s("a knot velocity")?;
+                (v.len() == width)
+                    .then(|| DVector::from_vec(v))
+                    .ok_or_else(|| serial::invalid("a knot velocity has the wrong dimension"))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        validate::keyframes(&times, n)
+            .map_err(|e| serial::invalid(format!("the knots are not a spline's: {e}")))?;
+        let pieces = (1..times.len())
+            .map(|_| Trajectory::read_from(r, width))
+            .collect::<Result<_>>()?;
+        Ok(Self {
+            manifold,
+            times,
+            knot_velocities,
+            pieces,
+        })
+    }
+
     /// The manifold.
     pub fn manifold(&self) -> &M {
         &self.manifold
@@ -501,7 +561,7 @@ impl<M: Manifold> ManifoldSpline<M> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::manifold::{Euclidean, Hyperbolic, Sphere};
 
@@ -510,7 +570,7 @@ mod tests {
     }
 
     /// Four points of S^2 a quarter to a half turn apart, for the knots [0, 1, 2.2, 3].
-    fn four_sphere_points() -> Vec<DVector<f64>> {
+    pub(crate) fn four_sphere_points() -> Vec<DVector<f64>> {
         [
             [1.0, 0.0, 0.0],
             [0.3, 1.0, 0.2],
@@ -520,6 +580,20 @@ mod tests {
         .iter()
         .map(|v| on_sphere(*v))
         .collect()
+    }
+
+    /// The natural spline through [`four_sphere_points`] at the knots [0, 1, 2.2, 3].
+    pub(crate) fn natural_through_four_sphere_points() -> ManifoldSpline<Sphere> {
+        let times = [0.0, 1.0, 2.2, 3.0];
+        let points = four_sphere_points();
+        ManifoldSpline::interpolate(
+            Sphere::new(2),
+            &times,
+            &points,
+            ManifoldEnds::Natural,
+            false,
+        )
+        .unwrap()
     }
 
     fn check_c2<M: Manifold>(spline: &ManifoldSpline<M>, points: &[DVector<f64>]) {
@@ -634,15 +708,7 @@ mod tests {
     #[test]
     fn natural_and_periodic_splines_are_c2_on_the_sphere() {
         let points = four_sphere_points();
-        let times = [0.0, 1.0, 2.2, 3.0];
-        let natural = ManifoldSpline::interpolate(
-            Sphere::new(2),
-            &times,
-            &points,
-            ManifoldEnds::Natural,
-            false,
-        )
-        .unwrap();
+        let natural = natural_through_four_sphere_points();
         check_c2(&natural, &points);
         for t in [0.0, 3.0] {
             assert!(

@@ -19,6 +19,7 @@ use nalgebra::{DVector, UnitQuaternion, Vector3};
 use crate::error::{Error, Result};
 use crate::manifold::Euclidean;
 use crate::manifold_spline::{CurveQuantity, ManifoldEnds, ManifoldSpline};
+use crate::serial::{self, Kind, Reader, Writer};
 use crate::spline::{EndConditions, RotationSpline};
 use crate::validate;
 
@@ -136,6 +137,37 @@ impl PoseSpline {
             linear,
             false,
         )?;
+        Ok(Self {
+            position,
+            orientation,
+            length_scale,
+        })
+    }
+
+    /// The spline as bytes (both parts' knots and solved dense output, and the length scale),
+    /// which [`Self::from_bytes`] reads back into a spline that evaluates bit for bit as this.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut w = Writer::new(Kind::Pose);
+        w.f64(self.length_scale);
+        self.position.write_to(&mut w);
+        self.orientation.write_to(&mut w);
+        w.finish()
+    }
+
+    /// The spline saved by [`Self::to_bytes`]; [`Error::InvalidBytes`] for anything else.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
+        let mut r = Reader::new(bytes, Kind::Pose)?;
+        let length_scale = r.f64("the length scale")?;
+        check_length_scale(length_scale)
+            .map_err(|e| serial::invalid(format!("the length scale is not one: {e}")))?;
+        let position = ManifoldSpline::read_from(Euclidean::new(3), &mut r)?;
+        let orientation = RotationSpline::read_from(&mut r)?;
+        r.finish()?;
+        if position.times() != orientation.times() {
+            return Err(serial::invalid(
+                "the position and orientation have different knots",
+            ));
+        }
         Ok(Self {
             position,
             orientation,

@@ -16,6 +16,7 @@ use crate::midpoint::{self, Unknowns};
 use crate::piece::{Piece, Solved};
 use crate::right_division::right_divide_into;
 use crate::rotation_vector_spline::{self, RotationVectorCubic};
+use crate::serial::{self, Kind, Reader, Writer};
 use crate::so3;
 use crate::taylor::{batch::BATCH, Accuracy, MidpointSeries, Segment, ROUGH};
 use crate::validate;
@@ -1432,6 +1433,37 @@ impl RotationSpline {
             dense,
             energies: OnceLock::new(),
         }
+    }
+
+    /// The spline as bytes (its knots and solved dense output), which [`Self::from_bytes`]
+    /// reads back into a spline that evaluates bit for bit as this one, without solving.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut w = Writer::new(Kind::Rotation);
+        self.write_to(&mut w);
+        w.finish()
+    }
+
+    /// The spline saved by [`Self::to_bytes`]; [`Error::InvalidBytes`] for anything else.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
+        let mut r = Reader::new(bytes, Kind::Rotation)?;
+        let spline = Self::read_from(&mut r)?;
+        r.finish()?;
+        Ok(spline)
+    }
+
+    pub(crate) fn write_to(&self, w: &mut Writer) {
+        w.f64s(self.times.iter().copied());
+        w.vectors(&self.knot_velocities);
+        self.dense.write_to(w);
+    }
+
+    pub(crate) fn read_from(r: &mut Reader<'_>) -> Result<Self> {
+        let times = r.f64s("a knot time")?;
+        let knot_velocities = r.vectors::<3>("a knot velocity")?;
+        validate::keyframes(&times, knot_velocities.len())
+            .map_err(|e| serial::invalid(format!("the knots are not a spline's: {e}")))?;
+        let dense = PackedSegments::read_from(r, times.len() - 1)?;
+        Ok(Self::assemble(&times, knot_velocities, dense))
     }
 
     /// The knot times (s).
