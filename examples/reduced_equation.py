@@ -1,20 +1,18 @@
 """Families of solutions of the paper's reduced equation (4.2), w'' = w' x w + c, and a periodic orbit found numerically.
 
-Run from the repository root: ``python examples/reduced_equation.py``. It prints what it finds and
-writes the pictures of ``docs/reduced-equation.md`` to ``docs/images/``.
+Run from the repository root: ``python examples/reduced_equation.py``. It prints what it finds
+(``docs/reduced-equation.md`` quotes it); ``--figure docs/images/reduced-equation.png`` also draws
+that page's picture.
 """
 
 from __future__ import annotations
 
-import os
+import argparse
 
 import numpy as np
 from scipy.optimize import least_squares
 
 from riemcubic import integrate_reduced
-
-IMAGES = os.path.join(os.path.dirname(__file__), "..", "docs", "images")
-
 
 def circular_orbit(alpha: float, beta: float, t: np.ndarray) -> np.ndarray:
     """The closed-form periodic family: w = alpha e3 + beta (cos alpha t, -sin alpha t, 0), c = -alpha beta^2 e3."""
@@ -41,14 +39,7 @@ def find_periodic_orbit(c, guess, min_period: float = 1.0):
     return found.x[:3], found.x[3:6], found.x[6], float(np.abs(found.fun).max())
 
 
-def main() -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    os.makedirs(IMAGES, exist_ok=True)
-
+def main(figure_path: str | None) -> None:
     # 1. Rotation about one fixed axis: w, w', c parallel; w is the quadratic w0 + w0' t + c t^2 / 2.
     axis = np.array([0.0, 0.6, 0.8])
     t = np.linspace(-2, 2, 81)
@@ -94,6 +85,19 @@ def main() -> None:
         print(f"  invariant {name} = {values[0]:.12f}, varies by {np.ptp(values):.1e}")
     rotation_gap = after.rotations[0].magnitude()
     print(f"  the rotation x(T) itself is not periodic: x(0)^-1 x(T) turns by {rotation_gap:.4f} rad")
+    steady = (after.rotations[0] * after.rotations[0]).inv() * after.rotations[1]
+    print(f"  but it precesses steadily: x(2T) = x(T)^2 to {steady.magnitude():.1e} rad")
+
+    if figure_path is not None:
+        draw(figure_path, t, axis, fixed, quadratic, null, circle, orbit, w0, found_period, t_found)
+
+
+def draw(path, t, axis, fixed, quadratic, null, circle, orbit, w0, found_period, t_found) -> None:
+    """The figure of the four families."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
 
     figure = plt.figure(figsize=(12, 8.5))
     panel = figure.add_subplot(2, 2, 1)
@@ -121,10 +125,11 @@ def main() -> None:
     panel.legend(fontsize=8)
     figure.suptitle("Solutions of the reduced equation (4.2): w'' = w' x w + c")
     figure.tight_layout()
-    path = os.path.join(IMAGES, "reduced-equation.png")
     figure.savefig(path, dpi=90)
-    print(f"wrote {os.path.normpath(path)}")
+    print(f"wrote {path}")
 
 
 if __name__ == "__main__":
-    main()
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--figure", metavar="PATH", help="also draw the figure to PATH (.png)")
+    main(parser.parse_args().figure)
