@@ -3,9 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import os
+import signal
 import sys
+import threading
+import warnings
 
+import numpy as np
 from scipy.spatial.transform import Rotation
 
 from riemcubic import SolverError, __version__
@@ -45,6 +51,37 @@ A free rigid body tumbling through the intermediate-axis flip; writes demo.png a
 
 class UsageError(Exception):
     """A bad command line."""
+
+
+class Terminated(BaseException):
+    """SIGTERM or SIGHUP, raised where the program is, so that it unwinds (and cleans up) as on Ctrl-C."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+TERMINATING = (signal.SIGTERM, signal.SIGHUP)
+
+
+def _terminate(signum, frame):
+    for other in TERMINATING:  # a second signal must not interrupt the clean-up
+        signal.signal(other, signal.SIG_IGN)
+    raise Terminated(signum)
+
+
+@contextlib.contextmanager
+def _terminating_signals_unwind():
+    """SIGTERM and SIGHUP raise `Terminated` inside the block (signals reach only the main thread)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {number: signal.signal(number, _terminate) for number in TERMINATING}
+    try:
+        yield
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -120,6 +157,7 @@ def build_parser() -> argparse.ArgumentParser:
     interpolate = command("interpolate", "sample the spline through keyframes into a CSV or JSON file")
     _keyframe_options(interpolate)
     interpolate.add_argument("-o", "--output", metavar="OUT", required=True, help="output file, .csv or .json")
+    interpolate.add_argument("--force", action="store_true", help="write the output even above 1e9 rows or beyond the free space of its file system")
     when = interpolate.add_mutually_exclusive_group(required=True)
     when.add_argument("--rate", metavar="HZ", type=_positive_float, help="sample at t0 + k/HZ up to the last keyframe")
     when.add_argument("--samples", metavar="N", type=_count, help="N evenly spaced samples, both ends included")
@@ -147,13 +185,21 @@ def _read(args):
     return read_keyframes(args.keyframes, euler=args.euler, degrees=args.degrees, frame=args.frame)
 
 
+def _not_an_input(output: str, inputs: dict[str, str | None]) -> None:
+    """Refuse an output path that names one of the input files."""
+    for what, path in inputs.items():
+        if path is not None and os.path.exists(output) and os.path.exists(path) and os.path.samefile(output, path):
+            raise UsageError(f"interpolate: -o {output} is the {what}; write the output to another file")
+
+
 def _interpolate(args) -> int:
     from riemcubic.keyframe_files import read_times
-    from riemcubic.output_files import TableWriter, atomic_output, output_kind
+    from riemcubic.output_files import TableWriter, atomic_output, check_room, estimated_size, output_kind
     from riemcubic.progress import ProgressBar
-    from riemcubic.trajectory import evenly_spaced_times, given_times, rate_times, trajectory
+    from riemcubic.trajectory import SampleTimes, evenly_spaced_times, given_times, rate_times, trajectory
 
     kind = output_kind(args.output)
+    _not_an_input(args.output, {"keyframe file": args.keyframes, "times file": args.at})
     keyframes = _read(args)
     motion = trajectory(keyframes, args.bc, args.frame)
     start, end = float(keyframes.times[0]), float(keyframes.times[-1])
@@ -162,15 +208,19 @@ def _interpolate(args) -> int:
     elif args.samples is not None:
         count, chunks = evenly_spaced_times(start, end, args.samples)
     else:
-        count, chunks = given_times(read_times(args.at, start, end))
+        count, chunks = given_times(read_times(args.at, start, end), start)
+    # Rows at a few times across the span give the text per row, and so the size of the file.
+    spread = np.linspace(0.0, end - start, 16)
+    sample = motion.rows(SampleTimes(start + spread, spread))
+    check_room(args.output, count, estimated_size(motion.columns, kind, sample, count), args.force)
     with atomic_output(args.output) as temporary, open(temporary, "w") as stream, ProgressBar(count, "interpolate") as bar:
         writer = TableWriter(stream, motion.columns, kind)
         last = None
-        for t in chunks:
-            rows = motion.rows(t, last)
+        for times in chunks:
+            rows = motion.rows(times, last)
             writer.write(rows)
             last = rows[-1, 1:5]
-            bar.advance(len(t))
+            bar.advance(len(rows))
         writer.close()
     return 0
 
@@ -222,13 +272,22 @@ def _demo(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the command line; returns the exit code (0, or 2 on any error)."""
+    """Run the command line; returns the exit code (0, 2 on any error, 128 + the signal's number if stopped)."""
     try:
-        args = build_parser().parse_args(argv)
-        return args.run(args)
+        # numpy's and scipy's RuntimeWarnings (overflow, invalid values) would print lines of
+        # their own; what they warn of shows as values that are not finite, which the readers and
+        # the writer refuse with an error naming the keyframes.
+        with warnings.catch_warnings(), _terminating_signals_unwind():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            args = build_parser().parse_args(argv)
+            return args.run(args)
     except (UsageError, ValueError, SolverError, OSError) as error:
         print(f"riemcubic: error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("riemcubic: interrupted", file=sys.stderr)
         return 130
+    except Terminated as stop:
+        with contextlib.suppress(OSError):  # after SIGHUP the terminal may be gone
+            print(f"riemcubic: stopped by {signal.Signals(stop.signum).name}", file=sys.stderr)
+        return 128 + stop.signum

@@ -4,18 +4,22 @@ Columns are found by header name, never by position: ``t``; the orientation as `
 (any order), a rotation vector ``rx,ry,rz`` or Euler angles ``e1,e2,e3`` (with an axis
 sequence); optional angular velocities ``wx,wy,wz``; optional positions ``px,py,pz`` and linear
 velocities ``vx,vy,vz``. Other columns are ignored.
+
+Both readers take time and memory linear in the file's size: cells become columns of doubles as
+they are read, and the line and column of a cell are worked out only for an error message.
 """
 
 from __future__ import annotations
 
+import bisect
 import json
 import json.decoder
-import json.scanner
 import math
 import os
 import re
-from dataclasses import dataclass
-from typing import Any, NamedTuple
+from array import array
+from dataclasses import dataclass, field
+from typing import Callable, Iterator
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -27,35 +31,41 @@ ANGULAR_VELOCITY = ("wx", "wy", "wz")
 POSITION = ("px", "py", "pz")
 LINEAR_VELOCITY = ("vx", "vy", "vz")
 QUATERNION_NORM_TOLERANCE = 1e-3
-LINE_BREAK = re.compile(r"\r\n|\r|\n")
+CSV_NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+"""A number in a CSV cell: decimal, ASCII digits, no underscores (``float`` alone takes ``1_0`` and ``١``)."""
+CSV_NOT_FINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
+BLOCK = 65536
+"""CSV rows converted to an array at a time."""
 
 
 class InputError(ValueError):
     """Bad content in an input file; the message starts with ``file:line:column:`` where it applies."""
 
 
-class Cell(NamedTuple):
-    """One value as read from a file, where it stands (1-based line and column)."""
-
-    raw: Any
-    line: int
-    column: int
-
-
 @dataclass
 class Table:
-    """The cells of a file by column name, one list entry per data row."""
+    """The cells of a file as columns of doubles, with where each cell stands.
+
+    A column holds NaN where its cell is empty or not a number; ``problems`` keeps, per column,
+    the first cell that is not a number and what is wrong with it, an error only if the column
+    is used. ``locate(row, name)`` gives the 1-based line and column of a cell (of the row's
+    start for ``name=None`` or a column the file lacks).
+    """
 
     path: str
-    columns: dict[str, list[Cell]]
-    row_starts: list[Cell]
-    kind: str
-    """``"csv"`` (cells hold text) or ``"json"`` (cells hold parsed values)."""
+    columns: dict[str, np.ndarray]
+    rows: int
+    locate: Callable[[int, str | None], tuple[int, int]]
+    problems: dict[str, tuple[int, str]] = field(default_factory=dict)
 
-    def where(self, name: str, row: int) -> str:
+    def where(self, name: str | None, row: int) -> str:
         """``file:line:column`` of a cell (of the row's start when the column is absent)."""
-        cell = self.columns[name][row] if name in self.columns else self.row_starts[row]
-        return f"{self.path}:{cell.line}:{cell.column}"
+        line, column = self.locate(int(row), name if name in self.columns else None)
+        return f"{self.path}:{line}:{column}"
+
+    def line(self, row: int) -> int:
+        """The line a data row starts on."""
+        return self.locate(int(row), None)[0]
 
 
 @dataclass
@@ -69,6 +79,8 @@ class Keyframes:
     """Body frame (rad/s), shape (N, 3), or None without ``wx,wy,wz`` columns."""
     positions: np.ndarray | None
     linear_velocities: np.ndarray | None
+    orientation_columns: tuple[str, ...] = QUATERNION
+    """The columns the orientation was read from."""
 
     @property
     def path(self) -> str:
@@ -92,14 +104,45 @@ def file_kind(path: str, purpose: str) -> str:
     raise InputError(f"{path}: cannot tell the format of {purpose} from extension {ext or '(none)'!r}; use .csv or .json")
 
 
+def _os_error(path: str, error: OSError) -> InputError:
+    return InputError(f"{path}: {error.strerror}")
+
+
+def _decode_error(path: str) -> InputError:
+    """The error for a file that is not UTF-8, with the byte where decoding fails."""
+    with open(path, "rb") as f:
+        data = f.read()
+    try:
+        data.decode("utf-8-sig")
+    except UnicodeDecodeError as error:
+        return InputError(f"{path}: not UTF-8 text ({error.reason} at byte {error.start})")
+    raise AssertionError("decoding failed once and then succeeded")
+
+
 def _read_text(path: str) -> str:
     try:
         with open(path, encoding="utf-8-sig") as f:
             return f.read()
-    except UnicodeDecodeError as error:
-        raise InputError(f"{path}: not UTF-8 text ({error.reason} at byte {error.start})") from None
+    except UnicodeDecodeError:
+        raise _decode_error(path) from None
     except OSError as error:
-        raise InputError(f"{path}: {error.strerror}") from None
+        raise _os_error(path, error) from None
+
+
+def _lines(path: str) -> Iterator[str]:
+    """The lines of a text file without their ends, streamed.
+
+    Only CR, LF and CRLF end lines, as in editors (``newline=""``); ``str.splitlines`` would also
+    split at form feeds and Unicode separators and so misnumber the lines.
+    """
+    try:
+        with open(path, encoding="utf-8-sig", newline="") as f:
+            for line in f:
+                yield line.rstrip("\r\n")
+    except UnicodeDecodeError:
+        raise _decode_error(path) from None
+    except OSError as error:
+        raise _os_error(path, error) from None
 
 
 def _csv_fields(line: str) -> list[tuple[str, int]]:
@@ -115,161 +158,379 @@ def _csv_fields(line: str) -> list[tuple[str, int]]:
     return fields
 
 
-def read_csv_table(path: str, text: str) -> Table:
+def _skipped(line: str) -> bool:
+    return not line.strip() or line.lstrip().startswith("#")
+
+
+def _csv_cell(raw: str) -> tuple[float, str | None]:
+    """The value of a CSV cell and, if it is not a number, what is wrong (NaN for an empty cell)."""
+    if CSV_NUMBER.fullmatch(raw):
+        return float(raw), None
+    if raw == "":
+        return math.nan, None
+    if CSV_NOT_FINITE.fullmatch(raw):
+        return math.nan, f"{raw!r} is not finite"
+    return math.nan, f"{raw!r} is not a number"
+
+
+def read_csv_table(path: str) -> Table:
     """A CSV table: the first non-blank line not starting with ``#`` is the header."""
     header: list[tuple[str, int]] | None = None
-    columns: dict[str, list[Cell]] = {}
-    row_starts: list[Cell] = []
-    # Only CR, LF and CRLF end lines, as in editors; str.splitlines would also split at
-    # form feeds and Unicode separators and so misnumber the lines.
-    for number, line in enumerate(LINE_BREAK.split(text), start=1):
-        if not line.strip() or line.lstrip().startswith("#"):
-            continue
-        fields = _csv_fields(line)
+    lines = array("q")  # the line of each data row
+    blocks: list[np.ndarray] = []
+    block: list[list[float]] = []
+    problems: dict[str, tuple[int, str]] = {}
+    for number, line in enumerate(_lines(path), start=1):
         if header is None:
-            header = fields
+            if _skipped(line):
+                continue
+            header = _csv_fields(line)
+            names = []
             for name, column in header:
                 if not name:
                     raise InputError(f"{path}:{number}:{column}: empty column name in the header")
-                if name in columns:
+                if name in names:
                     raise InputError(f"{path}:{number}:{column}: column {name!r} appears twice")
-                columns[name] = []
+                names.append(name)
             continue
-        if len(fields) != len(header):
-            raise InputError(f"{path}:{number}:1: {len(fields)} fields, but the header has {len(header)}")
-        row_starts.append(Cell(None, number, 1))
-        for (name, _), (raw, column) in zip(header, fields):
-            columns[name].append(Cell(raw, number, column))
+        # Most lines are plain numbers: float() reads them, and without non-ASCII characters,
+        # underscores or an n (nan, inf) it reads exactly the cells CSV_NUMBER matches.
+        if line.isascii() and "_" not in line and "n" not in line and "N" not in line:
+            cells = line.split(",")
+            if len(cells) == len(names):
+                try:
+                    block.append(list(map(float, cells)))
+                except ValueError:
+                    pass
+                else:
+                    lines.append(number)
+                    if len(block) == BLOCK:
+                        blocks.append(np.array(block, dtype=float))
+                        block = []
+                    continue
+        if _skipped(line):
+            continue
+        fields = _csv_fields(line)
+        if len(fields) != len(names):
+            raise InputError(f"{path}:{number}:1: {len(fields)} fields, but the header has {len(names)}")
+        values = []
+        for name, (raw, _) in zip(names, fields):
+            value, problem = _csv_cell(raw)
+            if problem is not None and name not in problems:
+                problems[name] = (len(lines), problem)
+            values.append(value)
+        block.append(values)
+        lines.append(number)
     if header is None:
         raise InputError(f"{path}: no header line (an empty file?)")
-    return Table(path, columns, row_starts, "csv")
+    table = np.concatenate(blocks + [np.array(block, dtype=float).reshape(-1, len(names))])
+    line_of_row = np.frombuffer(lines, dtype=np.int64)
+
+    def locate(row: int, name: str | None) -> tuple[int, int]:
+        line = int(line_of_row[row])
+        if name is None:
+            return line, 1
+        text = next(text for number, text in enumerate(_lines(path), start=1) if number == line)
+        return line, _csv_fields(text)[names.index(name)][1]
+
+    return Table(path, {name: table[:, k] for k, name in enumerate(names)}, len(line_of_row), locate, problems)
 
 
-class _Located(NamedTuple):
-    value: Any
-    offset: int
+class _NonFinite(str):
+    """A JSON ``NaN``, ``Infinity`` or ``-Infinity``, kept apart from the NaN of an empty cell."""
 
 
-def _load_json_located(text: str):
-    """Parse JSON, wrapping every value as ``_Located(value, offset)`` to report positions."""
-    decoder = json.JSONDecoder()
+class _DuplicateKey(Exception):
+    """A key that appears twice in one JSON object, and its offset once known."""
 
-    def located(string, index):
-        value, end = scan(string, index)
-        return _Located(value, index), end
+    def __init__(self, key: str, offset: int | None = None):
+        super().__init__(key)
+        self.key = key
+        self.offset = offset
 
-    decoder.parse_object = lambda s_end, strict, _scan, hook, pairs, memo: json.decoder.JSONObject(
-        s_end, strict, located, hook, pairs, memo
-    )
-    decoder.parse_array = lambda s_end, _scan: json.decoder.JSONArray(s_end, located)
-    scan = json.scanner.py_make_scanner(decoder)
-    start = json.decoder.WHITESPACE.match(text, 0).end()
+
+def _unique_keys(pairs: list) -> dict:
+    if len({key for key, _ in pairs}) != len(pairs):
+        seen = set()
+        raise _DuplicateKey(next(key for key, _ in pairs if key in seen or seen.add(key)))
+    return dict(pairs)
+
+
+def _integer(text: str) -> int | float:
+    """A JSON integer: beyond 308 digits (past the doubles) read as a double, as int() refuses over 4300."""
+    return int(text) if len(text) <= 308 else float(text)
+
+
+_DECODER = json.JSONDecoder(object_pairs_hook=_unique_keys, parse_constant=_NonFinite, parse_int=_integer)
+_SPACE = json.decoder.WHITESPACE.match
+
+
+def _skip(text: str, index: int) -> int:
+    return _SPACE(text, index).end()
+
+
+def _value(text: str, index: int):
+    """The JSON value at ``index`` (parsed by json's C scanner) and where it ends."""
     try:
-        value, end = located(text, start)
+        return _DECODER.scan_once(text, index)
     except StopIteration as stop:
         raise json.JSONDecodeError("Expecting value", text, stop.value) from None
-    end = json.decoder.WHITESPACE.match(text, end).end()
-    if end != len(text):
-        raise json.JSONDecodeError("Extra data", text, end)
-    return value
+    except _DuplicateKey as duplicate:
+        # The C scanner does not say where; walking the value again finds the key's offset.
+        if duplicate.offset is None:
+            duplicate.offset = index
+            if text.startswith("{", index):
+                _each_member(text, index, lambda *_: None)
+            else:
+                _each_element(text, index, lambda *_: None)
+        raise
 
 
-def _position(text: str, offset: int) -> tuple[int, int]:
-    line = text.count("\n", 0, offset) + 1
-    return line, offset - (text.rfind("\n", 0, offset) + 1) + 1
+def _each_element(text: str, index: int, each: Callable[[object, int], None]) -> int:
+    """Call ``each(value, offset)`` for the elements of the JSON array at ``index``; its end."""
+    index = _skip(text, index + 1)
+    if text.startswith("]", index):
+        return index + 1
+    while True:
+        value, end = _value(text, index)
+        each(value, index)
+        index = _skip(text, end)
+        if text.startswith("]", index):
+            return index + 1
+        if not text.startswith(",", index):
+            raise json.JSONDecodeError("Expecting ',' delimiter", text, index)
+        index = _skip(text, index + 1)
 
 
-def _parse_json(path: str, text: str):
-    """The located JSON root, or an ``InputError`` naming the file (and line and column)."""
+def _each_member(text: str, index: int, each: Callable[[str, int, object, int], None]) -> int:
+    """Call ``each(key, key offset, value, value offset)`` for the JSON object at ``index``; its end."""
+    index = _skip(text, index + 1)
+    if text.startswith("}", index):
+        return index + 1
+    keys = set()
+    while True:
+        if not text.startswith('"', index):
+            raise json.JSONDecodeError("Expecting property name enclosed in double quotes", text, index)
+        key, end = json.decoder.scanstring(text, index + 1)
+        if key in keys:
+            raise _DuplicateKey(key, index)
+        keys.add(key)
+        start = _skip(text, end)
+        if not text.startswith(":", start):
+            raise json.JSONDecodeError("Expecting ':' delimiter", text, start)
+        start = _skip(text, start + 1)
+        value, end = _value(text, start)
+        each(key, index, value, start)
+        index = _skip(text, end)
+        if text.startswith("}", index):
+            return index + 1
+        if not text.startswith(",", index):
+            raise json.JSONDecodeError("Expecting ',' delimiter", text, index)
+        index = _skip(text, index + 1)
+
+
+class _JsonColumns:
+    """Columns of doubles built from JSON values as they are parsed."""
+
+    def __init__(self, path: str):
+        self.path = path
+        self.columns: dict[str, array] = {}
+        self.problems: dict[str, tuple[int, str]] = {}
+
+    def column(self, name: str, rows: int) -> array:
+        """The column ``name``, created with ``rows`` empty cells if new."""
+        if name not in self.columns:
+            self.columns[name] = array("d", [math.nan]) * rows
+        return self.columns[name]
+
+    def cell(self, name: str, value, row: int) -> float:
+        """A value as a double; NaN (and the problem noted) when it is not a number."""
+        if type(value) is float:
+            return value
+        if type(value) is int:
+            return float(value)
+        if value is None:
+            return math.nan
+        if name not in self.problems:
+            if isinstance(value, _NonFinite):
+                problem = f"{value} is not finite"
+            elif isinstance(value, str):
+                problem = f"expected a number, got the string {value!r}"
+            else:
+                problem = f"expected a number, got {json.dumps(value)[:40]}"
+            self.problems[name] = (row, problem)
+        return math.nan
+
+    def extend(self, name: str, values: list) -> None:
+        """A whole column at once (the object-of-lists form)."""
+        if all(type(value) is float for value in values):  # the common case, at C speed
+            self.columns[name] = array("d", values)
+        else:
+            self.columns[name] = array("d", (self.cell(name, value, row) for row, value in enumerate(values)))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {name: np.frombuffer(column, dtype=float) for name, column in self.columns.items()}
+
+
+class _TextPositions:
+    """Line and column of offsets in a text: the newlines found once, then a bisection per offset."""
+
+    def __init__(self, text: str):
+        self._text = text
+        self._newlines: array | None = None
+
+    def __call__(self, offset: int) -> tuple[int, int]:
+        if self._newlines is None:
+            self._newlines = array("q", (match.start() for match in re.finditer("\n", self._text)))
+        line = bisect.bisect_left(self._newlines, offset)
+        return line + 1, offset - (self._newlines[line - 1] + 1 if line else 0) + 1
+
+
+def _parse_json(path: str, read: Callable[[], Table]) -> Table:
+    """Run a JSON reader, turning syntax errors into an ``InputError`` naming file, line and column."""
     try:
-        return _load_json_located(text)
+        return read()
     except json.JSONDecodeError as error:
         raise InputError(f"{path}:{error.lineno}:{error.colno}: invalid JSON: {error.msg}") from None
     except RecursionError:
         raise InputError(f"{path}: invalid JSON: nested too deeply") from None
-    except ValueError as error:  # an integer literal longer than Python converts
-        raise InputError(f"{path}: invalid JSON: {str(error).partition(';')[0]}") from None
 
 
-def read_json_table(path: str, text: str) -> Table:
-    """A JSON table: a list of objects (one per keyframe), or an object of equal-length lists."""
-    root = _parse_json(path, text)
+def _member_offsets(text: str, start: int) -> dict[str, int]:
+    """Offsets of the values of the JSON object at ``start``, by key."""
+    offsets: dict[str, int] = {}
+    _each_member(text, start, lambda key, _, __, offset: offsets.__setitem__(key, offset))
+    return offsets
 
-    def cell(item: _Located) -> Cell:
-        return Cell(item.value, *_position(text, item.offset))
 
-    columns: dict[str, list[Cell]] = {}
-    row_starts: list[Cell] = []
-    if isinstance(root.value, list):
-        records = root.value
-        for record in records:
-            if not isinstance(record.value, dict):
-                raise InputError(f"{path}:{cell(record).line}:{cell(record).column}: expected an object per keyframe")
-            for name in record.value:
-                columns.setdefault(name, [])
-        for record in records:
-            start = cell(record)
-            row_starts.append(start)
-            for name, items in columns.items():
-                item = record.value.get(name)
-                items.append(cell(item) if item is not None else Cell(None, start.line, start.column))
-    elif isinstance(root.value, dict):
-        lengths = set()
-        for name, item in root.value.items():
-            if not isinstance(item.value, list):
-                where = cell(item)
-                raise InputError(f"{path}:{where.line}:{where.column}: column {name!r} must be a list of numbers")
-            columns[name] = [cell(v) for v in item.value]
-            lengths.add(len(item.value))
+def _element_offset(text: str, start: int, row: int) -> int:
+    """Offset of element ``row`` of the JSON array at ``start``."""
+    offsets = array("q")
+    _each_element(text, start, lambda _, offset: offsets.append(offset))
+    return offsets[row]
+
+
+def read_json_table(path: str, text: str, numbers: bool = False) -> Table:
+    """A JSON table: a list of objects (one per keyframe), or an object of equal-length lists.
+
+    With ``numbers``, a list of plain values is a table with one column ``t`` (a times file).
+    """
+    position = _TextPositions(text)
+
+    def fail(offset: int, message: str) -> InputError:
+        line, column = position(offset)
+        return InputError(f"{path}:{line}:{column}: {message}")
+
+    def read() -> Table:
+        start = _skip(text, 0)
+        built = _JsonColumns(path)
+        starts = array("q")
+        if text.startswith("[", start):
+            end = _records(start, built, starts)
+            if numbers and not starts:
+                built.column("t", 0)  # an empty list of times
+            table = _records_table(built, starts)
+        elif text.startswith("{", start):
+            end, table = _lists(start, built)
+        else:
+            _, end = _value(text, start)
+            raise fail(start, "expected a list of keyframe objects or an object of columns")
+        if _skip(text, end) != len(text):
+            raise json.JSONDecodeError("Extra data", text, _skip(text, end))
+        return table
+
+    def _records(start: int, built: _JsonColumns, starts: array) -> int:
+        plain = []  # a times file's list of numbers: decided by its first element
+
+        def add(record, offset: int) -> None:
+            row = len(starts)
+            if not starts:
+                plain.append(numbers and type(record) is not dict)
+            if plain[0]:
+                built.column("t", row).append(built.cell("t", record, row))
+                starts.append(offset)
+                return
+            if type(record) is not dict:
+                raise fail(offset, "expected an object per keyframe")
+            starts.append(offset)
+            for name, value in record.items():
+                built.column(name, row).append(built.cell(name, value, row))
+            if len(record) != len(built.columns):
+                for column in built.columns.values():
+                    if len(column) == row:
+                        column.append(math.nan)
+
+        return _each_element(text, start, add)
+
+    def _records_table(built: _JsonColumns, starts: array) -> Table:
+        columns = built.arrays()
+
+        def locate(row: int, name: str | None) -> tuple[int, int]:
+            offset = starts[row]
+            if name is not None and text.startswith("{", offset):
+                offset = _member_offsets(text, offset).get(name, offset)
+            return position(offset)
+
+        return Table(path, columns, len(starts), locate, built.problems)
+
+    def _lists(start: int, built: _JsonColumns) -> tuple[int, Table]:
+        lists: dict[str, int] = {}
+
+        def add(name: str, _: int, values, offset: int) -> None:
+            if not isinstance(values, list):
+                raise fail(offset, f"column {name!r} must be a list of numbers")
+            lists[name] = offset
+            built.extend(name, values)
+
+        end = _each_member(text, start, add)
+        lengths = sorted({len(column) for column in built.columns.values()})
         if len(lengths) > 1:
-            where = cell(root)
-            raise InputError(f"{path}:{where.line}:{where.column}: the column lists differ in length {sorted(lengths)}")
-        n = lengths.pop() if lengths else 0
-        row_starts = [columns[name][i] for name in list(columns)[:1] for i in range(n)]
-    else:
-        where = cell(root)
-        raise InputError(f"{path}:{where.line}:{where.column}: expected a list of keyframe objects or an object of columns")
-    return Table(path, columns, row_starts, "json")
+            raise fail(start, f"the column lists differ in length {lengths}")
+        columns = built.arrays()
+        first = next(iter(lists), None)
+
+        def locate(row: int, name: str | None) -> tuple[int, int]:
+            return position(_element_offset(text, lists[name or first], row))
+
+        return end, Table(path, columns, lengths[0] if lengths else 0, locate, built.problems)
+
+    try:
+        return _parse_json(path, read)
+    except _DuplicateKey as duplicate:
+        raise fail(duplicate.offset, f"duplicate key {duplicate.key!r}") from None
+
 
 
 def read_table(path: str, purpose: str = "a keyframe file") -> Table:
     """The cells of a CSV or JSON file (by extension), with their positions."""
-    kind = file_kind(path, purpose)
-    text = _read_text(path)
-    return read_csv_table(path, text) if kind == "csv" else read_json_table(path, text)
-
-
-def _number(table: Table, cell: Cell, name: str, required: bool) -> float:
-    raw = cell.raw
-    where = f"{table.path}:{cell.line}:{cell.column}"
-    if raw is None or raw == "":
-        if required:
-            raise InputError(f"{where}: column {name!r}: missing value")
-        return math.nan
-    if isinstance(raw, str):
-        if table.kind == "json":
-            raise InputError(f"{where}: column {name!r}: expected a number, got the string {raw!r}")
-        try:
-            value = float(raw)
-        except ValueError:
-            raise InputError(f"{where}: column {name!r}: {raw!r} is not a number") from None
-    elif isinstance(raw, (int, float)) and not isinstance(raw, bool):
-        try:
-            value = float(raw)
-        except OverflowError:  # an integer beyond the range of doubles
-            value = math.inf
-    else:
-        raise InputError(f"{where}: column {name!r}: expected a number, got {json.dumps(raw)[:40]}")
-    if not math.isfinite(value):
-        raise InputError(f"{where}: column {name!r}: {value!r} is not finite")
-    return value
+    if file_kind(path, purpose) == "csv":
+        return read_csv_table(path)
+    return read_json_table(path, _read_text(path))
 
 
 def _columns(table: Table, names: tuple[str, ...], required: bool) -> np.ndarray:
-    return np.array(
-        [[_number(table, table.columns[name][row], name, required) for name in names] for row in range(len(table.row_starts))],
-        dtype=float,
-    ).reshape(len(table.row_starts), len(names))
+    """The columns ``names`` as an (N, len(names)) array; an error at the first bad cell, row by row.
+
+    A cell is bad if it is not a number or not finite, or, if ``required``, empty.
+    """
+    values = np.column_stack([table.columns[name] for name in names]).reshape(table.rows, len(names))
+    bad = np.isinf(values) | (np.isnan(values) if required else False)
+    for name in names:
+        if name in table.problems:
+            bad[table.problems[name][0], names.index(name)] = True
+    flat = np.flatnonzero(bad)
+    if flat.size == 0:
+        return values
+    row, k = divmod(int(flat[0]), len(names))
+    name = names[k]
+    problem = table.problems.get(name)
+    if problem is not None and problem[0] == row:
+        message = problem[1]
+    elif np.isinf(values[row, k]):
+        message = f"{float(values[row, k])!r} is not finite"
+    else:
+        message = "missing value"
+    raise InputError(f"{table.where(name, row)}: column {name!r}: {message}")
 
 
 def _group(table: Table, names: tuple[str, ...], what: str) -> bool:
@@ -281,7 +542,8 @@ def _group(table: Table, names: tuple[str, ...], what: str) -> bool:
     return bool(present)
 
 
-def _orientation(table: Table, euler: str | None, degrees: bool) -> Rotation:
+def _orientation(table: Table, euler: str | None, degrees: bool) -> tuple[Rotation, tuple[str, ...]]:
+    """The keyframes' rotations and the columns they come from."""
     forms = {
         "qw,qx,qy,qz": _group(table, QUATERNION, "quaternions"),
         "rx,ry,rz": _group(table, ROTATION_VECTOR, "rotation vectors"),
@@ -298,16 +560,25 @@ def _orientation(table: Table, euler: str | None, degrees: bool) -> Rotation:
         raise InputError(f"{table.path}: --euler {euler} needs columns e1,e2,e3")
     if forms["qw,qx,qy,qz"]:
         q = _columns(table, QUATERNION, required=True)
-        norms = np.linalg.norm(q, axis=1)
-        for row in np.flatnonzero(np.abs(norms - 1.0) > QUATERNION_NORM_TOLERANCE)[:1]:
+        with np.errstate(over="ignore"):  # a norm beyond the doubles is inf, and refused below
+            norms = np.linalg.norm(q, axis=1)
+        for row in np.flatnonzero(~(np.abs(norms - 1.0) <= QUATERNION_NORM_TOLERANCE))[:1]:
             raise InputError(
                 f"{table.where('qw', row)}: the quaternion has norm {float(norms[row])!r}, not 1 "
                 f"(tolerance {QUATERNION_NORM_TOLERANCE}); are the columns right?"
             )
-        return Rotation.from_quat(q[:, [1, 2, 3, 0]])
-    if forms["rx,ry,rz"]:
-        return Rotation.from_rotvec(_columns(table, ROTATION_VECTOR, required=True), degrees=degrees)
-    return Rotation.from_euler(euler, _columns(table, EULER, required=True), degrees=degrees)
+        return Rotation.from_quat(q[:, [1, 2, 3, 0]]), QUATERNION
+    names = ROTATION_VECTOR if forms["rx,ry,rz"] else EULER
+    values = _columns(table, names, required=True)
+    with np.errstate(over="ignore", invalid="ignore"):
+        if names == ROTATION_VECTOR:
+            rotations = Rotation.from_rotvec(values, degrees=degrees)
+        else:
+            rotations = Rotation.from_euler(euler, values, degrees=degrees)
+    # A rotation vector whose norm overflows gives NaN quaternions.
+    for row in np.flatnonzero(~np.isfinite(rotations.as_quat()).all(axis=1))[:1]:
+        raise InputError(f"{table.where(names[0], row)}: columns {','.join(names)}: too large to give a rotation in double precision")
+    return rotations, names
 
 
 def _times(table: Table) -> np.ndarray:
@@ -315,9 +586,11 @@ def _times(table: Table) -> np.ndarray:
         raise InputError(f"{table.path}: no 't' column (columns: {', '.join(map(repr, table.columns)) or 'none'})")
     t = _columns(table, ("t",), required=True)[:, 0]
     for row in np.flatnonzero(np.diff(t) <= 0)[:1] + 1:
+        # Times written with more digits than a double holds can read as the same double.
+        resolution = f"; doubles near {float(t[row])!r} are {float(np.spacing(abs(t[row])))!r} apart" if t[row] == t[row - 1] else ""
         raise InputError(
             f"{table.where('t', row)}: t = {float(t[row])!r} is not after the previous time {float(t[row - 1])!r} "
-            "(times must increase strictly)"
+            f"(times must increase strictly{resolution})"
         )
     return t
 
@@ -350,17 +623,21 @@ def read_keyframes(path: str, euler: str | None = None, degrees: bool = False, f
     times = _times(table)
     if times.size < 2:
         raise InputError(f"{path}: need at least 2 keyframes, found {times.size}")
-    rotations = _orientation(table, euler, degrees)
+    rotations, orientation_columns = _orientation(table, euler, degrees)
     w = _columns(table, ANGULAR_VELOCITY, required=False) if _group(table, ANGULAR_VELOCITY, "angular velocities") else None
     if w is not None and frame == "spatial":
-        w = rotations.inv().apply(w)
+        with np.errstate(over="ignore", invalid="ignore"):
+            body = rotations.inv().apply(w)
+        for row in np.flatnonzero(np.isnan(body).any(axis=1) & ~np.isnan(w).any(axis=1) | np.isinf(body).any(axis=1))[:1]:
+            raise InputError(f"{table.where('wx', row)}: columns wx,wy,wz: too large to turn into the body frame in double precision")
+        w = body
     has_position = _group(table, POSITION, "positions")
     has_velocity = _group(table, LINEAR_VELOCITY, "linear velocities")
     if has_velocity and not has_position:
         raise InputError(f"{path}: linear velocities vx,vy,vz need positions px,py,pz")
     positions = _columns(table, POSITION, required=True) if has_position else None
     v = _columns(table, LINEAR_VELOCITY, required=False) if has_velocity else None
-    return Keyframes(table, times, rotations, w, positions, v)
+    return Keyframes(table, times, rotations, w, positions, v, orientation_columns)
 
 
 def read_times(path: str, start: float, end: float) -> np.ndarray:
@@ -368,17 +645,10 @@ def read_times(path: str, start: float, end: float) -> np.ndarray:
 
     A JSON file may also hold a plain list of numbers. The times may come in any order.
     """
-    kind = file_kind(path, "a times file")
-    text = _read_text(path)
-    if kind == "csv":
-        table = read_csv_table(path, text)
+    if file_kind(path, "a times file") == "csv":
+        table = read_csv_table(path)
     else:
-        root = _parse_json(path, text)
-        if isinstance(root.value, list) and not any(isinstance(item.value, dict) for item in root.value):
-            cells = [Cell(item.value, *_position(text, item.offset)) for item in root.value]
-            table = Table(path, {"t": cells}, cells, "json")
-        else:
-            table = read_json_table(path, text)
+        table = read_json_table(path, _read_text(path), numbers=True)
     if "t" not in table.columns:
         raise InputError(f"{path}: no 't' column (columns: {', '.join(map(repr, table.columns)) or 'none'})")
     times = _columns(table, ("t",), required=True)[:, 0]

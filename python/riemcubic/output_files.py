@@ -1,12 +1,14 @@
 """Writing output files whole or not at all, and trajectory tables streamed in chunks.
 
 Every output goes to a temporary file beside its destination and is renamed over it only when
-complete, so an error or an interrupt never leaves a half-written or empty file behind.
+complete, so an error or an interrupt never leaves a half-written or empty file behind. Before a
+table is written, its size is estimated, and a table too large to be meant is refused.
 """
 
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import tempfile
 from typing import IO, Iterator
@@ -16,8 +18,17 @@ import numpy as np
 from riemcubic.keyframe_files import InputError
 
 
+MAX_ROWS = 10**9
+"""Tables with more rows are written only when asked for with ``force``."""
+
+
 class OutputError(OSError):
     """An output file could not be written; the message names it."""
+
+
+def _in_place(path: str) -> bool:
+    """Whether ``path`` is written in place: it exists and is not a regular file."""
+    return os.path.exists(path) and not os.path.isfile(path)
 
 
 def _umask() -> int:
@@ -33,7 +44,7 @@ def atomic_output(path: str) -> Iterator[str]:
     A path that exists and is not a regular file (``/dev/null``, a pipe) is written in place:
     renaming over it would replace the device or pipe by a file.
     """
-    if os.path.exists(path) and not os.path.isfile(path):
+    if _in_place(path):
         yield path
         return
     folder = os.path.dirname(os.path.abspath(path))
@@ -108,3 +119,40 @@ class TableWriter:
         """Finish the table (JSON: close the list); the stream stays open."""
         if self._kind == "json":
             self._stream.write("\n]\n")
+
+
+def _size(size: float) -> str:
+    for unit in ("bytes", "kB", "MB", "GB", "TB"):
+        if size < 1000 or unit == "TB":
+            return f"{size:.3g} {unit}"
+        size /= 1000
+
+
+def estimated_size(columns: tuple[str, ...], kind: str, sample: np.ndarray, rows: int) -> float:
+    """Bytes of a table of ``rows`` rows written as ``sample``'s rows are (text per row from the sample)."""
+    texts = []
+    for block in (sample[:0], sample):
+        stream = io.StringIO()
+        writer = TableWriter(stream, columns, kind)
+        writer.write(block)
+        writer.close()
+        texts.append(len(stream.getvalue()))
+    empty, full = texts
+    return empty + (full - empty) / len(sample) * rows
+
+
+def check_room(path: str, rows: int, size: float, force: bool) -> None:
+    """Refuse a table of more than `MAX_ROWS` rows, or larger than the free space where it goes, unless ``force``."""
+    if force:
+        return
+    if rows > MAX_ROWS:
+        raise OutputError(f"{path}: the output would have {rows:.3g} rows (about {_size(size)}), more than {MAX_ROWS:.0e}; add --force to write it")
+    if _in_place(path):
+        return
+    try:
+        stat = os.statvfs(os.path.dirname(os.path.abspath(path)))
+    except OSError:
+        return  # a folder that cannot be examined is reported when the file is written
+    free = stat.f_bavail * stat.f_frsize
+    if size > free:
+        raise OutputError(f"{path}: the output would take about {_size(size)}, more than the {_size(free)} free there; add --force to try anyway")

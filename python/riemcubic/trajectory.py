@@ -44,31 +44,36 @@ def _ends(keyframes: Keyframes, values: np.ndarray | None, names: tuple[str, ...
 
 
 def _in_file(keyframes: Keyframes, build):
-    """Run a spline constructor, naming the keyframe file (and the lines of a failed interval) in its errors."""
+    """Run a spline constructor, naming the keyframe file (and the cell or lines at fault) in its errors."""
     try:
         return build()
     except ValueError as error:
+        # A message naming an argument and index (`rotations[3]`) names a row of the file.
+        found = re.search(r"`(\w+)\[(\d+)\]`", str(error))
+        columns = {"times": "t", "rotations": keyframes.orientation_columns[0], "angular_velocities": "wx"}
+        if found and found[1] in columns and int(found[2]) < keyframes.table.rows:
+            raise InputError(f"{keyframes.table.where(columns[found[1]], int(found[2]))}: {error}") from None
         raise InputError(f"{keyframes.path}: {error}") from None
     except SolverError as error:
         found = re.search(r"(interval|knot) (\d+)", str(error))
-        rows = keyframes.table.row_starts
+        rows = keyframes.table.rows
         where = keyframes.path
-        if found and int(found[2]) < len(rows):
+        if found and int(found[2]) < rows:
             k = int(found[2])
-            lines = [rows[k].line] + ([rows[k + 1].line] if found[1] == "interval" and k + 1 < len(rows) else [])
+            lines = [keyframes.table.line(k)] + ([keyframes.table.line(k + 1)] if found[1] == "interval" and k + 1 < rows else [])
             where += f" (keyframes on line {' and '.join(map(str, lines))})"
         raise SolverError(f"{where}: {error}") from None
 
 
-def rotation_spline(keyframes: Keyframes, bc: str | None = None) -> RotationSpline:
-    """The Riemannian cubic spline the keyframes ask for.
+def rotation_spline(keyframes: Keyframes, bc: str | None = None, origin: float = 0.0) -> RotationSpline:
+    """The Riemannian cubic spline the keyframes ask for, in time measured from ``origin``.
 
     With ``wx,wy,wz`` in every row and no ``bc``: the Hermite spline through them. With ``bc``
     ``"clamped"``: the C2 spline with the first and last rows' angular velocities. Otherwise the
     C2 spline with ``bc`` (natural by default).
     """
     kind, w = _ends(keyframes, keyframes.angular_velocities, ANGULAR_VELOCITY, bc, "angular velocities")
-    t, rotations = keyframes.times, keyframes.rotations
+    t, rotations = keyframes.times - origin, keyframes.rotations
     if kind == "hermite":
         return _in_file(keyframes, lambda: RotationSpline(t, rotations, w))
     if kind == "clamped":
@@ -76,7 +81,7 @@ def rotation_spline(keyframes: Keyframes, bc: str | None = None) -> RotationSpli
     return _in_file(keyframes, lambda: RotationSpline(t, rotations, bc=kind))
 
 
-def pose_path_with_scipy_positions(keyframes: Keyframes, bc: str | None = None):
+def pose_path_with_scipy_positions(keyframes: Keyframes, bc: str | None = None, origin: float = 0.0):
     """The pose motion through keyframes with positions: ``(rotation spline, position spline)``.
 
     On R^3 x SO(3) with the product metric the Riemannian cubic decouples into a Riemannian cubic
@@ -87,44 +92,84 @@ def pose_path_with_scipy_positions(keyframes: Keyframes, bc: str | None = None):
 
     This is the one place to switch to ``riemcubic.PoseSpline`` once it exists.
     """
-    orientation = rotation_spline(keyframes, bc)
+    orientation = rotation_spline(keyframes, bc, origin)
     kind, v = _ends(keyframes, keyframes.linear_velocities, LINEAR_VELOCITY, bc, "linear velocities")
-    t, p = keyframes.times, keyframes.positions
-    if kind == "hermite":
-        position = _in_file(keyframes, lambda: CubicHermiteSpline(t, p, v))
-    elif kind == "clamped":
-        position = _in_file(keyframes, lambda: CubicSpline(t, p, bc_type=((1, v[0]), (1, v[1]))))
-    else:
-        position = _in_file(keyframes, lambda: CubicSpline(t, p, bc_type=kind))
+    t, p = keyframes.times - origin, keyframes.positions
+    # Overflow (positions near the largest doubles) shows as slopes or coefficients that are not
+    # finite, refused naming the interval.
+    with np.errstate(all="ignore"):
+        _finite_intervals(keyframes, np.diff(p, axis=0) / np.diff(t)[:, None])
+        try:
+            if kind == "hermite":
+                position = CubicHermiteSpline(t, p, v)
+            elif kind == "clamped":
+                position = CubicSpline(t, p, bc_type=((1, v[0]), (1, v[1])))
+            else:
+                position = CubicSpline(t, p, bc_type=kind)
+        except ValueError as error:  # the data are finite and checked: scipy's solve overflowed
+            row = int(np.argmax(np.abs(p).max(axis=1)))
+            raise InputError(f"{keyframes.table.where('px', row)}: the positions are too large for a cubic spline in double precision ({error})") from None
+    _finite_intervals(keyframes, position.c.transpose(1, 0, 2))
     return orientation, position
+
+
+def _finite_intervals(keyframes: Keyframes, values: np.ndarray) -> None:
+    """An error at the first knot interval (first axis of ``values``) of the positions with a value that is not finite."""
+    for k in np.flatnonzero(~np.isfinite(values.reshape(len(values), -1)).all(axis=1))[:1]:
+        table = keyframes.table
+        raise InputError(
+            f"{table.where('px', k)}: the positions of the keyframes on lines {table.line(k)} and {table.line(k + 1)} "
+            "are too large: their cubic overflows double precision"
+        )
 
 
 @dataclass
 class Trajectory:
-    """A motion through keyframes, sampled into rows of ``columns``."""
+    """A motion through keyframes, sampled into rows of ``columns``.
 
+    The splines run in time measured from ``origin`` (the first keyframe's time), so that large
+    absolute times, such as Unix timestamps, lose no precision inside the splines.
+    """
+
+    keyframes: Keyframes
     orientation: RotationSpline
     position: object | None
     frame: str = "body"
+    origin: float = 0.0
 
     @property
     def columns(self) -> tuple[str, ...]:
         """Names of the output columns, in order."""
         return ROTATION_COLUMNS + (POSE_COLUMNS if self.position is not None else ())
 
-    def rows(self, t: np.ndarray, previous_quaternion: np.ndarray | None = None) -> np.ndarray:
-        """Rows at times ``t``; quaternion signs continue from ``previous_quaternion`` (w, x, y, z)."""
-        q = self.orientation(t).as_quat()[:, [3, 0, 1, 2]]
-        q = continuous_signs(q, previous_quaternion)
-        parts = [
-            t[:, None],
-            q,
-            self.orientation.angular_velocity(t, self.frame),
-            self.orientation.angular_acceleration(t, self.frame),
-        ]
-        if self.position is not None:
-            parts += [self.position(t), self.position(t, 1), self.position(t, 2)]
-        return np.hstack(parts)
+    def rows(self, times: SampleTimes, previous_quaternion: np.ndarray | None = None) -> np.ndarray:
+        """Rows at ``times``; quaternion signs continue from ``previous_quaternion`` (w, x, y, z).
+
+        An error if a value is not finite (keyframes too large for double precision), naming the
+        keyframes around the first such time.
+        """
+        t = times.relative
+        with np.errstate(all="ignore"):  # overflow is caught below, by the finite check
+            q = self.orientation(t).as_quat()[:, [3, 0, 1, 2]]
+            q = continuous_signs(q, previous_quaternion)
+            parts = [
+                times.absolute[:, None],
+                q,
+                self.orientation.angular_velocity(t, self.frame),
+                self.orientation.angular_acceleration(t, self.frame),
+            ]
+            if self.position is not None:
+                parts += [self.position(t), self.position(t, 1), self.position(t, 2)]
+        rows = np.hstack(parts)
+        for i, j in np.argwhere(~np.isfinite(rows))[:1]:
+            table = self.keyframes.table
+            k = int(np.clip(np.searchsorted(self.orientation.times, t[i], side="right") - 1, 0, table.rows - 2))
+            name = "px" if self.columns[j] in POSE_COLUMNS else self.keyframes.orientation_columns[0]
+            raise InputError(
+                f"{table.where(name, k)}: column {self.columns[j]!r} at t = {float(times.absolute[i])!r} overflows double "
+                f"precision (keyframes on lines {table.line(k)} and {table.line(k + 1)})"
+            )
+        return rows
 
 
 def continuous_signs(q: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
@@ -137,21 +182,60 @@ def continuous_signs(q: np.ndarray, previous: np.ndarray | None = None) -> np.nd
 
 
 def trajectory(keyframes: Keyframes, bc: str | None = None, frame: str = "body") -> Trajectory:
-    """The trajectory a keyframe file asks for: a pose path when it has positions."""
+    """The trajectory a keyframe file asks for (a pose path when it has positions), in time from its first keyframe."""
+    origin = float(keyframes.times[0])
     if keyframes.positions is not None:
-        orientation, position = pose_path_with_scipy_positions(keyframes, bc)
-        return Trajectory(orientation, position, frame)
-    return Trajectory(rotation_spline(keyframes, bc), None, frame)
+        orientation, position = pose_path_with_scipy_positions(keyframes, bc, origin)
+        return Trajectory(keyframes, orientation, position, frame, origin)
+    return Trajectory(keyframes, rotation_spline(keyframes, bc, origin), None, frame, origin)
 
 
 MAX_SAMPLES = 10**12
-"""More samples than anyone can store: an error, not hours of writing."""
+"""More samples than anyone can store: an error, not hours of writing, even with ``--force``."""
+
+
+@dataclass
+class SampleTimes:
+    """Sample times as written (``absolute``) and from the first keyframe (``relative``), for the splines."""
+
+    absolute: np.ndarray
+    relative: np.ndarray
 
 
 def check_sample_count(count: float, option: str) -> None:
     """A ``ValueError`` naming ``option`` if it asks for more than `MAX_SAMPLES` samples."""
     if not count <= MAX_SAMPLES:
         raise ValueError(f"{option} asks for {count:.3g} samples, more than {MAX_SAMPLES:.0e}")
+
+
+def _unresolved(option: str, spacing: float, at: float) -> ValueError:
+    return ValueError(
+        f"{option} asks for samples {spacing:.3g} s apart, but near t = {at!r} doubles are "
+        f"{float(np.spacing(abs(at)))!r} s apart: the sample times would repeat; ask for fewer samples"
+    )
+
+
+def _resolved(start: float, end: float, spacing: float, option: str) -> None:
+    """A ``ValueError`` if samples ``spacing`` apart in ``[start, end]`` are finer than doubles there."""
+    at = max(start, end, key=abs)
+    if spacing < np.spacing(abs(at)):
+        raise _unresolved(option, spacing, at)
+
+
+def _increasing(chunks: Iterator[SampleTimes], spacing: float, option: str) -> Iterator[SampleTimes]:
+    """The chunks, checked to give strictly increasing written times.
+
+    `_resolved` refuses spacings below that of doubles; at spacings close to it, rounding can
+    still make two neighbouring times the same double.
+    """
+    last = -math.inf
+    for chunk in chunks:
+        t = chunk.absolute
+        steps = np.diff(t, prepend=last)
+        for i in np.flatnonzero(steps <= 0)[:1]:
+            raise _unresolved(option, spacing, float(t[i]))
+        last = t[-1]
+        yield chunk
 
 
 def rate_count(start: float, end: float, rate: float) -> int:
@@ -165,31 +249,38 @@ def rate_count(start: float, end: float, rate: float) -> int:
     return k + 1
 
 
-def rate_times(start: float, end: float, rate: float) -> tuple[int, Iterator[np.ndarray]]:
+def rate_times(start: float, end: float, rate: float) -> tuple[int, Iterator[SampleTimes]]:
     """Times ``start + k / rate`` up to ``end``, in chunks."""
+    option = f"--rate {rate!r}"
+    _resolved(start, end, 1 / rate, option)  # first: rate_count's search steps by 1 / rate
     count = rate_count(start, end, rate)
 
     def chunks():
         for first in range(0, count, CHUNK):
-            yield start + np.arange(first, min(first + CHUNK, count)) / rate
+            relative = np.arange(first, min(first + CHUNK, count)) / rate
+            yield SampleTimes(start + relative, relative)
 
-    return count, chunks()
+    return count, _increasing(chunks(), 1 / rate, option)
 
 
-def evenly_spaced_times(start: float, end: float, count: int) -> tuple[int, Iterator[np.ndarray]]:
+def evenly_spaced_times(start: float, end: float, count: int) -> tuple[int, Iterator[SampleTimes]]:
     """``count >= 2`` evenly spaced times from ``start`` to ``end`` (both included), in chunks."""
+    option = f"--samples {count}"
+    step = (end - start) / (count - 1)
+    _resolved(start, end, step, option)
 
     def chunks():
         for first in range(0, count, CHUNK):
             k = np.arange(first, min(first + CHUNK, count))
-            t = k * ((end - start) / (count - 1)) + start  # as numpy.linspace
+            relative = k * step
+            absolute = relative + start  # as numpy.linspace
             if k[-1] == count - 1:
-                t[-1] = end
-            yield t
+                absolute[-1], relative[-1] = end, end - start
+            yield SampleTimes(absolute, relative)
 
-    return count, chunks()
+    return count, _increasing(chunks(), step, option)
 
 
-def given_times(times: np.ndarray) -> tuple[int, Iterator[np.ndarray]]:
-    """Times read from a file, in chunks, in their order."""
-    return times.size, (times[first : first + CHUNK] for first in range(0, times.size, CHUNK))
+def given_times(times: np.ndarray, start: float) -> tuple[int, Iterator[SampleTimes]]:
+    """Times read from a file, in chunks, in their order; ``start`` is the first keyframe's time."""
+    return times.size, (SampleTimes(t, t - start) for t in (times[first : first + CHUNK] for first in range(0, times.size, CHUNK)))
