@@ -39,40 +39,28 @@
 //! ```
 #![deny(missing_docs)]
 
+//! The crate's layout follows its architecture: [`so3`] holds the SO(3) stack (the reduced
+//! equation, its Taylor integration, Hermite solves and the rotation splines), `ambient` every
+//! other space in ambient coordinates ([`manifold`] is its public face), `numerics` what both
+//! share (the C2 assembly and the descent of `Phi`, block tridiagonal solves, continuation,
+//! lane-wise arithmetic), and `pose` builds on both.
+
 mod ambient;
-mod assembly;
-mod beyond;
-mod block_tridiagonal;
-mod continuation;
-mod dense;
-mod descent;
 mod error;
 mod extrapolate;
-mod hermite;
-mod lanes;
-pub mod manifold;
-mod manifold_hermite;
-mod manifold_spline;
-mod midpoint;
-mod newton;
-mod piece;
+mod numerics;
 mod pose;
-mod reduced;
-mod right_division;
-mod rotation_vector_spline;
 mod serial;
 pub mod so3;
-mod spline;
-mod symmetries;
-mod taylor;
 mod validate;
 
+pub use ambient::manifold;
+pub use ambient::manifold::{Euclidean, Hyperbolic, Manifold, Sphere, MEMBERSHIP_TOLERANCE};
+pub use ambient::spline::{CurveQuantity, ManifoldEnds, ManifoldSpline};
 pub use error::{Error, Result};
 pub use extrapolate::{Extrapolate, MAX_EXTRAPOLATION_STEPS};
-pub use hermite::MAX_TURN;
-pub use manifold::{Euclidean, Hyperbolic, Manifold, Sphere, MEMBERSHIP_TOLERANCE};
-pub use manifold_spline::{CurveQuantity, ManifoldEnds, ManifoldSpline};
 pub use pose::{PoseEnds, PoseSpline};
-pub use reduced::{integrate_reduced, ReducedSample};
-pub use spline::{EndConditions, Frame, Quantity, RotationSpline};
+pub use so3::hermite::MAX_TURN;
+pub use so3::reduced::{integrate_reduced, ReducedSample};
+pub use so3::spline::{EndConditions, Frame, Quantity, RotationSpline};
 pub use validate::INTERVAL_LENGTHS;

@@ -16,11 +16,11 @@
 
 use nalgebra::{DVector, UnitQuaternion, Vector3};
 
+use crate::ambient::manifold::Euclidean;
+use crate::ambient::spline::{CurveQuantity, ManifoldEnds, ManifoldSpline};
 use crate::error::{Error, Result};
-use crate::manifold::Euclidean;
-use crate::manifold_spline::{CurveQuantity, ManifoldEnds, ManifoldSpline};
 use crate::serial::{self, Kind, Reader, Writer};
-use crate::spline::{EndConditions, RotationSpline};
+use crate::so3::spline::{EndConditions, RotationSpline};
 use crate::validate;
 
 /// End conditions of a C2 pose spline.

@@ -341,7 +341,7 @@ mod tests {
         #[test]
         fn a_rotation_spline_reads_back_bit_for_bit() {
             // Over a chunk of dense output (CHUNK_INTERVALS) for the C2 spline, and Hermite.
-            let (times, rots) = rotations(crate::dense::CHUNK_INTERVALS + 9);
+            let (times, rots) = rotations(crate::so3::dense::CHUNK_INTERVALS + 9);
             let c2 = RotationSpline::interpolate(&times, &rots, EndConditions::Natural).unwrap();
             let w: Vec<_> = (0..times.len())
                 .map(|k| Vector3::new(0.3, -0.2, k as f64 * 0.05))
@@ -358,7 +358,7 @@ mod tests {
 
         #[test]
         fn manifold_and_pose_splines_read_back_bit_for_bit() {
-            let s = crate::manifold_spline::tests::natural_through_four_sphere_points();
+            let s = crate::ambient::spline::tests::natural_through_four_sphere_points();
             let times = s.times().to_vec();
             let back = ManifoldSpline::from_bytes(Sphere::new(2), &s.to_bytes()).unwrap();
             let ts: Vec<f64> = (0..41).map(|i| -0.4 + i as f64 * 0.09).collect();

@@ -15,15 +15,15 @@
 //! Why a Taylor method: the right-hand side is a cubic polynomial, so its Taylor coefficients
 //! come from Cauchy products in O(order^2) per step, to any order, and the variational
 //! equations are expanded by the same recursion; order 20 with steps from the decay of the last
-//! coefficients (as [`crate::taylor`] does for SO(3)) reaches rounding level on unit intervals in
+//! coefficients (as [`crate::so3::taylor`] does for SO(3)) reaches rounding level on unit intervals in
 //! a handful of steps, and the truncated series of each step is the dense output, exact to the
 //! same tolerance at every query, with the covariant derivatives `V2`, `V3` available directly.
 //! On `R^n` (`kappa = 0`) the series ends at degree 3 and one step is exact.
 
 use nalgebra::{DMatrix, DVector};
 
+use crate::ambient::manifold::Manifold;
 use crate::error::Result;
-use crate::manifold::Manifold;
 use crate::serial::{invalid, Reader, Writer};
 
 /// Order of the Taylor series of each step.
@@ -438,7 +438,7 @@ fn flow_over<M: Manifold>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::manifold::{Hyperbolic, Sphere};
+    use crate::ambient::manifold::{Hyperbolic, Sphere};
 
     fn sphere_start() -> State {
         let x = DVector::from_vec(vec![0.0, 0.6, 0.8]);

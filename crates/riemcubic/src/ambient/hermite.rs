@@ -11,9 +11,9 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::ambient::{self, State, Trajectory, Variation};
-use crate::continuation;
-use crate::manifold::Manifold;
+use crate::ambient::flow::{self, State, Trajectory, Variation};
+use crate::ambient::manifold::Manifold;
+use crate::numerics::continuation;
 
 /// Residuals below this (times the data's scale) end the iteration.
 const TARGET: f64 = 1e-14;
@@ -128,7 +128,7 @@ impl<M: Manifold> HermiteData<'_, M> {
         variation.y[2].columns_mut(offset, d).copy_from(e);
         variation.y[3].columns_mut(offset + d, d).copy_from(e);
         let (end, var, _) =
-            ambient::flow(self.manifold, &self.start_state(p), Some(variation), false)?;
+            flow::flow(self.manifold, &self.start_state(p), Some(variation), false)?;
         let var = var?;
         let dual = &self.end.dual;
         let position = &end.y[0] - &self.end.x;
@@ -155,7 +155,7 @@ impl<M: Manifold> HermiteData<'_, M> {
 
     /// The dense output from the unknowns `p`.
     pub fn trajectory(&self, p: &DVector<f64>) -> Trajectory {
-        ambient::flow(self.manifold, &self.start_state(p), None, true)
+        flow::flow(self.manifold, &self.start_state(p), None, true)
             .and_then(|(_, _, t)| t)
             .expect("a converged flow integrates again")
     }
@@ -270,7 +270,7 @@ pub(crate) fn solve<M: Manifold>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::manifold::{Euclidean, Hyperbolic, Sphere};
+    use crate::ambient::manifold::{Euclidean, Hyperbolic, Sphere};
 
     fn data_on<M: Manifold>(m: &M, x0: Vec<f64>, x1: Vec<f64>, w0: Vec<f64>, w1: Vec<f64>) {
         let (k0, k1) = (

@@ -30,7 +30,7 @@ pub const MEMBERSHIP_TOLERANCE: f64 = 1e-9;
 /// `D_t Y = P_x(dY/dt)`. Every space here has constant sectional curvature `kappa`, so its
 /// second fundamental form is `dY/dt - D_t Y = -kappa <x', Y> x` and its curvature is
 /// `R(X, Y) Z = kappa (<Y, Z> X - <X, Z> Y)`: the Euler-Lagrange system in ambient coordinates
-/// is then a cubic polynomial, which [`crate::ambient`]'s Taylor integrator expands exactly.
+/// is then a cubic polynomial, which the ambient Taylor integrator expands exactly.
 pub trait Manifold: Clone + std::fmt::Debug + Send + Sync {
     /// A short name for messages, such as `"Sphere(2)"`.
     fn name(&self) -> String;

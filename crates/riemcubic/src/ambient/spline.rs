@@ -2,12 +2,13 @@
 
 use nalgebra::DVector;
 
-use crate::ambient::{self, Trajectory};
-use crate::assembly::{self, Ends, Intervals, Linearisation, Pair, Sensitivity};
+use crate::ambient::flow::{self, Trajectory};
+use crate::ambient::hermite::{self, HermiteData, Knot};
+use crate::ambient::manifold::{Manifold, MEMBERSHIP_TOLERANCE};
 use crate::error::{Error, Result};
 use crate::extrapolate::{self, Extrapolate, MAX_EXTRAPOLATION_STEPS};
-use crate::manifold::{Manifold, MEMBERSHIP_TOLERANCE};
-use crate::manifold_hermite::{self, HermiteData, Knot};
+use crate::numerics::assembly::{self, Ends, Intervals, Linearisation, Pair, Sensitivity};
+use crate::numerics::descent;
 use crate::serial::{self, Kind, Reader, Writer};
 use crate::validate;
 
@@ -222,8 +223,8 @@ impl<M: Manifold> Intervals for ManifoldIntervals<'_, M> {
         };
         let data = self.data(k, v);
         let solution = match guess {
-            Some(guess) => manifold_hermite::newton(&data, guess, true),
-            None => manifold_hermite::solve(&data, None, true),
+            Some(guess) => hermite::newton(&data, guess, true),
+            None => hermite::solve(&data, None, true),
         }
         .map_err(failed)?;
         let shot = &solution.shot;
@@ -284,7 +285,7 @@ impl<M: Manifold> ManifoldSpline<M> {
                     w0: &velocities[k] * h,
                     w1: &velocities[k + 1] * h,
                 };
-                let solution = manifold_hermite::solve(&data, None, false).map_err(|residual| {
+                let solution = hermite::solve(&data, None, false).map_err(|residual| {
                     Error::HermiteFailed {
                         interval: k,
                         residual,
@@ -344,7 +345,7 @@ impl<M: Manifold> ManifoldSpline<M> {
             times,
             knots: &knots,
         };
-        let (velocities, solved) = assembly::knot_velocities(&intervals, layout, velocities)?;
+        let (velocities, solved) = descent::knot_velocities(&intervals, layout, velocities)?;
         let pieces = solved
             .iter()
             .enumerate()
@@ -530,9 +531,9 @@ impl<M: Manifold> ManifoldSpline<M> {
         // Run backwards, `(x, -V1, V2, -V3)` is again a cubic: both ends continue forwards.
         let y = std::array::from_fn(|i| self.pieces[k].component(i, s) * direction.powi(i as i32));
         let span = (time - origin) / h * direction;
-        let trajectory = ambient::record(
+        let trajectory = flow::record(
             &self.manifold,
-            &ambient::State { y },
+            &flow::State { y },
             span,
             MAX_EXTRAPOLATION_STEPS,
         )
@@ -563,7 +564,7 @@ impl<M: Manifold> ManifoldSpline<M> {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::manifold::{Euclidean, Hyperbolic, Sphere};
+    use crate::ambient::manifold::{Euclidean, Hyperbolic, Sphere};
 
     fn on_sphere(v: [f64; 3]) -> DVector<f64> {
         DVector::from_column_slice(&v).normalize()

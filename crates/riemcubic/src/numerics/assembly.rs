@@ -12,9 +12,8 @@ use std::borrow::Borrow;
 use nalgebra::allocator::Allocator;
 use nalgebra::{DMatrix, DVector, DefaultAllocator, Dim, DimMin, Dyn, OMatrix, OVector};
 
-use crate::block_tridiagonal::{BlockTridiagonal, Factored};
-use crate::descent;
-use crate::error::{Error, Result};
+use crate::error::Result;
+use crate::numerics::block_tridiagonal::{BlockTridiagonal, Factored};
 
 /// Which knot velocities are unknown and which conditions close the system.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -336,39 +335,4 @@ impl Layout {
         }
         v
     }
-}
-
-/// Solves the C2 conditions for the knot velocities: `velocities` holds the given ones (clamped
-/// ends) and zeros elsewhere. The minimum of `Phi` reached from the Euclidean cubic spline of the
-/// chords (one Newton step on the linearised problem). Returns the knot velocities and each
-/// interval's solution.
-pub(crate) fn knot_velocities<I: Intervals + Sync>(
-    intervals: &I,
-    ends: Ends,
-    velocities: Vec<DVector<f64>>,
-) -> Result<(Vec<DVector<f64>>, Vec<Sensitivity>)> {
-    let n = intervals.count();
-    let d = intervals.dimension();
-    let layout = Layout { ends, intervals: n };
-    if layout.unknown_knots().is_empty() {
-        let solved = (0..n)
-            .map(|k| intervals.solve(k, pair(&velocities, k), None))
-            .collect::<Result<Vec<_>>>()?;
-        return Ok((velocities, solved));
-    }
-    let models: Vec<Linearisation> = (0..n)
-        .map(|k| intervals.chord_model(k, &velocities))
-        .collect();
-    let (residuals, system, _) = layout.assemble(&models.iter().collect::<Vec<_>>(), Dyn(d));
-    let rhs: Vec<DVector<f64>> = residuals.iter().map(|r| -r).collect();
-    let step = layout
-        .factor(&system)
-        .and_then(|system| system.solve(&rhs))
-        .ok_or(Error::SplineFailed {
-            knot: 0,
-            residual: f64::NAN,
-        })?;
-    let start = layout.apply(&velocities, &step, 1.0);
-    let it = descent::descend(intervals, &layout, start, descent::Start::Scratch)?;
-    Ok((it.velocities, it.solved))
 }

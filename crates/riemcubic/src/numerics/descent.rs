@@ -14,10 +14,10 @@
 use nalgebra::{DMatrix, DVector, Dyn};
 use rayon::prelude::*;
 
-use crate::assembly::{pair, Ends, Intervals, Layout, Linearisation, Pair, Sensitivity};
-use crate::block_tridiagonal::BlockTridiagonal;
-use crate::continuation::continuation;
 use crate::error::{Error, Result};
+use crate::numerics::assembly::{pair, Ends, Intervals, Layout, Linearisation, Pair, Sensitivity};
+use crate::numerics::block_tridiagonal::BlockTridiagonal;
+use crate::numerics::continuation::continuation;
 
 /// C2 residuals relative to this (with the intervals' acceleration scales as floor) end the
 /// iteration.
@@ -306,4 +306,39 @@ pub(crate) fn lowest<I: Intervals + Sync>(
             residual: f64::NAN,
         })
     })
+}
+
+/// Solves the C2 conditions for the knot velocities: `velocities` holds the given ones (clamped
+/// ends) and zeros elsewhere. The minimum of `Phi` reached from the Euclidean cubic spline of the
+/// chords (one Newton step on the linearised problem). Returns the knot velocities and each
+/// interval's solution.
+pub(crate) fn knot_velocities<I: Intervals + Sync>(
+    intervals: &I,
+    ends: Ends,
+    velocities: Vec<DVector<f64>>,
+) -> Result<(Vec<DVector<f64>>, Vec<Sensitivity>)> {
+    let n = intervals.count();
+    let d = intervals.dimension();
+    let layout = Layout { ends, intervals: n };
+    if layout.unknown_knots().is_empty() {
+        let solved = (0..n)
+            .map(|k| intervals.solve(k, pair(&velocities, k), None))
+            .collect::<Result<Vec<_>>>()?;
+        return Ok((velocities, solved));
+    }
+    let models: Vec<Linearisation> = (0..n)
+        .map(|k| intervals.chord_model(k, &velocities))
+        .collect();
+    let (residuals, system, _) = layout.assemble(&models.iter().collect::<Vec<_>>(), Dyn(d));
+    let rhs: Vec<DVector<f64>> = residuals.iter().map(|r| -r).collect();
+    let step = layout
+        .factor(&system)
+        .and_then(|system| system.solve(&rhs))
+        .ok_or(Error::SplineFailed {
+            knot: 0,
+            residual: f64::NAN,
+        })?;
+    let start = layout.apply(&velocities, &step, 1.0);
+    let it = descend(intervals, &layout, start, Start::Scratch)?;
+    Ok((it.velocities, it.solved))
 }

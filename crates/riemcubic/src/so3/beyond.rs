@@ -3,9 +3,9 @@
 
 use nalgebra::UnitQuaternion;
 
-use crate::dense::Polynomials;
-use crate::piece::Piece;
-use crate::taylor::{self, State};
+use crate::so3::piece::Piece;
+use crate::so3::taylor::polynomials::Polynomials;
+use crate::so3::taylor::{self, State};
 
 /// The cubic of one end interval continued to a scaled time outside `[0, 1]`.
 pub(crate) struct Continuation {

@@ -9,15 +9,16 @@
 
 use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
 
-use crate::continuation;
+use crate::numerics::continuation;
+use crate::numerics::entries::{finite, largest};
 #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
-use crate::lanes::{avx_and_fma, F64x4};
-use crate::lanes::{splat_vector, F64x2x2, Lanes};
-use crate::newton;
-use crate::rotation_vector_spline::RotationVectorCubic;
+use crate::numerics::lanes::{avx_and_fma, F64x4};
+use crate::numerics::lanes::{splat_vector, F64x2x2, Lanes};
 use crate::so3;
-use crate::symmetries;
-use crate::taylor::{self, Accuracy, Segment, State, ACCURATE, ROUGH};
+use crate::so3::newton;
+use crate::so3::rotation_vector_spline::RotationVectorCubic;
+use crate::so3::symmetries;
+use crate::so3::taylor::{self, Accuracy, Segment, State, ACCURATE, ROUGH};
 
 /// The largest `|w| h` (rad) at either knot of an interval that the Hermite solver of SO(3)
 /// takes on: five turns. Up to four it is tested to solve; beyond, the paths it follows fold
@@ -224,7 +225,7 @@ fn perturbations<V: Lanes>(
 /// [`perturbations`], in the order of [`EQUISPACED`]'s weights.
 ///
 /// On x86-64 CPUs with AVX and FMA in `F64x4` lanes, else in [`F64x2x2`]: the same arithmetic
-/// either way (see [`crate::lanes`]).
+/// either way (see [`crate::numerics::lanes`]).
 fn integrals(
     w0: &Vector3<f64>,
     a: &Vector3<f64>,
@@ -490,34 +491,6 @@ impl<const D: usize> Derivatives<D> {
 struct Shot<const D: usize> {
     residual: SVector<f64, 6>,
     derivatives: Derivatives<D>,
-}
-
-/// Whether every entry of `m` is finite.
-pub(crate) fn finite<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> bool {
-    // `x * 0` is 0 for finite `x` and NaN otherwise. Summed in eight independent lanes, which
-    // the compiler vectorises: one running sum (whose order is fixed) was a chain of 81
-    // dependent adds on a 9x9 Jacobian, about 100 ns, and a largest exponent by integer `max`
-    // costs five instructions an entry without AVX-512 (both measured).
-    const LANES: usize = 8;
-    let entries = m.as_slice();
-    let chunks = entries.chunks_exact(LANES);
-    let mut sum = chunks.remainder().iter().fold(0.0, |sum, x| sum + x * 0.0);
-    let mut lanes = [0.0; LANES];
-    for chunk in chunks {
-        for (lane, x) in lanes.iter_mut().zip(chunk) {
-            *lane += x * 0.0;
-        }
-    }
-    sum += lanes.iter().sum::<f64>();
-    sum == 0.0
-}
-
-/// The largest absolute entry of `m`, NaN entries passed over (as nalgebra's `amax`, which
-/// costs several times more on these small matrices: one `max` an entry here, measured).
-pub(crate) fn largest<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> f64 {
-    m.as_slice()
-        .iter()
-        .fold(0.0, |l, x| if x.abs() > l { x.abs() } else { l })
 }
 
 /// Integrates from the unknowns `p` with the variational equations.
@@ -904,7 +877,7 @@ pub(crate) mod tests {
     #[test]
     fn integrals_in_avx_equal_integrals_in_portable_lanes_bit_for_bit() {
         // Four lanes of the portable pairs, whose multiply-adds are fused as in AVX with FMA.
-        type Portable = crate::lanes::F64x2x2<crate::lanes::portable::F64x2>;
+        type Portable = crate::numerics::lanes::F64x2x2<crate::numerics::lanes::portable::F64x2>;
         if !avx_and_fma() {
             return;
         }
@@ -946,21 +919,6 @@ pub(crate) mod tests {
             for (m, (e, g)) in expected.iter().zip(&got).enumerate() {
                 let error = (e - g).amax() / (1.0 + e.amax());
                 assert!(error < 1e-14, "seed {seed}, integral {m}: {error:e}");
-            }
-        }
-    }
-
-    #[test]
-    fn finite_tells_non_finite_entries_apart() {
-        let mut m = SMatrix::<f64, 3, 4>::from_fn(|i, j| (i as f64 - 1.5) * 1e300 * j as f64);
-        m[(0, 0)] = -0.0;
-        assert!(finite(&m));
-        // Every position: those summed in lanes and those left over past the last eight.
-        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
-            for k in 0..12 {
-                let mut n = m;
-                n[k] = bad;
-                assert!(!finite(&n), "{bad} at {k}");
             }
         }
     }

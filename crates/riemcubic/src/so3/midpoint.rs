@@ -8,23 +8,24 @@
 //! step, where from the start an expansion of order 20 usually falls short and a second step
 //! follows), at the price of nine unknowns instead of six. The Hermite spline solves its intervals by defect correction with the fourth-order
 //! model, four at a time ([`defect_corrected`]); where that does not converge, Newton as in
-//! [`crate::hermite`]: rough shots from the fourth-order guess, then accurate flows with the
+//! [`crate::so3::hermite`]: rough shots from the fourth-order guess, then accurate flows with the
 //! rough Jacobian. Where one expansion covers the interval, the first accurate flow is the
 //! last: the corrections of its residual are added to its series as their first variation
-//! instead of integrated again ([`corrected_in_series`]). The C2 iteration ([`crate::spline`])
+//! instead of integrated again ([`corrected_in_series`]). The C2 iteration ([`crate::so3::spline`])
 //! takes the same shots and accurate flows, with the end accelerations and their derivatives
 //! ([`Accelerations`]).
 
 use nalgebra::{Quaternion, SMatrix, SVector, UnitQuaternion, Vector3};
 
-use crate::continuation;
-use crate::hermite::{self, finite, largest, HermiteData, ACCEPT, TARGET};
-use crate::newton;
-use crate::piece::{Piece, Solved};
-use crate::right_division::right_divide;
+use crate::numerics::continuation;
+use crate::numerics::entries::{finite, largest};
 use crate::so3;
-use crate::symmetries::{self, stack, EndResponses};
-use crate::taylor::{
+use crate::so3::hermite::{self, HermiteData, ACCEPT, TARGET};
+use crate::so3::newton;
+use crate::so3::piece::{Piece, Solved};
+use crate::so3::right_division::right_divide;
+use crate::so3::symmetries::{self, stack, EndResponses};
+use crate::so3::taylor::{
     self, batch::BATCH, Accuracy, MidpointSeries, SecondOrder, Segment, State, ACCURATE, COARSE,
     FINE, ROUGH, ROUGH_HERMITE,
 };
@@ -62,7 +63,7 @@ fn midpoint(p: &Unknowns) -> (State, Vector3<f64>) {
 }
 
 /// The unknowns of the solution through the start state `(x0, W0, A0)` with constant `C`, the
-/// unknowns of [`crate::hermite`]: the state at `s = 1/2` integrated coarsely, which is
+/// unknowns of [`crate::so3::hermite`]: the state at `s = 1/2` integrated coarsely, which is
 /// plenty for a first guess (its own error is 1e-5 or more).
 pub(crate) fn moved_to_midpoint(data: &HermiteData, p: &hermite::Unknowns) -> Option<Unknowns> {
     let start = State {
@@ -531,7 +532,7 @@ impl<'a> Defect<'a> {
     }
 }
 
-/// Newton from the guess `p` of [`crate::hermite`]'s unknowns, moved to the midpoint.
+/// Newton from the guess `p` of [`crate::so3::hermite`]'s unknowns, moved to the midpoint.
 fn newton_from(data: &HermiteData, p: &hermite::Unknowns) -> Result<(Unknowns, Solved), f64> {
     newton(data, moved_to_midpoint(data, p).ok_or(f64::INFINITY)?)
 }
@@ -583,7 +584,7 @@ pub(crate) fn solve(data: &[HermiteData]) -> impl Iterator<Item = Result<Solved,
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::hermite::tests::random_data;
+    use crate::so3::hermite::tests::random_data;
 
     /// The largest error of the dense output against the data at both ends (rotation angle,
     /// velocity relative to the velocity scale), and the largest change of `C = W'' - W' x W`
@@ -661,7 +662,7 @@ mod tests {
 
     #[test]
     fn agrees_with_the_solution_shot_from_the_start() {
-        // W'(0) and C of the dense output against the unknowns of crate::hermite, on data of
+        // W'(0) and C of the dense output against the unknowns of crate::so3::hermite, on data of
         // every size: the two formulations share no code beyond the integrator.
         for (seed, angle, speed) in [(1, 0.5, 0.4), (2, 1.5, 1.0), (3, 3.0, 5.0), (4, 0.01, 0.02)] {
             let data = random_data(seed, angle, speed);

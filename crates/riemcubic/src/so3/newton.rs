@@ -1,5 +1,5 @@
-//! Newton's method for the shooting formulations of the Hermite problem ([`crate::hermite`]
-//! from the interval's start, [`crate::midpoint`] from its midpoint): damped iterations with
+//! Newton's method for the shooting formulations of the Hermite problem ([`crate::so3::hermite`]
+//! from the interval's start, [`crate::so3::midpoint`] from its midpoint): damped iterations with
 //! shots that carry their Jacobian, then a polish of accurate flows with the last Jacobian.
 
 use std::ops::{Add, Mul};

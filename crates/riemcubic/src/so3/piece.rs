@@ -2,7 +2,7 @@
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
-use crate::taylor::{MidpointSeries, Segment};
+use crate::so3::taylor::{MidpointSeries, Segment};
 
 /// The Riemannian cubic on one knot interval, stored as Taylor segments.
 #[derive(Clone, Debug)]
@@ -44,7 +44,7 @@ impl Piece {
 }
 
 /// A solved knot interval's dense output as the spline packs it
-/// ([`crate::dense::PackedSegments`]): its segments, or the one expansion at its midpoint that
+/// ([`crate::so3::dense::PackedSegments`]): its segments, or the one expansion at its midpoint that
 /// covers it, with the interval's start rotation `x0` that it is moved onto. Packed straight
 /// from the series, whose segment is then never built.
 pub(crate) enum Solved {

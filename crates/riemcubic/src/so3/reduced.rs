@@ -3,8 +3,8 @@
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 use crate::error::{Error, Result};
-use crate::piece::Piece;
-use crate::taylor::{self, State};
+use crate::so3::piece::Piece;
+use crate::so3::taylor::{self, State};
 
 /// One sample of a solution of the reduced equation.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -11,7 +11,7 @@
 use nalgebra::SMatrix;
 
 #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
-use crate::lanes::avx_and_fma;
+use crate::numerics::lanes::avx_and_fma;
 
 const N: usize = 9;
 
@@ -44,7 +44,7 @@ pub(crate) fn right_divide_into<const R: usize, const S: usize>(
             // SAFETY: the CPU has AVX and FMA.
             return unsafe { eliminate_avx::<R, S>(&mut columns, x) };
         }
-        // Rounded twice, as the SSE2 lanes on CPUs without FMA (see `crate::lanes`).
+        // Rounded twice, as the SSE2 lanes on CPUs without FMA (see `crate::numerics::lanes`).
         eliminate::<R, S, false>(&mut columns, x)
     }
     #[cfg(any(not(target_arch = "x86_64"), riemcubic_portable))]

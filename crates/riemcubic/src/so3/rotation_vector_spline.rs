@@ -12,7 +12,7 @@
 
 use nalgebra::{Matrix3, Vector3, U3};
 
-use crate::block_tridiagonal::BlockTridiagonal;
+use crate::numerics::block_tridiagonal::BlockTridiagonal;
 
 /// Fixed-point iterations and their relative tolerance (scipy's).
 const ITERATIONS: usize = 10;

@@ -4,21 +4,23 @@ use nalgebra::{
     DMatrix, DVector, Matrix3, Quaternion, SMatrix, SVector, UnitQuaternion, Vector3, U3,
 };
 
-use crate::assembly::{self, Ends, Intervals, Pair, Sensitivity};
-use crate::beyond::Continuation;
-use crate::block_tridiagonal::Factored;
-use crate::dense::{PackedChunk, PackedSegments, Polynomials, CHUNK_INTERVALS};
-use crate::descent;
 use crate::error::{Error, Result};
 use crate::extrapolate::{self, Extrapolate};
-use crate::hermite::{self, largest, HermiteData};
-use crate::midpoint::{self, Unknowns};
-use crate::piece::{Piece, Solved};
-use crate::right_division::right_divide_into;
-use crate::rotation_vector_spline::{self, RotationVectorCubic};
+use crate::numerics::assembly::{self, Ends, Intervals, Pair, Sensitivity};
+use crate::numerics::block_tridiagonal::Factored;
+use crate::numerics::descent;
+use crate::numerics::entries::{finite, largest};
 use crate::serial::{self, Kind, Reader, Writer};
 use crate::so3;
-use crate::taylor::{batch::BATCH, Accuracy, MidpointSeries, Segment, ROUGH};
+use crate::so3::beyond::Continuation;
+use crate::so3::dense::{PackedChunk, PackedSegments, CHUNK_INTERVALS};
+use crate::so3::hermite::{self, HermiteData};
+use crate::so3::midpoint::{self, Unknowns};
+use crate::so3::piece::{Piece, Solved};
+use crate::so3::right_division::right_divide_into;
+use crate::so3::rotation_vector_spline::{self, RotationVectorCubic};
+use crate::so3::taylor::polynomials::Polynomials;
+use crate::so3::taylor::{batch::BATCH, Accuracy, MidpointSeries, Segment, ROUGH};
 use crate::validate;
 use rayon::prelude::*;
 use std::sync::OnceLock;
@@ -468,7 +470,7 @@ impl Interval {
         self.velocity_scale = data.velocity_scale();
         self.scale = assembly::acceleration_scale(self.velocity_scale, h);
         self.hermite_residual = largest(residual) / self.velocity_scale;
-        hermite::finite(&moved)
+        finite(&moved)
     }
 }
 

@@ -20,8 +20,8 @@
 
 use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
 
-use crate::hermite::largest;
-use crate::taylor::{self, Accuracy, State, Variation};
+use crate::numerics::entries::largest;
+use crate::so3::taylor::{self, Accuracy, State, Variation};
 
 /// A direction in the parameters `(W(0), W'(0), C)`, or a response `(dW(1), dW'(1), xi)`.
 type Nine = SVector<f64, 9>;
@@ -36,7 +36,7 @@ const INDEPENDENCE: f64 = 0.1;
 const SYMMETRIES: usize = 5;
 
 /// `(a, b, c)` as one nine-vector: a direction, a response, or the midpoint unknowns and
-/// residuals of [`crate::midpoint`].
+/// residuals of [`crate::so3::midpoint`].
 pub(crate) fn stack(a: &Vector3<f64>, b: &Vector3<f64>, c: &Vector3<f64>) -> Nine {
     let mut v = Nine::zeros();
     v.fixed_rows_mut::<3>(0).copy_from(a);
@@ -350,7 +350,7 @@ pub(crate) fn flow_both_ways_with_responses(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::taylor::{flow, ACCURATE, ROUGH};
+    use crate::so3::taylor::{flow, ACCURATE, ROUGH};
     use nalgebra::Quaternion;
 
     fn jacobian_by_integration(start: &State, c: &Vector3<f64>) -> Variation<9> {

@@ -7,17 +7,18 @@
 //! series of each step is kept as the dense output, so evaluation never re-integrates.
 
 pub(crate) mod batch;
+pub(crate) mod polynomials;
 
 use std::cell::RefCell;
 
 use nalgebra::{Quaternion, SMatrix, UnitQuaternion, Vector3, Vector4};
 
-use crate::dense::Polynomials;
+use polynomials::Polynomials;
 
-use crate::hermite::largest;
+use crate::numerics::entries::largest;
 #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
-use crate::lanes::{avx_and_fma, F64x4};
-use crate::lanes::{splat_vector, F64x2, F64x2x2, Lanes};
+use crate::numerics::lanes::{avx_and_fma, F64x4};
+use crate::numerics::lanes::{splat_vector, F64x2, F64x2x2, Lanes};
 
 /// Highest order of the Taylor series of a step. Above the 18 that minimises the work per unit
 /// time (see [`Accuracy::max_order`]) so that one accurate expansion covers more intervals
@@ -87,7 +88,7 @@ pub(crate) const ROUGH_HERMITE: Accuracy = Accuracy {
     variation_tolerance: 1e-4,
     ..ROUGH
 };
-/// For the second step of the defect correction of a Hermite interval ([`crate::midpoint`]),
+/// For the second step of the defect correction of a Hermite interval ([`crate::so3::midpoint`]),
 /// which lands within about 1e-12 of the solution from about 1e-9: the flow must be at least
 /// that accurate (measured: from 1e-9 to 1e-12, the same instructions within 0.5 %).
 pub(crate) const FINE: Accuracy = Accuracy {
@@ -185,7 +186,7 @@ fn chunk<V: Lanes>(m: &Columns, c: usize) -> Chunk<V> {
 
 /// Lanes of the Cauchy products in [`Expansion::expand`]: partial sums per convolution, in one
 /// `F64x4` each where the CPU has AVX and FMA, else in an [`F64x2x2`]. The summation order is
-/// fixed by the code, not by the instruction set (see [`crate::lanes`] for the rounding).
+/// fixed by the code, not by the instruction set (see [`crate::numerics::lanes`] for the rounding).
 const LANES: usize = 4;
 /// Length of the coefficient arrays of [`Convolution`]: every order, plus room for the last
 /// chunk of lanes to read zeros past either end.
@@ -343,7 +344,7 @@ impl Expansion {
     /// order allows (at most `target`).
     ///
     /// On x86-64 CPUs with AVX and FMA in `F64x4` lanes, else in [`F64x2x2`]: the same
-    /// arithmetic either way (see [`crate::lanes`]).
+    /// arithmetic either way (see [`crate::numerics::lanes`]).
     fn expand(
         &mut self,
         start: &State,
@@ -519,7 +520,7 @@ fn states_both_ways_in<const FUSED: bool>(
     w: &[Vector3<f64>],
     h: f64,
 ) -> (State, State) {
-    // x -> x h^2 + m y entry by entry, fused where the CPU has FMA (see `crate::lanes`).
+    // x -> x h^2 + m y entry by entry, fused where the CPU has FMA (see `crate::numerics::lanes`).
     #[inline(always)]
     fn step<const FUSED: bool>(x: f64, h2: f64, y: f64) -> f64 {
         if FUSED {
@@ -614,7 +615,7 @@ impl<const D: usize> Variation<D> {
     /// their series stops once two successive terms fall below the variation tolerance.
     ///
     /// On x86-64 CPUs with AVX and FMA in chunks of four parameters, else of two: the same
-    /// arithmetic on each parameter either way (see [`crate::lanes`]). With [`Step::both_ways`] the series
+    /// arithmetic on each parameter either way (see [`crate::numerics::lanes`]). With [`Step::both_ways`] the series
     /// is also summed at `-h`, the second result.
     fn advance(&self, step: &Step<D>, work: &mut VariationWork) -> (Self, Option<Self>) {
         #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
@@ -1729,7 +1730,7 @@ mod tests {
     #[test]
     fn expansion_in_avx_equals_expansion_in_portable_lanes_bit_for_bit() {
         // Four lanes of the portable pairs, whose multiply-adds are fused as in AVX with FMA.
-        type Portable = crate::lanes::F64x2x2<crate::lanes::portable::F64x2>;
+        type Portable = crate::numerics::lanes::F64x2x2<crate::numerics::lanes::portable::F64x2>;
         if !avx_and_fma() {
             return;
         }
@@ -1808,8 +1809,10 @@ mod tests {
                         tolerance: accuracy.variation_tolerance,
                         both_ways: true,
                     };
-                    let (x, x_back) =
-                        v.advance_in::<crate::lanes::portable::F64x2>(&step, &mut portable_lanes);
+                    let (x, x_back) = v.advance_in::<crate::numerics::lanes::portable::F64x2>(
+                        &step,
+                        &mut portable_lanes,
+                    );
                     // SAFETY: the CPU has AVX and FMA (checked above).
                     let (y, y_back) = unsafe { v.advance_avx(&step, &mut avx) };
                     let (x_back, y_back) = (x_back.unwrap(), y_back.unwrap());

@@ -14,8 +14,8 @@ use std::cell::RefCell;
 use nalgebra::{Quaternion, Vector3};
 
 #[cfg(all(target_arch = "x86_64", not(riemcubic_portable)))]
-use crate::lanes::{avx_and_fma, F64x4};
-use crate::lanes::{F64x2x2, Lanes};
+use crate::numerics::lanes::{avx_and_fma, F64x4};
+use crate::numerics::lanes::{F64x2x2, Lanes};
 
 use super::{
     flow_both_ways, states_from_parts, step_allowed, truncated, velocity_scale, with_scratch,
@@ -247,7 +247,7 @@ fn sizes<V: Lanes>(e: &Coefficients, m: usize, inverse_scale: V) -> [f64; BATCH]
 }
 
 /// [`expand`] in `F64x4` lanes where the CPU has AVX and FMA, else in [`F64x2x2`]: the same
-/// arithmetic either way (see [`crate::lanes`]).
+/// arithmetic either way (see [`crate::numerics::lanes`]).
 fn expand_here(
     e: &mut Coefficients,
     starts: &[State; BATCH],
@@ -619,7 +619,7 @@ unsafe fn correct_avx(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::taylor::{ACCURATE, FINE, ROUGH};
+    use crate::so3::taylor::{ACCURATE, FINE, ROUGH};
     use nalgebra::UnitQuaternion;
 
     /// A midpoint state and constant that one expansion covers, from a fixed sequence.
@@ -791,7 +791,7 @@ mod tests {
     #[test]
     fn avx_lanes_expand_as_portable_lanes_bit_for_bit() {
         // Four lanes of the portable pairs, whose multiply-adds are fused as in AVX with FMA.
-        type Portable = F64x2x2<crate::lanes::portable::F64x2>;
+        type Portable = F64x2x2<crate::numerics::lanes::portable::F64x2>;
         if !avx_and_fma() {
             return;
         }
