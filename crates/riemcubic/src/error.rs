@@ -49,6 +49,27 @@ pub enum Error {
         /// The index of the offending keyframe.
         index: usize,
     },
+    /// A negative weight.
+    NegativeWeight {
+        /// The index of the offending weight.
+        index: usize,
+        /// Its value.
+        value: f64,
+    },
+    /// Fewer than two keyframes with a positive weight: the smoothing problem then has a whole
+    /// family of minimisers.
+    TooFewWeighted {
+        /// How many weights are positive.
+        got: usize,
+    },
+    /// The smoothing spline's conditions (C2 and the jumps of the covariant jerk) did not
+    /// converge.
+    SmoothingFailed {
+        /// The knot with the largest residual.
+        knot: usize,
+        /// That residual, relative to its scale.
+        residual: f64,
+    },
     /// A query time outside the spline's time span.
     OutOfRange {
         /// The index of the offending query.
@@ -239,6 +260,17 @@ impl fmt::Display for Error {
             Error::DimensionTooSmall { space, got, needed } => {
                 write!(f, "{space}(n) needs n >= {needed}, got {got}")
             }
+            Error::NegativeWeight { index, value } => {
+                write!(f, "`weights[{index}]` must not be negative, got {value}")
+            }
+            Error::TooFewWeighted { got } => write!(
+                f,
+                "`weights` must give at least two keyframes a positive weight, got {got}"
+            ),
+            Error::SmoothingFailed { knot, residual } => write!(
+                f,
+                "the smoothing spline's conditions did not converge at knot {knot} (residual {residual:e})"
+            ),
             Error::NotPositive { argument, value } => {
                 write!(f, "`{argument}` must be positive and finite, got {value}")
             }

@@ -61,6 +61,7 @@ mod reduced;
 mod right_division;
 mod rotation_vector_spline;
 mod serial;
+mod smoothing;
 pub mod so3;
 mod spline;
 mod symmetries;
@@ -74,5 +75,6 @@ pub use manifold::{Euclidean, Hyperbolic, Manifold, Sphere, MEMBERSHIP_TOLERANCE
 pub use manifold_spline::{CurveQuantity, ManifoldEnds, ManifoldSpline};
 pub use pose::{PoseEnds, PoseSpline};
 pub use reduced::{integrate_reduced, ReducedSample};
+pub use smoothing::Smoothed;
 pub use spline::{EndConditions, Frame, Quantity, RotationSpline};
 pub use validate::INTERVAL_LENGTHS;

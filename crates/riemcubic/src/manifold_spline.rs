@@ -87,7 +87,7 @@ impl Continuation {
 }
 
 /// Checks (or, with `project`, projects) the points.
-fn points<M: Manifold>(
+pub(crate) fn points<M: Manifold>(
     manifold: &M,
     argument: &'static str,
     given: &[DVector<f64>],
@@ -454,6 +454,14 @@ impl<M: Manifold> ManifoldSpline<M> {
         // The discriminant is the order: the component of the state `(x, V1, V2, V3)`.
         let order = quantity as usize;
         self.pieces[k].component(order, s) / h.powi(order as i32)
+    }
+
+    /// Interval `k`'s covariant acceleration and jerk (ambient coordinates) at its start and its
+    /// end (`[[acceleration, jerk]; 2]`): the one-sided values at its knots.
+    pub(crate) fn interval_ends(&self, k: usize) -> [[DVector<f64>; 2]; 2] {
+        [0.0, 1.0].map(|s| {
+            [CurveQuantity::Acceleration, CurveQuantity::Jerk].map(|q| self.sample((k, s), q))
+        })
     }
 
     /// Evaluates `quantity` at every time in `times`, writing `m` values per time (the ambient

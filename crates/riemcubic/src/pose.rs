@@ -96,6 +96,20 @@ impl PoseSpline {
         })
     }
 
+    /// The pose spline of a position and an orientation spline on the same knots.
+    pub(crate) fn from_parts(
+        position: ManifoldSpline<Euclidean>,
+        orientation: RotationSpline,
+        length_scale: f64,
+    ) -> Result<Self> {
+        check_length_scale(length_scale)?;
+        Ok(Self {
+            position,
+            orientation,
+            length_scale,
+        })
+    }
+
     /// The C2 interpolating spline through the poses with the given end conditions.
     pub fn interpolate(
         times: &[f64],

@@ -1702,6 +1702,21 @@ impl RotationSpline {
         self.vector(t, Quantity::AngularJerk, frame)
     }
 
+    /// Interval `k`'s body `w'` and covariant jerk `w'' + w x w' / 2` at its start and its end
+    /// (`[[acceleration, jerk]; 2]`, unscaled): the one-sided values at its knots.
+    pub(crate) fn interval_ends(&self, k: usize) -> [[Vector3<f64>; 2]; 2] {
+        let r = self.inverse_lengths[k];
+        [0.0, 1.0].map(|s| {
+            let (p, u) = self.dense.at(k, s);
+            let w = p.velocity_derivative::<0>(u) * r;
+            let dw = p.velocity_derivative::<1>(u) * (r * r);
+            [
+                dw,
+                p.velocity_derivative::<2>(u) * (r * r * r) + 0.5 * w.cross(&dw),
+            ]
+        })
+    }
+
     /// `Phi` on each interval: `integral |w'|^2 dt` (rad^2/s^3).
     pub fn interval_energies(&self) -> Vec<f64> {
         self.energies

@@ -1,0 +1,710 @@
+//! Smoothing splines: the minimiser of `J = sum_i w_i d(x(t_i), q_i)^2 + lam Phi` over C1
+//! curves, shared by every space.
+//!
+//! The unknowns are the knot points and velocities. On each interval the curve is the
+//! Riemannian cubic with those end data (the space's exact Hermite solve), and the conditions at
+//! every knot are the C2 condition (equal covariant accelerations on both sides, zero at the
+//! natural ends) and the jump of the covariant jerk
+//! `D_t^2 x'(t_i^+) - D_t^2 x'(t_i^-) = (w_i / lam) log_{x_i} q_i` (with zero jerk beyond the
+//! ends). Newton's method on these conditions takes its steps from the Euclidean cubic's
+//! Jacobian in the knots' tangent coordinates (exact on `R^n`, where one step solves the
+//! problem; a chord-accurate model elsewhere) and its residuals from the exact Hermite pieces,
+//! so that a converged answer meets the exact conditions to solver tolerance. The Jacobian is
+//! block tridiagonal (`2d x 2d` blocks), solved in O(N).
+
+mod krylov;
+pub(crate) mod spaces;
+
+use nalgebra::{DMatrix, DVector, Dyn, UnitQuaternion, Vector3};
+
+use crate::block_tridiagonal::BlockTridiagonal;
+use crate::error::{Error, Result};
+use crate::manifold::{Euclidean, Manifold};
+use crate::manifold_spline::ManifoldSpline;
+use crate::pose::PoseSpline;
+use crate::spline::RotationSpline;
+use crate::validate;
+use krylov::gmres;
+use spaces::{Embedded, Rotations};
+
+/// Residuals of the knot conditions at most this, relative to their scale, are converged.
+const ACCEPT: f64 = 1e-10;
+/// Where no step lowers the residuals any more (the floor of the Hermite solves inside, met
+/// when `lam` is tiny and the forcing `(w / lam) log` large), residuals up to this are accepted.
+const FLOOR: f64 = 1e-9;
+const MAX_ITERATIONS: usize = 60;
+const MAX_HALVINGS: usize = 12;
+
+/// One interval's covariant acceleration and jerk at its start (in the first knot's tangent
+/// coordinates) and at its end (in the second knot's), in unscaled time.
+#[derive(Clone, Debug)]
+pub(crate) struct IntervalEnds {
+    pub start: [DVector<f64>; 2],
+    pub end: [DVector<f64>; 2],
+}
+
+/// A space as the smoothing iteration sees it: points, tangent coordinates in an orthonormal
+/// basis at each point, and the exact Hermite spline.
+pub(crate) trait Space {
+    /// A point of the space.
+    type Point: Clone;
+    /// The space's spline type.
+    type Spline;
+    /// Tangent dimension `d`.
+    fn dimension(&self) -> usize;
+    /// The Hermite spline through `points` with the velocities `velocities` (tangent
+    /// coordinates), and each interval's ends.
+    fn hermite(
+        &self,
+        times: &[f64],
+        points: &[Self::Point],
+        velocities: &[DVector<f64>],
+    ) -> Result<(Self::Spline, Vec<IntervalEnds>)>;
+    /// `log_x q` in the tangent coordinates at `x`; `None` where it is not unique.
+    fn log(&self, x: &Self::Point, q: &Self::Point) -> Option<DVector<f64>>;
+    /// The coordinates at `x` of the basis vectors at `y` (a first-order transport).
+    fn transport(&self, x: &Self::Point, y: &Self::Point) -> DMatrix<f64>;
+    /// The point `exp_x(dx)` and the velocity `v + dv` carried to it, in its coordinates.
+    fn step(
+        &self,
+        x: &Self::Point,
+        v: &DVector<f64>,
+        dx: &DVector<f64>,
+        dv: &DVector<f64>,
+    ) -> (Self::Point, DVector<f64>);
+}
+
+/// The smoothing spline of one space, with what a caller reports about it.
+#[derive(Clone, Debug)]
+pub(crate) struct Fit<S: Space> {
+    pub spline: S::Spline,
+    /// `log_{x_i} q_i` at every knot.
+    pub misfits: Vec<DVector<f64>>,
+}
+
+/// Checks the smoothing parameter and the weights (all ones if `None`), returning the weights.
+pub(crate) fn check(lam: f64, weights: Option<&[f64]>, n: usize) -> Result<Vec<f64>> {
+    if !(lam > 0.0 && lam.is_finite()) {
+        return Err(Error::NotPositive {
+            argument: "smoothing",
+            value: lam,
+        });
+    }
+    check_weights(weights, n)
+}
+
+/// Checks the weights (all ones if `None`): finite, not negative, and at least two positive
+/// (fewer leave a whole family of minimisers).
+pub(crate) fn check_weights(weights: Option<&[f64]>, n: usize) -> Result<Vec<f64>> {
+    let Some(weights) = weights else {
+        return Ok(vec![1.0; n]);
+    };
+    if weights.len() != n {
+        return Err(Error::LengthMismatch {
+            argument: "weights",
+            expected: n,
+            got: weights.len(),
+        });
+    }
+    for (index, &w) in weights.iter().enumerate() {
+        if !w.is_finite() {
+            return Err(Error::NonFinite {
+                argument: "weights",
+                index,
+            });
+        }
+        if w < 0.0 {
+            return Err(Error::NegativeWeight { index, value: w });
+        }
+    }
+    let positive = weights.iter().filter(|&&w| w > 0.0).count();
+    if positive < 2 {
+        return Err(Error::TooFewWeighted { got: positive });
+    }
+    Ok(weights.to_vec())
+}
+
+/// The knot conditions at one iterate, each scaled by its own magnitude.
+struct Conditions {
+    /// Per knot: the C2 residual (`d`) over the jerk residual (`d`).
+    residuals: Vec<DVector<f64>>,
+    relative: Vec<f64>,
+}
+
+impl Conditions {
+    fn worst(&self) -> (usize, f64) {
+        self.relative
+            .iter()
+            .copied()
+            .enumerate()
+            .fold(
+                (0, 0.0),
+                |(i, m), (j, r)| if r > m { (j, r) } else { (i, m) },
+            )
+    }
+
+    fn merit(&self) -> f64 {
+        self.relative.iter().map(|r| r * r).sum()
+    }
+}
+
+/// The knot conditions of the Hermite spline with ends `ends`: `data[i] = (w_i / lam) log q_i`.
+fn conditions(
+    times: &[f64],
+    ends: &[IntervalEnds],
+    velocities: &[DVector<f64>],
+    data: &[DVector<f64>],
+    coupling: &[f64],
+    d: usize,
+) -> Conditions {
+    let n = ends.len();
+    let mut residuals = Vec::with_capacity(n + 1);
+    let mut relative = Vec::with_capacity(n + 1);
+    for k in 0..=n {
+        let mut c2 = DVector::zeros(d);
+        let mut jerk = -&data[k];
+        // The forcing is known only to the rounding of `log` (unit-size points): `coupling *
+        // eps`, which a tiny `lam` makes the floor of the jerk residual.
+        let rounding = coupling[k] * f64::EPSILON / ACCEPT;
+        let (mut accel_scale, mut jerk_scale) = (0.0_f64, data[k].amax().max(rounding));
+        for (interval, side) in [(k.checked_sub(1), 1), ((k < n).then_some(k), 0)] {
+            let Some(i) = interval else { continue };
+            let h = times[i + 1] - times[i];
+            let speed = 1.0_f64
+                .max(h * velocities[i].amax())
+                .max(h * velocities[i + 1].amax());
+            let [a, j] = if side == 1 {
+                &ends[i].end
+            } else {
+                &ends[i].start
+            };
+            let sign = if side == 1 { 1.0 } else { -1.0 };
+            c2 += a * sign;
+            jerk -= j * sign;
+            accel_scale = accel_scale.max(speed / (h * h)).max(a.amax());
+            jerk_scale = jerk_scale.max(speed / (h * h * h)).max(j.amax());
+        }
+        relative.push((c2.amax() / accel_scale).max(jerk.amax() / jerk_scale));
+        let mut r = DVector::zeros(2 * d);
+        r.rows_mut(0, d).copy_from(&c2);
+        r.rows_mut(d, d).copy_from(&jerk);
+        residuals.push(r);
+    }
+    Conditions {
+        residuals,
+        relative,
+    }
+}
+
+/// The Euclidean cubic's derivatives of the acceleration and jerk at an interval's start (in
+/// the first knot's coordinates) or end (the second's) with respect to the point and velocity
+/// coordinates `(a, b)` of its first and second knot; `t` carries the second knot's
+/// coordinates to the first's. Returns `[[accel_first, accel_second], [jerk_first, jerk_second]]`,
+/// each `d x 2d`.
+fn model(h: f64, t: &DMatrix<f64>, at_end: bool) -> [[DMatrix<f64>; 2]; 2] {
+    let d = t.nrows();
+    let i = DMatrix::<f64>::identity(d, d);
+    let join = |a: DMatrix<f64>, b: DMatrix<f64>| {
+        let mut m = DMatrix::zeros(d, 2 * d);
+        m.columns_mut(0, d).copy_from(&a);
+        m.columns_mut(d, d).copy_from(&b);
+        m
+    };
+    let (h2, h3) = (h * h, h * h * h);
+    let tt = t.transpose();
+    if at_end {
+        [
+            [
+                join(&tt * (6.0 / h2), &tt * (2.0 / h)),
+                join(&i * (-6.0 / h2), &i * (4.0 / h)),
+            ],
+            [
+                join(&tt * (12.0 / h3), &tt * (6.0 / h2)),
+                join(&i * (-12.0 / h3), &i * (6.0 / h2)),
+            ],
+        ]
+    } else {
+        [
+            [
+                join(&i * (-6.0 / h2), &i * (-4.0 / h)),
+                join(t * (6.0 / h2), t * (-2.0 / h)),
+            ],
+            [
+                join(&i * (12.0 / h3), &i * (6.0 / h2)),
+                join(t * (-12.0 / h3), t * (6.0 / h2)),
+            ],
+        ]
+    }
+}
+
+/// Stacks the C2 rows (`sign * accel`) over the jerk rows (`-sign * jerk`) of a block.
+fn rows(accel: &DMatrix<f64>, jerk: &DMatrix<f64>, sign: f64) -> DMatrix<f64> {
+    let d = accel.nrows();
+    let mut m = DMatrix::zeros(2 * d, 2 * d);
+    m.rows_mut(0, d).copy_from(&(accel * sign));
+    m.rows_mut(d, d).copy_from(&(jerk * -sign));
+    m
+}
+
+/// The model Jacobian of the knot conditions: block row `k` in the unknowns `(a, b)` of knots
+/// `k - 1`, `k`, `k + 1`; `coupling[k] = w_k / lam` is the data term's `-d log / d a`.
+pub(crate) fn system(
+    times: &[f64],
+    transports: &[DMatrix<f64>],
+    coupling: &[f64],
+    d: usize,
+) -> BlockTridiagonal<Dyn> {
+    let n = transports.len();
+    let zeros = || DMatrix::<f64>::zeros(2 * d, 2 * d);
+    let mut system = BlockTridiagonal::with_capacity(n + 1);
+    for k in 0..=n {
+        let (mut lower, mut diag, mut upper) = (zeros(), zeros(), zeros());
+        if k > 0 {
+            let [[a_first, a_second], [j_first, j_second]] =
+                model(times[k] - times[k - 1], &transports[k - 1], true);
+            lower += rows(&a_first, &j_first, 1.0);
+            diag += rows(&a_second, &j_second, 1.0);
+        }
+        if k < n {
+            let [[a_first, a_second], [j_first, j_second]] =
+                model(times[k + 1] - times[k], &transports[k], false);
+            diag += rows(&a_first, &j_first, -1.0);
+            upper += rows(&a_second, &j_second, -1.0);
+        }
+        for r in 0..d {
+            diag[(d + r, r)] += coupling[k];
+        }
+        system.lower.push(lower);
+        system.diag.push(diag);
+        system.upper.push(upper);
+    }
+    system
+}
+
+/// One iterate: the Hermite spline through `points` with `velocities`, and its conditions.
+struct Iterate<S: Space> {
+    points: Vec<S::Point>,
+    velocities: Vec<DVector<f64>>,
+    spline: S::Spline,
+    misfits: Vec<DVector<f64>>,
+    conditions: Conditions,
+}
+
+fn iterate<S: Space>(
+    space: &S,
+    times: &[f64],
+    data: &[S::Point],
+    coupling: &[f64],
+    points: Vec<S::Point>,
+    velocities: Vec<DVector<f64>>,
+) -> Result<Iterate<S>> {
+    let d = space.dimension();
+    let (spline, ends) = space.hermite(times, &points, &velocities)?;
+    let misfits = points
+        .iter()
+        .zip(data)
+        .enumerate()
+        .map(|(k, (x, q))| {
+            space.log(x, q).ok_or(Error::SmoothingFailed {
+                knot: k,
+                residual: f64::NAN,
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let forcing: Vec<DVector<f64>> = misfits.iter().zip(coupling).map(|(l, c)| l * *c).collect();
+    let conditions = conditions(times, &ends, &velocities, &forcing, coupling, d);
+    Ok(Iterate {
+        points,
+        velocities,
+        spline,
+        misfits,
+        conditions,
+    })
+}
+
+fn flatten(parts: &[DVector<f64>]) -> DVector<f64> {
+    DVector::from_iterator(
+        parts.iter().map(|p| p.len()).sum(),
+        parts.iter().flat_map(|p| p.iter().copied()),
+    )
+}
+
+fn split(whole: &DVector<f64>, width: usize) -> Vec<DVector<f64>> {
+    whole
+        .as_slice()
+        .chunks(width)
+        .map(DVector::from_column_slice)
+        .collect()
+}
+
+impl<S: Space> Iterate<S> {
+    /// The knots moved by `step` (per knot, the point's then the velocity's coordinates).
+    fn moved(&self, space: &S, step: &[DVector<f64>]) -> (Vec<S::Point>, Vec<DVector<f64>>) {
+        let d = space.dimension();
+        self.points
+            .iter()
+            .zip(&self.velocities)
+            .zip(step)
+            .map(|((x, v), s)| {
+                space.step(x, v, &s.rows(0, d).into_owned(), &s.rows(d, d).into_owned())
+            })
+            .unzip()
+    }
+
+    fn into_fit(self) -> Fit<S> {
+        Fit {
+            spline: self.spline,
+            misfits: self.misfits,
+        }
+    }
+}
+
+/// A model step that lowers the largest relative residual by less than this hands over to
+/// Newton-Krylov steps.
+const MODEL_CONTRACTION: f64 = 0.1;
+/// The Krylov solve of a Newton step: its relative tolerance and its number of products.
+const KRYLOV_TOLERANCE: f64 = 1e-3;
+const KRYLOV_PRODUCTS: usize = 12;
+/// The largest coordinate change of a finite-difference product.
+const DIFFERENCE_STEP: f64 = 1e-7;
+
+/// The smoothing spline of `data` at the (checked) `times`, with `lam > 0` and the (checked)
+/// `weights`. Steps from the model Jacobian `M` while they contract well (on `R^n` the first is
+/// exact); then inexact Newton steps, `J M^-1 y = -r` by GMRES with `J` applied by finite
+/// differences of the exact residuals, each step kept only if it lowers the residuals.
+pub(crate) fn fit<S: Space>(
+    space: &S,
+    times: &[f64],
+    data: &[S::Point],
+    weights: &[f64],
+    lam: f64,
+) -> Result<Fit<S>> {
+    let d = space.dimension();
+    let n = times.len() - 1;
+    let coupling: Vec<f64> = weights.iter().map(|w| w / lam).collect();
+    let evaluate =
+        |(points, velocities)| iterate(space, times, data, &coupling, points, velocities);
+    let mut it = evaluate((data.to_vec(), vec![DVector::zeros(d); n + 1]))?;
+    let mut krylov = false;
+    for _ in 0..MAX_ITERATIONS {
+        let (worst, relative) = it.conditions.worst();
+        let transports: Vec<DMatrix<f64>> = (0..n)
+            .map(|k| space.transport(&it.points[k], &it.points[k + 1]))
+            .collect();
+        if relative <= ACCEPT {
+            return Ok(it.into_fit());
+        }
+        let failed = Error::SmoothingFailed {
+            knot: worst,
+            residual: relative,
+        };
+        let model = system(times, &transports, &coupling, d)
+            .factor(false)
+            .ok_or(failed.clone())?;
+        let precondition = |u: &DVector<f64>| model.solve(&split(u, 2 * d)).map(|s| flatten(&s));
+        let r = flatten(&it.conditions.residuals);
+        let step = if krylov {
+            let product = |u: &DVector<f64>| {
+                let p = precondition(u)?;
+                let eps = DIFFERENCE_STEP / p.amax().max(1e-300);
+                let moved = evaluate(it.moved(space, &split(&(&p * eps), 2 * d))).ok()?;
+                Some((flatten(&moved.conditions.residuals) - &r) / eps)
+            };
+            gmres(product, &-&r, KRYLOV_TOLERANCE, KRYLOV_PRODUCTS).and_then(|y| precondition(&y))
+        } else {
+            precondition(&-&r)
+        }
+        .filter(|s| s.iter().all(|x| x.is_finite()))
+        .ok_or(failed.clone())?;
+        let step = split(&step, 2 * d);
+        let merit = it.conditions.merit();
+        let mut fraction = 1.0;
+        let mut next = None;
+        for _ in 0..MAX_HALVINGS {
+            let scaled: Vec<DVector<f64>> = step.iter().map(|s| s * fraction).collect();
+            if let Ok(trial) = evaluate(it.moved(space, &scaled)) {
+                if trial.conditions.merit() < merit {
+                    next = Some(trial);
+                    break;
+                }
+            }
+            if relative <= FLOOR {
+                break;
+            }
+            fraction *= 0.5;
+        }
+        match next {
+            Some(next) => {
+                krylov |= next.conditions.worst().1 > MODEL_CONTRACTION * relative;
+                it = next;
+            }
+            None if relative <= FLOOR => return Ok(it.into_fit()),
+            None if !krylov => krylov = true,
+            None => return Err(failed),
+        }
+    }
+    let (knot, residual) = it.conditions.worst();
+    Err(Error::SmoothingFailed { knot, residual })
+}
+
+/// A smoothing spline: the curve, an ordinary spline through its fitted knot points, with the
+/// smoothing parameter and the misfit at every keyframe.
+#[derive(Clone, Debug)]
+pub struct Smoothed<S> {
+    /// The spline (Hermite through the fitted points and velocities, C2 with natural ends).
+    pub spline: S,
+    /// The smoothing parameter `lam` of `J = sum_i w_i d(x(t_i), q_i)^2 + lam Phi`.
+    pub lam: f64,
+    /// The geodesic distance `d(x(t_i), q_i)` at every keyframe (for poses, of the positions
+    /// then of the orientations: `2 (N + 1)` values).
+    pub residuals: Vec<f64>,
+}
+
+fn distances(misfits: &[DVector<f64>]) -> Vec<f64> {
+    misfits.iter().map(|l| l.norm()).collect()
+}
+
+impl RotationSpline {
+    /// The smoothing spline of the rotations: the minimiser of
+    /// `J = sum_i w_i angle(x(t_i)^T q_i)^2 + lam integral |w'|^2 dt` over C1 curves, with
+    /// `lam > 0` and the weights `w_i` (all ones if `None`; at least two positive). A
+    /// Riemannian cubic on each interval, C2 with natural ends.
+    pub fn smooth(
+        times: &[f64],
+        rotations: &[UnitQuaternion<f64>],
+        lam: f64,
+        weights: Option<&[f64]>,
+    ) -> Result<Smoothed<Self>> {
+        validate::keyframes(times, rotations.len())?;
+        let weights = check(lam, weights, times.len())?;
+        let fit = fit(&Rotations, times, rotations, &weights, lam)?;
+        Ok(Smoothed {
+            residuals: distances(&fit.misfits),
+            spline: fit.spline,
+            lam,
+        })
+    }
+}
+
+impl<M: Manifold> ManifoldSpline<M> {
+    /// The smoothing spline of the points (ambient coordinates, on the manifold): the minimiser
+    /// of `J = sum_i w_i d(x(t_i), q_i)^2 + lam Phi` over C1 curves, with `lam > 0` and the
+    /// weights `w_i` (all ones if `None`; at least two positive). On `Euclidean(n)` this is
+    /// scipy's `make_smoothing_spline(t, q, w, lam)` in every coordinate. With `project`,
+    /// points are projected onto the manifold instead of checked.
+    pub fn smooth(
+        manifold: M,
+        times: &[f64],
+        points: &[DVector<f64>],
+        lam: f64,
+        weights: Option<&[f64]>,
+        project: bool,
+    ) -> Result<Smoothed<Self>> {
+        validate::keyframes(times, points.len())?;
+        let weights = check(lam, weights, times.len())?;
+        let points = crate::manifold_spline::points(&manifold, "points", points, project)?;
+        let fit = fit(&Embedded(&manifold), times, &points, &weights, lam)?;
+        Ok(Smoothed {
+            residuals: distances(&fit.misfits),
+            spline: fit.spline,
+            lam,
+        })
+    }
+}
+
+impl PoseSpline {
+    /// The smoothing spline of the poses, on `R^3 x SO(3)` with the metric
+    /// `|dp|^2 / L^2 + |dtheta|^2`: `J = sum_i w_i (|p(t_i) - p_i|^2 / L^2 + angle_i^2) + lam
+    /// (Phi_rotation + Phi_position / L^2)`, which decouples into the smoothing splines of the
+    /// positions and of the orientations with the same `lam` (the length scale cancels in the
+    /// position's part). Residuals: the position distances, then the rotation angles.
+    pub fn smooth(
+        times: &[f64],
+        positions: &[Vector3<f64>],
+        rotations: &[UnitQuaternion<f64>],
+        lam: f64,
+        weights: Option<&[f64]>,
+        length_scale: f64,
+    ) -> Result<Smoothed<Self>> {
+        validate::vectors("positions", positions, times.len())?;
+        let orientation = RotationSpline::smooth(times, rotations, lam, weights)?;
+        let points: Vec<DVector<f64>> = positions
+            .iter()
+            .map(|p| DVector::from_column_slice(p.as_slice()))
+            .collect();
+        let position =
+            ManifoldSpline::smooth(Euclidean::new(3), times, &points, lam, weights, false)?;
+        let mut residuals = position.residuals;
+        residuals.extend(orientation.residuals);
+        Ok(Smoothed {
+            spline: PoseSpline::from_parts(position.spline, orientation.spline, length_scale)?,
+            lam,
+            residuals,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::manifold::Sphere;
+    use crate::manifold_spline::CurveQuantity;
+    use crate::so3;
+    use crate::spline::{EndConditions, Frame};
+
+    /// Noisy samples of a smooth motion: `n + 1` knots on `[0, 2]`, deterministic noise.
+    fn noisy(n: usize, noise: f64) -> (Vec<f64>, Vec<Vector3<f64>>) {
+        let times: Vec<f64> = (0..=n).map(|k| 2.0 * k as f64 / n as f64).collect();
+        let vectors = times
+            .iter()
+            .enumerate()
+            .map(|(k, &t)| {
+                let wobble = |j: usize| noise * ((k * 7 + j * 3) as f64 * 1.7).sin();
+                Vector3::new(
+                    0.8 * t + wobble(0),
+                    (1.3 * t).sin() + wobble(1),
+                    0.3 * t * t + wobble(2),
+                )
+            })
+            .collect();
+        (times, vectors)
+    }
+
+    /// The knot conditions measured on the curve itself, by evaluating it just before and
+    /// after each knot: the C2 jump and the jerk jump minus `(w / lam) log`, relative.
+    fn rotation_conditions(
+        s: &Smoothed<RotationSpline>,
+        times: &[f64],
+        q: &[UnitQuaternion<f64>],
+    ) -> f64 {
+        let spline = &s.spline;
+        let n = times.len() - 1;
+        let mut worst: f64 = 0.0;
+        for k in 0..=n {
+            let x = spline.rotation(times[k]).unwrap();
+            let data = so3::log(&so3::between(&x, &q[k])) / s.lam;
+            let side = |k: usize, at: usize| spline.interval_ends(k)[at];
+            let zero = [Vector3::zeros(); 2];
+            let before = if k > 0 { side(k - 1, 1) } else { zero };
+            let after = if k < n { side(k, 0) } else { zero };
+            // The interval's own scales, `1 / h^2` and `1 / h^3` (unit speed).
+            let h = times[k.max(1)] - times[k.max(1) - 1];
+            let accel = (1.0 / (h * h)).max(before[0].norm()).max(after[0].norm());
+            let jerk = (1.0 / (h * h * h)).max(data.norm()).max(after[1].norm());
+            worst = worst
+                .max((before[0] - after[0]).norm() / accel)
+                .max((after[1] - before[1] - data).norm() / jerk);
+        }
+        worst
+    }
+
+    #[test]
+    fn rotation_smoothing_meets_its_conditions() {
+        let (times, vectors) = noisy(40, 0.05);
+        let q: Vec<UnitQuaternion<f64>> = vectors.iter().map(so3::exp).collect();
+        for lam in [1e-4, 1e-2, 1.0] {
+            let s = RotationSpline::smooth(&times, &q, lam, None).unwrap();
+            let worst = rotation_conditions(&s, &times, &q);
+            assert!(worst < 1e-9, "lam {lam}: {worst}");
+        }
+    }
+
+    #[test]
+    fn sphere_smoothing_meets_its_conditions() {
+        let (times, vectors) = noisy(30, 0.05);
+        let sphere = Sphere::new(2);
+        let north = DVector::from_column_slice(&[0.0, 0.0, 1.0]);
+        let points: Vec<DVector<f64>> = vectors
+            .iter()
+            .map(|v| sphere.exp(&north, &DVector::from_column_slice(&[v.x, v.y, 0.0])))
+            .collect();
+        for lam in [1e-3, 1e-1] {
+            let s = ManifoldSpline::smooth(sphere, &times, &points, lam, None, false).unwrap();
+            let n = times.len() - 1;
+            for k in 0..=n {
+                let x = s.spline.evaluate(times[k], CurveQuantity::Point).unwrap();
+                let data = sphere.log(&x, &points[k]).unwrap() / lam;
+                let zero = [DVector::zeros(3), DVector::zeros(3)];
+                let before = if k > 0 {
+                    s.spline.interval_ends(k - 1)[1].clone()
+                } else {
+                    zero.clone()
+                };
+                let after = if k < n {
+                    s.spline.interval_ends(k)[0].clone()
+                } else {
+                    zero
+                };
+                let h = times[1] - times[0];
+                let jerk = (1.0 / (h * h * h)).max(data.norm());
+                assert!(
+                    (&before[0] - &after[0]).norm() < 1e-9 / (h * h),
+                    "lam {lam} knot {k}"
+                );
+                assert!(
+                    (&after[1] - &before[1] - &data).norm() < 1e-9 * jerk,
+                    "lam {lam} knot {k}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn small_smoothing_approaches_the_interpolating_spline() {
+        let (times, vectors) = noisy(12, 0.1);
+        let q: Vec<UnitQuaternion<f64>> = vectors.iter().map(so3::exp).collect();
+        let natural = RotationSpline::interpolate(&times, &q, EndConditions::Natural).unwrap();
+        let mut previous = f64::INFINITY;
+        for lam in [1e-6, 1e-8, 1e-10] {
+            let s = RotationSpline::smooth(&times, &q, lam, None).unwrap();
+            let gap = (0..=100)
+                .map(|i| {
+                    let t = 2.0 * i as f64 / 100.0;
+                    let a = s.spline.angular_velocity(t, Frame::Body).unwrap();
+                    (a - natural.angular_velocity(t, Frame::Body).unwrap()).norm()
+                })
+                .fold(0.0, f64::max);
+            assert!(gap < previous * 0.05, "lam {lam}: {gap} after {previous}");
+            previous = gap;
+        }
+    }
+
+    #[test]
+    fn refuses_bad_smoothing_and_weights() {
+        assert!(matches!(
+            check(-1.0, None, 3),
+            Err(Error::NotPositive { .. })
+        ));
+        assert!(matches!(
+            check(f64::NAN, None, 3),
+            Err(Error::NotPositive { .. })
+        ));
+        assert!(matches!(
+            check(0.0, None, 3),
+            Err(Error::NotPositive { .. })
+        ));
+        assert!(matches!(
+            check(1.0, Some(&[1.0, 1.0]), 3),
+            Err(Error::LengthMismatch {
+                argument: "weights",
+                ..
+            })
+        ));
+        assert!(matches!(
+            check(1.0, Some(&[1.0, f64::INFINITY, 1.0]), 3),
+            Err(Error::NonFinite {
+                argument: "weights",
+                index: 1
+            })
+        ));
+        assert!(matches!(
+            check(1.0, Some(&[1.0, -1.0, 1.0]), 3),
+            Err(Error::NegativeWeight { index: 1, .. })
+        ));
+        assert!(matches!(
+            check(1.0, Some(&[0.0, 0.0, 0.0]), 3),
+            Err(Error::TooFewWeighted { got: 0 })
+        ));
+        assert_eq!(check(1.0, None, 3).unwrap(), vec![1.0; 3]);
+    }
+}
