@@ -23,6 +23,14 @@ class RotationSplineCore:
         end: list[float] | None = None,
         workers: int = 1,
     ) -> RotationSplineCore: ...
+    @staticmethod
+    def smooth(
+        times: NDArray[np.float64],
+        quaternions: NDArray[np.float64],
+        lam: float,
+        weights: list[float] | None = None,
+        workers: int = 1,
+    ) -> tuple[RotationSplineCore, NDArray[np.float64]]: ...
     def evaluate(
         self, times: NDArray[np.float64], quantity: str, frame: str, extrapolate: str = "refuse"
     ) -> NDArray[np.float64]: ...
@@ -60,6 +68,16 @@ class ManifoldSplineCore:
         start: list[float] | None = None,
         end: list[float] | None = None,
     ) -> ManifoldSplineCore: ...
+    @staticmethod
+    def smooth(
+        kind: str,
+        n: int,
+        times: NDArray[np.float64],
+        points: NDArray[np.float64],
+        lam: float,
+        project: bool,
+        weights: list[float] | None = None,
+    ) -> tuple[ManifoldSplineCore, NDArray[np.float64]]: ...
     def evaluate(
         self, times: NDArray[np.float64], quantity: str, extrapolate: str = "refuse"
     ) -> NDArray[np.float64]: ...
@@ -91,6 +109,15 @@ class PoseSplineCore:
         length_scale: float,
         ends: list[list[float]] | None = None,
     ) -> PoseSplineCore: ...
+    @staticmethod
+    def smooth(
+        times: NDArray[np.float64],
+        positions: NDArray[np.float64],
+        quaternions: NDArray[np.float64],
+        lam: float,
+        length_scale: float,
+        weights: list[float] | None = None,
+    ) -> tuple[PoseSplineCore, NDArray[np.float64]]: ...
     def position(self) -> ManifoldSplineCore: ...
     def orientation(self) -> RotationSplineCore: ...
     def length_scale(self) -> float: ...

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from riemcubic import _validation as check
+from riemcubic._smoothing import Smoothable
 from riemcubic._core import ManifoldSplineCore
 
 BOUNDARY_CONDITIONS = ("natural", "clamped", "periodic")
@@ -122,7 +123,7 @@ def _rows(values, n: int, m: int, name: str) -> np.ndarray:
     return np.ascontiguousarray(v)
 
 
-class ManifoldSpline:
+class ManifoldSpline(Smoothable):
     """Exact Riemannian cubic spline through points of a manifold, in ambient coordinates.
 
     On each knot interval the curve is a Riemannian cubic: a critical point of
@@ -133,9 +134,15 @@ class ManifoldSpline:
     - with ``velocities``, the Hermite spline: each interval meets the points and velocities at
       its ends; C1 at the knots;
     - without, the C2 interpolating spline: the minimiser of ``Phi`` over C1 interpolants, with
-      ``bc`` end conditions.
+      ``bc`` end conditions;
+    - with ``smoothing=lam``, the smoothing spline of noisy points: the minimiser of
+      ``J = sum_i w_i d(x(t_i), x_i)^2 + lam Phi`` over C1 curves (``d`` the geodesic
+      distance); a Riemannian cubic on each interval, C2, with natural ends, its conditions
+      (including the jumps ``(w_i / lam) log_{x(t_i)} x_i`` of ``D_t^2 x'``) solved to solver
+      tolerance.
 
-    On `Euclidean` space these are scipy's ``CubicHermiteSpline`` and ``CubicSpline``.
+    On `Euclidean` space these are scipy's ``CubicHermiteSpline``, ``CubicSpline`` and
+    ``make_smoothing_spline`` (per coordinate, same ``lam`` and weights).
 
     Parameters
     ----------
@@ -164,6 +171,11 @@ class ManifoldSpline:
         span (on `Euclidean` space, the end cubic polynomials). False: NaN rows. "periodic":
         times wrap with period ``times[-1] - times[0]``. "raise": a ``ValueError`` naming the
         first such time. Default: "periodic" for ``bc="periodic"``, else True.
+    smoothing : float, optional
+        The smoothing parameter ``lam > 0`` (scipy's ``lam``). Default None: interpolate.
+    weights : array_like, shape (N,), optional
+        The weights ``w_i >= 0`` of the points, with ``smoothing`` (default all ones; at least
+        two positive).
 
     Raises
     ------
@@ -193,6 +205,9 @@ class ManifoldSpline:
     True
     >>> bool(np.allclose(spline.acceleration(0.0), 0.0, atol=1e-9))
     True
+    >>> smooth = ManifoldSpline(Sphere(2), [0.0, 1.0, 2.0, 3.5], points, smoothing=0.5)
+    >>> bool(np.all(smooth.residuals() > 0))  # geodesic distance to each point
+    True
     """
 
     def __init__(
@@ -206,6 +221,8 @@ class ManifoldSpline:
         *,
         project: bool = False,
         extrapolate=None,
+        smoothing=None,
+        weights=None,
     ):
         if not isinstance(manifold, _ModelSpace):
             raise ValueError(
@@ -217,6 +234,19 @@ class ManifoldSpline:
         space = (manifold._kind, manifold.dimension)
         self._manifold = manifold
         self._extrapolate = check.extrapolation(extrapolate, bc)
+        self._smoothing = check.smoothing(
+            smoothing,
+            weights,
+            velocities=velocities is not None,
+            bc=bc != "natural",
+            end_velocities=end_velocities is not None,
+        )
+        self._residuals = None
+        if self._smoothing is not None:
+            w = check.weights(weights, t.size)
+            self._core, self._residuals = ManifoldSplineCore.smooth(*space, t, x, self._smoothing, bool(project), w)
+            self._kind = "smoothing"
+            return
         if bc not in BOUNDARY_CONDITIONS:
             raise ValueError(f"`bc` must be one of {BOUNDARY_CONDITIONS}, got {bc!r}")
         if velocities is not None:
@@ -242,6 +272,7 @@ class ManifoldSpline:
         spline = cls.__new__(cls)
         spline._manifold, spline._core, spline._kind = manifold, core, kind
         spline._extrapolate = extrapolate
+        spline._smoothing = spline._residuals = None
         return spline
 
     @property
@@ -256,7 +287,7 @@ class ManifoldSpline:
 
     @property
     def kind(self) -> str:
-        """``"hermite"``, ``"natural"``, ``"clamped"`` or ``"periodic"``."""
+        """``"hermite"``, ``"natural"``, ``"clamped"``, ``"periodic"`` or ``"smoothing"``."""
         return self._kind
 
     @property

@@ -52,6 +52,13 @@ class PoseSpline:
         ``(start, end)`` velocities for ``bc="clamped"``.
     frame : {"body", "spatial"}, optional
         Frame of the given angular velocities. Default "body".
+    smoothing : float, optional
+        The smoothing parameter ``lam > 0``: the smoothing spline minimises
+        ``sum_i w_i (|p(t_i) - p_i|^2 / L^2 + angle_i^2) + lam Phi``, which splits into
+        ``make_smoothing_spline`` of the positions and the `RotationSpline` smoothing spline of
+        the orientations with the same ``lam`` (``L`` cancels). Default None: interpolate.
+    weights : array_like, shape (N,), optional
+        The weights ``w_i >= 0`` of the poses, with ``smoothing``.
     extrapolate : bool or {"periodic", "raise"}, optional
         What times outside the span give, as for `RotationSpline`: True (default unless
         ``bc="periodic"``) continues the end intervals' cubics, False gives NaN positions,
@@ -96,6 +103,8 @@ class PoseSpline:
         end_angular_velocities=None,
         frame: str = "body",
         extrapolate=None,
+        smoothing=None,
+        weights=None,
     ):
         t = check.knot_times(times)
         self._extrapolate = check.extrapolation(extrapolate, bc)
@@ -113,6 +122,21 @@ class PoseSpline:
         if not (np.isfinite(scale) and scale > 0):
             raise ValueError(f"`length_scale` must be positive and finite, got {length_scale!r}")
         quats = np.ascontiguousarray(rots.as_quat())
+        self._smoothing = check.smoothing(
+            smoothing,
+            weights,
+            linear_velocities=linear_velocities is not None,
+            angular_velocities=angular_velocities is not None,
+            bc=bc != "natural",
+            end_linear_velocities=end_linear_velocities is not None,
+            end_angular_velocities=end_angular_velocities is not None,
+        )
+        self._residuals = None
+        if self._smoothing is not None:
+            w = check.weights(weights, t.size)
+            self._core, self._residuals = PoseSplineCore.smooth(t, p, quats, self._smoothing, scale, w)
+            self._kind = "smoothing"
+            return
         if (linear_velocities is None) != (angular_velocities is None):
             raise ValueError("give both `linear_velocities` and `angular_velocities`, or neither")
         if bc not in BOUNDARY_CONDITIONS:
@@ -145,8 +169,20 @@ class PoseSpline:
 
     @property
     def kind(self) -> str:
-        """``"hermite"``, ``"natural"``, ``"clamped"`` or ``"periodic"``."""
+        """``"hermite"``, ``"natural"``, ``"clamped"``, ``"periodic"`` or ``"smoothing"``."""
         return self._kind
+
+    @property
+    def smoothing(self) -> float | None:
+        """The smoothing parameter ``lam`` of a smoothing spline; None for an interpolating one."""
+        return self._smoothing
+
+    def residuals(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(distances, angles)`` from the curve to each pose: position (m) and rotation (rad), each (N,)."""
+        n = self.times.size
+        if self._residuals is None:
+            return np.zeros(n), np.zeros(n)
+        return self._residuals[:n].copy(), self._residuals[n:].copy()
 
     @property
     def length_scale(self) -> float:

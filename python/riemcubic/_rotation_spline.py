@@ -6,12 +6,13 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from riemcubic import _validation as check
+from riemcubic._smoothing import Smoothable
 from riemcubic._core import RotationSplineCore
 
 BOUNDARY_CONDITIONS = ("natural", "clamped", "periodic")
 
 
-class RotationSpline:
+class RotationSpline(Smoothable):
     """Exact Riemannian cubic spline through rotations: the smoothest motion in SO(3).
 
     On each knot interval the curve is a Riemannian cubic for the bi-invariant metric of SO(3):
@@ -23,7 +24,12 @@ class RotationSpline:
       each interval meets the rotations and angular velocities at its ends; C1 at the knots;
     - without, the C2 interpolating spline: the minimiser of ``Phi`` over C1 interpolants,
       with ``bc`` end conditions. On rotations about one fixed axis it is scipy's
-      ``CubicSpline`` of the angle.
+      ``CubicSpline`` of the angle;
+    - with ``smoothing=lam``, the smoothing spline of noisy rotations: the minimiser of
+      ``J = sum_i w_i angle(R(t_i)^T R_i)^2 + lam Phi`` over C1 curves (on rotations about one
+      axis, scipy's ``make_smoothing_spline`` of the angle). A Riemannian cubic on each
+      interval, C2, with natural ends; its conditions, including the jumps
+      ``(w_i / lam) log(R(t_i)^T R_i)`` of ``w''`` at the knots, are solved to solver tolerance.
 
     Parameters
     ----------
@@ -42,6 +48,13 @@ class RotationSpline:
         ``rotations[0] == rotations[-1]`` to 1e-12 rad.
     end_angular_velocities : tuple of two array_like of shape (3,), optional
         ``(w_start, w_end)`` in rad/s, for ``bc="clamped"``.
+    smoothing : float, optional
+        The smoothing parameter ``lam > 0`` (s^3, as scipy's ``lam``). Default None: interpolate.
+        Small ``lam`` approaches the natural interpolating spline, large ``lam`` the
+        least-squares geodesic.
+    weights : array_like, shape (N,), optional
+        The weights ``w_i >= 0`` of the keyframes, with ``smoothing`` (default all ones; at
+        least two positive).
     extrapolate : bool or {"periodic", "raise"}, optional
         What times outside ``[times[0], times[-1]]`` give, as in scipy's ``CubicSpline``.
         True: the end intervals' Riemannian cubics continue (see Notes). False: NaN rows of
@@ -90,6 +103,9 @@ class RotationSpline:
     (5, 3)
     >>> bool(np.allclose(spline.angular_acceleration(0.0), 0.0, atol=1e-9))
     True
+    >>> smooth = RotationSpline(times, rotations, smoothing=0.1)
+    >>> smooth.smoothing, smooth.residuals().shape  # lam, and the angle to each keyframe (rad)
+    (0.1, (4,))
     """
 
     def __init__(
@@ -103,14 +119,29 @@ class RotationSpline:
         end_angular_velocities=None,
         extrapolate=None,
         workers: int = 1,
+        smoothing=None,
+        weights=None,
     ):
         workers = check.workers(workers)
+        self._smoothing = check.smoothing(
+            smoothing,
+            weights,
+            angular_velocities=angular_velocities is not None,
+            bc=bc is not None,
+            end_angular_velocities=end_angular_velocities is not None,
+        )
+        self._residuals = None
         self._extrapolate = check.extrapolation(extrapolate, bc)
         t = check.knot_times(times)
         rots = check.rotations(rotations, t.size)
         frame = check.frame(frame)
         quats = np.ascontiguousarray(rots.as_quat())
         self._rotations = rots
+        if self._smoothing is not None:
+            w = check.weights(weights, t.size)
+            self._core, self._residuals = RotationSplineCore.smooth(t, quats, self._smoothing, w, workers=workers)
+            self._kind = "smoothing"
+            return
         if angular_velocities is not None:
             if bc is not None or end_angular_velocities is not None:
                 raise ValueError("`bc` and `end_angular_velocities` do not apply when `angular_velocities` are given")
@@ -141,6 +172,7 @@ class RotationSpline:
         spline = cls.__new__(cls)
         spline._core, spline._kind, spline._extrapolate = core, kind, extrapolate
         spline._rotations = None
+        spline._smoothing = spline._residuals = None
         return spline
 
     @property
@@ -163,7 +195,7 @@ class RotationSpline:
 
     @property
     def kind(self) -> str:
-        """``"hermite"``, ``"natural"``, ``"clamped"`` or ``"periodic"``."""
+        """``"hermite"``, ``"natural"``, ``"clamped"``, ``"periodic"`` or ``"smoothing"``."""
         return self._kind
 
     def _sample(self, t, quantity: str, frame: str, extrapolate=None):

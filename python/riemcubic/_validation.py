@@ -98,3 +98,31 @@ def extrapolation(value, bc: str | None) -> str:
 def extrapolation_as_given(core_name: str):
     """``extrapolate`` as users give it, from the core's name."""
     return next(value for value, name in _EXTRAPOLATION.items() if name == core_name)
+
+
+def smoothing(value, weights, **others) -> float | None:
+    """The smoothing parameter: None (interpolate) or a positive finite number; ``weights`` only
+    with it, and none of ``others`` (the interpolation-only arguments given, by name) with it."""
+    if value is None:
+        if weights is not None:
+            raise ValueError("`weights` apply only with `smoothing`")
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"`smoothing` must be None or a positive number, got {value!r}")
+    lam = float(value)
+    if not (np.isfinite(lam) and lam > 0):
+        raise ValueError(f"`smoothing` must be positive and finite, got {value!r}")
+    for name, given in others.items():
+        if given:
+            raise ValueError(f"`{name}` does not apply with `smoothing` (a smoothing spline has natural ends)")
+    return lam
+
+
+def weights(values, n: int) -> list | None:
+    """Weights for a smoothing spline, shape (n,), as a list (the core checks their values)."""
+    if values is None:
+        return None
+    w = np.asarray(values, dtype=float)
+    if w.shape != (n,):
+        raise ValueError(f"`weights` must have shape ({n},), got {w.shape}")
+    return [float(x) for x in w]

@@ -52,9 +52,10 @@ fn pool(workers: isize) -> PyResult<Arc<rayon::ThreadPool>> {
 
 fn to_py_err(error: Error) -> PyErr {
     match error {
-        Error::HermiteFailed { .. } | Error::BeyondReach { .. } | Error::SplineFailed { .. } => {
-            SolverError::new_err(error.to_string())
-        }
+        Error::HermiteFailed { .. }
+        | Error::BeyondReach { .. }
+        | Error::SplineFailed { .. }
+        | Error::SmoothingFailed { .. } => SolverError::new_err(error.to_string()),
         _ => PyValueError::new_err(error.to_string()),
     }
 }
@@ -213,6 +214,38 @@ impl RotationSplineCore {
             .detach(|| pool.install(|| RotationSpline::interpolate(&times, &rotations, ends)))
             .map_err(to_py_err)?;
         Ok(Self { inner, pool })
+    }
+
+    /// Smoothing spline with parameter `lam` and `weights` (N,) or None; returns the spline
+    /// and the rotation angle to each keyframe (N,).
+    #[staticmethod]
+    #[pyo3(signature = (times, quaternions, lam, weights=None, workers=1))]
+    fn smooth<'py>(
+        py: Python<'py>,
+        times: PyReadonlyArray1<'_, f64>,
+        quaternions: PyReadonlyArray2<'_, f64>,
+        lam: f64,
+        weights: Option<Vec<f64>>,
+        workers: isize,
+    ) -> PyResult<(Self, Bound<'py, PyArray1<f64>>)> {
+        let pool = pool(workers)?;
+        let times = times.as_array().to_vec();
+        let rotations =
+            riemcubic::so3::unit_quaternions_xyzw(&rows::<4>("rotations", &quaternions)?)
+                .map_err(to_py_err)?;
+        let smoothed = py
+            .detach(|| {
+                pool.install(|| RotationSpline::smooth(&times, &rotations, lam, weights.as_deref()))
+            })
+            .map_err(to_py_err)?;
+        let residuals = PyArray1::from_vec(py, smoothed.residuals);
+        Ok((
+            Self {
+                inner: smoothed.spline,
+                pool,
+            },
+            residuals,
+        ))
     }
 
     /// Samples `quantity` at `times`: an (M, 4) array of (x, y, z, w) quaternions for
@@ -453,6 +486,37 @@ impl ManifoldSplineCore {
         Ok(Self { inner })
     }
 
+    /// Smoothing spline on the space `kind` of dimension `n` with parameter `lam` and `weights`
+    /// (N,) or None; returns the spline and the geodesic distance to each keyframe (N,).
+    #[staticmethod]
+    #[pyo3(signature = (kind, n, times, points, lam, project, weights=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn smooth<'py>(
+        py: Python<'py>,
+        kind: &str,
+        n: usize,
+        times: PyReadonlyArray1<'_, f64>,
+        points: PyReadonlyArray2<'_, f64>,
+        lam: f64,
+        project: bool,
+        weights: Option<Vec<f64>>,
+    ) -> PyResult<(Self, Bound<'py, PyArray1<f64>>)> {
+        let space = parse_space(kind, n)?;
+        let times = times.as_array().to_vec();
+        let points = dynamic_rows(&points);
+        let mut residuals = Vec::new();
+        let inner = py
+            .detach(|| {
+                on_space!(space, m => ManifoldSpline::smooth(m, &times, &points, lam, weights.as_deref(), project)
+                    .map(|s| {
+                        residuals = s.residuals;
+                        s.spline
+                    }))
+            })
+            .map_err(to_py_err)?;
+        Ok((Self { inner }, PyArray1::from_vec(py, residuals)))
+    }
+
     /// Samples `quantity` ('point', 'velocity', 'acceleration', 'jerk') at `times`: (M, m);
     /// `extrapolate` says what times outside the span give.
     #[pyo3(signature = (times, quantity, extrapolate="refuse"))]
@@ -604,6 +668,45 @@ impl PoseSplineCore {
             .detach(|| PoseSpline::interpolate(&times, &positions, &rotations, ends, length_scale))
             .map_err(to_py_err)?;
         Ok(Self { inner })
+    }
+
+    /// Smoothing pose spline with parameter `lam` and `weights` (N,) or None; returns the
+    /// spline and the position distances then rotation angles to the keyframes (2N,).
+    #[staticmethod]
+    #[pyo3(signature = (times, positions, quaternions, lam, length_scale, weights=None))]
+    fn smooth<'py>(
+        py: Python<'py>,
+        times: PyReadonlyArray1<'_, f64>,
+        positions: PyReadonlyArray2<'_, f64>,
+        quaternions: PyReadonlyArray2<'_, f64>,
+        lam: f64,
+        length_scale: f64,
+        weights: Option<Vec<f64>>,
+    ) -> PyResult<(Self, Bound<'py, PyArray1<f64>>)> {
+        let times = times.as_array().to_vec();
+        let positions = vectors("positions", &positions)?;
+        let rotations =
+            riemcubic::so3::unit_quaternions_xyzw(&rows::<4>("rotations", &quaternions)?)
+                .map_err(to_py_err)?;
+        let smoothed = py
+            .detach(|| {
+                PoseSpline::smooth(
+                    &times,
+                    &positions,
+                    &rotations,
+                    lam,
+                    weights.as_deref(),
+                    length_scale,
+                )
+            })
+            .map_err(to_py_err)?;
+        let residuals = PyArray1::from_vec(py, smoothed.residuals);
+        Ok((
+            Self {
+                inner: smoothed.spline,
+            },
+            residuals,
+        ))
     }
 
     /// The position part.

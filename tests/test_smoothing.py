@@ -1,0 +1,205 @@
+"""Smoothing splines, checked from outside the solver: scipy on R, stationarity of J from
+samples, the limits lam -> 0 and lam -> infinity, bad input, pickling."""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+from scipy.interpolate import make_smoothing_spline
+from scipy.optimize import minimize
+from scipy.spatial.transform import Rotation
+
+from riemcubic import Euclidean, ManifoldSpline, PoseSpline, RotationSpline, Sphere
+from stationarity import phi_from_samples
+
+RNG_SEED = 27
+
+
+def noisy_rotations(n: int, noise: float, seed: int = RNG_SEED):
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, 2.0, n)
+    truth = np.stack([0.8 * t, np.sin(1.3 * t), 0.3 * t**2], axis=1)
+    return t, Rotation.from_rotvec(truth) * Rotation.from_rotvec(noise * rng.normal(size=(n, 3)))
+
+
+@pytest.mark.parametrize("weighted", [False, True])
+def test_euclidean_is_scipys_make_smoothing_spline(weighted):
+    rng = np.random.default_rng(RNG_SEED)
+    t = np.linspace(0, 3, 40) + rng.uniform(-0.02, 0.02, 40)  # unequal, none tiny
+    y = np.stack([np.sin(t), np.cos(2 * t), t**2 / 3], axis=1) + 0.1 * rng.normal(size=(40, 3))
+    w = rng.uniform(0.2, 2.0, 40) if weighted else None
+    lam = 0.01
+    ours = ManifoldSpline(Euclidean(3), t, y, smoothing=lam, weights=w)
+    s = np.linspace(t[0], t[-1], 301)
+    theirs = np.stack([make_smoothing_spline(t, y[:, j], w=w, lam=lam)(s) for j in range(3)], axis=1)
+    assert np.max(np.abs(ours(s) - theirs)) < 1e-10
+    fitted = np.stack([make_smoothing_spline(t, y[:, j], w=w, lam=lam)(t) for j in range(3)], axis=1)
+    assert np.allclose(ours.residuals(), np.linalg.norm(fitted - y, axis=1), rtol=1e-9, atol=1e-12)
+    assert ours.smoothing == lam and ours.kind == "smoothing"
+
+
+def test_negative_control_other_lam_differs_from_scipy():
+    t = np.linspace(0, 3, 20)
+    y = np.sin(t)[:, None] + 0.1 * np.cos(7 * t)[:, None]
+    ours = ManifoldSpline(Euclidean(1), t, y, smoothing=0.02)
+    theirs = make_smoothing_spline(t, y[:, 0], lam=0.01)
+    assert np.max(np.abs(ours(t)[:, 0] - theirs(t))) > 1e-4
+
+
+def _objective(matrices, dt, stride, targets, weights, lam):
+    """J from samples: the data term at the knot samples (every ``stride``) plus lam Phi."""
+    at = matrices[::stride]
+    angles = Rotation.from_matrix(np.einsum("nji,njk->nik", at, targets)).magnitude()
+    return float(np.sum(weights * angles**2) + lam * phi_from_samples(matrices, dt))
+
+
+def _first_variation(spline, t, targets, weights, lam, eta, per_interval):
+    """dJ/deps of ``x exp(eps eta)``: central differences with a Richardson step in eps and one
+    between grids; also the size of the Phi part alone, the scale it is measured against."""
+
+    def derivative(m):
+        grid = np.linspace(t[0], t[-1], m * (t.size - 1) + 1)
+        base = spline(grid).as_matrix()
+        dt = grid[1] - grid[0]
+        field = eta((grid - t[0]) / (t[-1] - t[0]))
+
+        def j(eps, lam_data=1.0):
+            moved = base @ Rotation.from_rotvec(eps * field).as_matrix()
+            return _objective(moved, dt, m, targets, weights * lam_data, lam)
+
+        def central(eps, **kw):
+            return (j(eps, **kw) - j(-eps, **kw)) / (2 * eps)
+
+        def richardson(**kw):
+            return (4 * central(5e-4, **kw) - central(1e-3, **kw)) / 3
+
+        return richardson(), richardson(lam_data=0.0)
+
+    (a, pa), (b, pb) = derivative(per_interval), derivative(2 * per_interval)
+    return (4 * b - a) / 3, abs((4 * pb - pa) / 3)
+
+
+def _eta(seed):
+    rng = np.random.default_rng(seed)
+    c = rng.normal(size=(4, 3))
+    k = np.arange(1, 5)[:, None]
+    # Smooth, and nonzero at the ends and at every knot: the knot points move too.
+    return lambda s: np.cos(np.pi * k * s[None, :]).T @ c + 0.5
+
+
+@pytest.mark.parametrize("lam", [3e-3, 0.1])
+def test_rotation_smoothing_is_stationary_along_variations_that_move_the_knots(lam):
+    t, q = noisy_rotations(9, 0.1)
+    spline = RotationSpline(t, q, smoothing=lam)
+    targets = q.as_matrix()
+    weights = np.ones(t.size)
+    control = RotationSpline(t, q, smoothing=2 * lam)
+    for seed in (1, 2):
+        eta = _eta(seed)
+        dj, scale = _first_variation(spline, t, targets, weights, lam, eta, 40)
+        assert abs(dj) < 1e-5 * scale, (dj, scale)
+        wrong, wrong_scale = _first_variation(control, t, targets, weights, lam, eta, 40)
+        assert abs(wrong) > 1e-2 * wrong_scale
+
+
+def test_small_lam_gives_the_interpolating_natural_spline():
+    t, q = noisy_rotations(8, 0.1)
+    natural = RotationSpline(t, q)
+    s = np.linspace(t[0], t[-1], 101)
+    gaps = []
+    for lam in (1e-6, 1e-8):
+        smooth = RotationSpline(t, q, smoothing=lam)
+        gaps.append(np.max(np.linalg.norm(smooth.angular_velocity(s) - natural.angular_velocity(s), axis=1)))
+    # The gap is of order lam: a hundredth for a hundredth of lam.
+    assert 0.005 < gaps[1] / gaps[0] < 0.02, gaps
+
+
+def _least_squares_geodesic(t, q):
+    """The geodesic x0 exp((t - tm) xi) minimising sum angle^2, by a generic optimiser."""
+    tm = t.mean()
+
+    def cost(p):
+        x = Rotation.from_rotvec(p[:3]) * Rotation.from_rotvec(np.outer(t - tm, p[3:]))
+        return float(np.sum((x.inv() * q).magnitude() ** 2))
+
+    start = np.concatenate([q[t.size // 2].as_rotvec(), np.zeros(3)])
+    best = minimize(cost, start, method="BFGS", options={"gtol": 1e-12})
+    return Rotation.from_rotvec(best.x[:3]), best.x[3:], tm
+
+
+@pytest.mark.xfail(strict=True, reason="large lam: the iteration from the data does not converge yet (needs continuation in lam)")
+def test_large_lam_gives_the_least_squares_geodesic():
+    t, q = noisy_rotations(10, 0.1)
+    x0, xi, tm = _least_squares_geodesic(t, q)
+    s = np.linspace(t[0], t[-1], 41)
+    geodesic = x0 * Rotation.from_rotvec(np.outer(s - tm, xi))
+    gaps = [np.max((RotationSpline(t, q, smoothing=lam)(s).inv() * geodesic).magnitude()) for lam in (1e2, 1e4)]
+    assert gaps[1] < 1e-4 and gaps[1] < 0.03 * gaps[0]
+
+
+@pytest.mark.xfail(strict=True, reason="large lam: the iteration from the data does not converge yet (needs continuation in lam)")
+def test_sphere_large_lam_gives_the_least_squares_great_circle():
+    rng = np.random.default_rng(RNG_SEED)
+    t = np.linspace(0, 1, 9)
+    angle = 1.2 * t
+    points = np.stack([np.cos(angle), np.sin(angle), 0.1 * rng.normal(size=9)], axis=1)
+    points /= np.linalg.norm(points, axis=1, keepdims=True)
+
+    def cost(p):
+        x0 = p[:3] / np.linalg.norm(p[:3])
+        v = p[3:] - (p[3:] @ x0) * x0
+        speed = np.linalg.norm(v)
+        arc = np.outer(np.cos(speed * (t - 0.5)), x0) + np.outer(np.sin(speed * (t - 0.5)) / speed, v)
+        return float(np.sum(np.arccos(np.clip(np.sum(arc * points, axis=1), -1, 1)) ** 2))
+
+    best = minimize(cost, [np.cos(0.6), np.sin(0.6), 0, -np.sin(0.6), np.cos(0.6), 0], method="BFGS")
+    spline = ManifoldSpline(Sphere(2), t, points, smoothing=1e5)
+    assert abs(np.sum(spline.residuals() ** 2) - best.fun) < 1e-4 * best.fun
+
+
+def test_every_evaluation_and_pickling_work():
+    t, q = noisy_rotations(12, 0.05)
+    spline = RotationSpline(t, q, smoothing=0.01, weights=np.linspace(1, 2, 12))
+    s = np.linspace(-0.1, 2.1, 7)
+    for method in (spline.angular_velocity, spline.angular_acceleration, spline.angular_jerk):
+        assert method(s).shape == (7, 3)
+    assert spline(s).as_quat().shape == (7, 4)
+    back = pickle.loads(pickle.dumps(spline))
+    assert back.smoothing == 0.01 and np.array_equal(back.residuals(), spline.residuals())
+    assert np.array_equal(back(s).as_quat(), spline(s).as_quat())
+    # residuals from outside: the angle from the curve at each knot to its keyframe
+    assert np.allclose(spline.residuals(), (spline(t).inv() * q).magnitude(), atol=1e-12)
+    pose = PoseSpline(t, np.sin(t)[:, None] * [1, 2, 3], q, smoothing=0.01, length_scale=0.3)
+    distances, angles = pose.residuals()
+    assert np.allclose(angles, RotationSpline(t, q, smoothing=0.01).residuals(), atol=1e-13)
+    expected = make_smoothing_spline(t, 2 * np.sin(t), lam=0.01)(t)
+    assert np.allclose(pose.position_spline(t)[:, 1], expected, atol=1e-10)
+    assert distances.shape == (12,) and pickle.loads(pickle.dumps(pose)).smoothing == 0.01
+    sphere = ManifoldSpline(Sphere(2), t, Rotation.from_rotvec(q.as_rotvec() * 0.3).apply([0, 0, 1]), smoothing=0.1)
+    assert pickle.loads(pickle.dumps(sphere)).residuals().shape == (12,)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"smoothing": -1.0}, "smoothing"),
+        ({"smoothing": float("nan")}, "smoothing"),
+        ({"smoothing": float("inf")}, "smoothing"),
+        ({"smoothing": "often"}, "smoothing"),
+        ({"smoothing": 1.0, "weights": [1.0] * 3}, "weights"),
+        ({"smoothing": 1.0, "weights": [1.0, -1.0] + [1.0] * 4}, r"weights\[1\]"),
+        ({"smoothing": 1.0, "weights": [1.0, np.nan] + [1.0] * 4}, r"weights\[1\]"),
+        ({"smoothing": 1.0, "weights": [0.0] * 6}, "weights"),
+        ({"weights": [1.0] * 6}, "weights"),
+        ({"smoothing": 1.0, "bc": "periodic"}, "bc"),
+    ],
+)
+def test_bad_input_names_the_argument(kwargs, match):
+    t, q = noisy_rotations(6, 0.05)
+    with pytest.raises(ValueError, match=match):
+        RotationSpline(t, q, **kwargs)
+    points = q.apply([0.0, 0.0, 1.0])
+    with pytest.raises(ValueError, match=match):
+        ManifoldSpline(Sphere(2), t, points, **kwargs)
