@@ -43,7 +43,7 @@
 //! equation, its Taylor integration, Hermite solves and the rotation splines), `ambient` every
 //! other space in ambient coordinates ([`manifold`] is its public face), `numerics` what both
 //! share (the C2 assembly and the descent of `Phi`, block tridiagonal solves, continuation,
-//! lane-wise arithmetic), and `pose` builds on both.
+//! lane-wise arithmetic), and `pose` and `smoothing` build on both.
 
 mod ambient;
 mod error;
@@ -51,6 +51,7 @@ mod extrapolate;
 mod numerics;
 mod pose;
 mod serial;
+mod smoothing;
 pub mod so3;
 mod validate;
 
@@ -60,6 +61,7 @@ pub use ambient::spline::{CurveQuantity, ManifoldEnds, ManifoldSpline};
 pub use error::{Error, Result};
 pub use extrapolate::{Extrapolate, MAX_EXTRAPOLATION_STEPS};
 pub use pose::{PoseEnds, PoseSpline};
+pub use smoothing::Smoothed;
 pub use so3::hermite::MAX_TURN;
 pub use so3::reduced::{integrate_reduced, ReducedSample};
 pub use so3::spline::{EndConditions, Frame, Quantity, RotationSpline};

@@ -13,8 +13,8 @@ mod variation;
 
 use midpoint_series::Correction;
 pub(crate) use midpoint_series::{MidpointSeries, SecondOrder};
-pub(crate) use variation::{flow_both_ways_with_variation, flow_with_variation, Variation};
 use variation::VariationWork;
+pub(crate) use variation::{flow_both_ways_with_variation, flow_with_variation, Variation};
 
 use std::cell::RefCell;
 
