@@ -169,7 +169,8 @@ def _csv_cell(raw: str) -> tuple[float, str | None]:
     if raw == "":
         return math.nan, None
     if CSV_NOT_FINITE.fullmatch(raw):
-        return math.nan, f"{raw!r} is not finite"
+        value = float(raw)  # inf is refused with the other infinite values, nan would read as empty
+        return value, "nan is not finite" if math.isnan(value) else None
     return math.nan, f"{raw!r} is not a number"
 
 

@@ -49,7 +49,7 @@ def _in_file(keyframes: Keyframes, build):
         return build()
     except ValueError as error:
         # A message naming an argument and index (`rotations[3]`) names a row of the file.
-        found = re.search(r"`(\w+)\[(\d+)\]`", str(error))
+        found = re.search(r"`(\w+)\[(\d+)\]", str(error))
         columns = {"times": "t", "rotations": keyframes.orientation_columns[0], "angular_velocities": "wx"}
         if found and found[1] in columns and int(found[2]) < keyframes.table.rows:
             raise InputError(f"{keyframes.table.where(columns[found[1]], int(found[2]))}: {error}") from None
