@@ -1,7 +1,9 @@
 """Fuzzing the keyframe readers and the CLI: every input gives a result or one clear error line.
 
 Inputs are random bytes, random text, and valid keyframe files with random damage (cells
-replaced by hostile values, rows cut, bytes flipped), in CSV and JSON. The readers must return
+replaced by hostile values, rows cut, bytes flipped), in CSV and JSON; files of thousands of
+keyframes with one damaged line; keyframes at large absolute times (timestamps); and the command
+stopped by a signal at a random moment. The readers must return
 keyframes or raise ``ValueError`` (``InputError``) with a one-line message naming the file; the
 CLI must exit 0 or 2, print exactly one ``riemcubic: error:`` line on error, and leave no output
 file (nor a temporary one) behind. ``RIEMCUBIC_PROPERTIES=slow`` runs many more cases.
@@ -11,9 +13,11 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import tempfile
+import time
 
 import numpy as np
 from hypothesis import HealthCheck, given, settings
@@ -210,3 +214,110 @@ def test_absurd_sample_counts_are_refused_before_writing(tmp_path, capsys):
     for options in (["--rate", "1e300"], ["--samples", str(10**13)]):
         run_cli(str(tmp_path), [str(keys), *options, ".csv"], capsys)
     assert not (tmp_path / "out.csv").exists()
+
+
+@st.composite
+def large_absolute_times(draw):
+    """Keyframes far from t = 0 (timestamps), with steps that the doubles there may or may not resolve."""
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    start = draw(st.sampled_from([1e6, 1.7e9, 2.0**52, 1.7e15, 1e16, 1e17])) * draw(st.sampled_from([1, -1]))
+    steps = 10.0 ** rng.uniform(-3, 2, draw(st.integers(1, 5)))
+    columns = valid_columns(rng, steps.size + 1)
+    columns["t"] = start + np.concatenate([[0.0], np.cumsum(steps)])
+    options = draw(st.sampled_from([["--rate", "10"], ["--rate", "0.25"], ["--rate", "1e4"], ["--samples", "7"], ["--samples", "2000"]]))
+    return columns, options
+
+
+@settings(profile, max_examples=60 if not SLOW else profile.max_examples, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(case=large_absolute_times())
+def test_large_absolute_times_give_distinct_increasing_times_or_one_error(capsys, case):
+    columns, options = case
+    with tempfile.TemporaryDirectory() as folder:
+        path = os.path.join(folder, "keys.csv")
+        with open(path, "w") as f:
+            f.write(csv_text(columns))
+        run_cli(folder, [path, *options, "--force", ".csv"], capsys)
+        out = os.path.join(folder, "out.csv")
+        if os.path.exists(out):
+            with open(out) as f:
+                t = np.array([float(line.partition(",")[0]) for line in f.read().splitlines()[1:]])
+            assert np.all(np.diff(t) > 0) and t[0] == columns["t"][0] and t[-1] <= columns["t"][-1], t
+
+
+@st.composite
+def large_damaged_file(draw) -> tuple[str, bytes, int | None]:
+    """A file of thousands of keyframes, one line per keyframe, with at most one damaged data line.
+
+    Returns the extension, the bytes and the damaged line (1-based), which any error must name.
+    """
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    n = draw(st.integers(1000, 4000))
+    columns = valid_columns(rng, n)
+    ext = draw(st.sampled_from([".csv", ".json"]))
+    if ext == ".csv":
+        lines = csv_text(columns).splitlines()
+        first_data = 2
+    else:
+        lines = ["["] + [json.dumps({name: float(v[i]) for name, v in columns.items()}) + "," for i in range(n)] + ["]"]
+        lines[-2] = lines[-2][:-1]
+        first_data = 2
+    damaged = None
+    if draw(st.booleans()):
+        row = draw(st.integers(0, n - 1))
+        line = lines[row + first_data - 1]
+        hostile = draw(st.sampled_from(HOSTILE_CELLS if ext == ".csv" else HOSTILE_JSON))
+        if ext == ".csv":
+            fields = line.split(",")
+            fields[draw(st.integers(0, len(fields) - 1))] = hostile
+            line = ",".join(fields)
+        else:
+            literal = json.dumps(float(columns["t"][row]))
+            line = line.replace(literal, hostile, 1)
+        lines[row + first_data - 1] = line
+        damaged = row + first_data
+    return ext, ("\n".join(lines) + "\n").encode(), damaged
+
+
+@settings(profile, max_examples=40 if not SLOW else profile.max_examples)
+@given(entry=large_damaged_file())
+def test_large_files_read_or_name_the_damaged_line(entry):
+    ext, data, damaged = entry
+    with tempfile.TemporaryDirectory() as folder:
+        path = write(folder, ext, data)
+        try:
+            keyframes = read_keyframes(path)
+        except ValueError as error:
+            assert_clear(error)
+            message = str(error)
+            assert damaged is not None, message
+            # A damaged time can also be caught as out of order, on the line after it.
+            assert message.startswith(f"{path}:{damaged}:") or message.startswith(f"{path}:{damaged + 1}:"), (damaged, message)
+        else:
+            assert np.all(np.diff(keyframes.times) > 0)
+
+
+SIGNAL_JOB = ["--samples", "2000000"]
+
+
+@settings(profile, max_examples=3 if not SLOW else 30)
+@given(number=st.sampled_from([signal.SIGTERM, signal.SIGHUP, signal.SIGINT]), delay=st.floats(0.0, 1.5))
+def test_signals_at_any_moment_leave_the_output_whole_or_absent(number, delay):
+    """The command run as users run it, stopped at a random moment: no temporary file survives."""
+    with tempfile.TemporaryDirectory() as folder:
+        keys = os.path.join(folder, "keys.csv")
+        with open(keys, "w") as f:
+            f.write(csv_text(keyframe_columns()))
+        out = os.path.join(folder, "out.csv")
+        process = subprocess.Popen(
+            [sys.executable, "-m", "riemcubic", "interpolate", keys, "-o", out, *SIGNAL_JOB],
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        time.sleep(delay)
+        process.send_signal(number)
+        _, err = process.communicate(timeout=120)
+        # Before Python installs its handlers the signal's default action ends the process (-number).
+        assert process.returncode in (128 + number, -number, 130 if number == signal.SIGINT else None, 0), (process.returncode, err)
+        assert sorted(os.listdir(folder)) == (["keys.csv", "out.csv"] if process.returncode == 0 else ["keys.csv"]), err
+        if process.returncode > 0:
+            assert len(err.splitlines()) == 1, err
