@@ -18,6 +18,7 @@ from riemcubic._manifold_spline import Euclidean, Hyperbolic, ManifoldSpline, Sp
 from riemcubic._pose_spline import PoseSpline
 from riemcubic._reduced import ReducedSolution, integrate_reduced
 from riemcubic._rotation_spline import RotationSpline
+from riemcubic.batch_files import FileResult, interpolate_files
 
 # The one version number is the Cargo workspace's, which maturin writes into the package metadata.
 try:
@@ -27,6 +28,7 @@ except PackageNotFoundError:  # imported from a source tree that was never insta
 
 __all__ = [
     "Euclidean",
+    "FileResult",
     "Hyperbolic",
     "ManifoldSpline",
     "PoseSpline",
@@ -35,4 +37,5 @@ __all__ = [
     "SolverError",
     "Sphere",
     "integrate_reduced",
+    "interpolate_files",
 ]
