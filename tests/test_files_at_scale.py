@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from cli_files import ROTATIONS, TIMES, csv_text, keyframe_columns, read_output, write_keyframes
+from cli_files import ROTATIONS, csv_text, keyframe_columns, read_output, write_keyframes
 from riemcubic import keyframe_files, output_files
 from riemcubic.cli import main
 from riemcubic.keyframe_files import InputError, read_keyframes

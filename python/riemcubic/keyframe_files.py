@@ -12,6 +12,7 @@ they are read, and the line and column of a cell are worked out only for an erro
 from __future__ import annotations
 
 import bisect
+import itertools
 import json
 import json.decoder
 import math
@@ -116,7 +117,7 @@ def _decode_error(path: str) -> InputError:
         data.decode("utf-8-sig")
     except UnicodeDecodeError as error:
         return InputError(f"{path}: not UTF-8 text ({error.reason} at byte {error.start})")
-    raise AssertionError("decoding failed once and then succeeded")
+    return InputError(f"{path}: not UTF-8 text")  # it changed between the two reads
 
 
 def _read_text(path: str) -> str:
@@ -174,6 +175,23 @@ def _csv_cell(raw: str) -> tuple[float, str | None]:
     return math.nan, f"{raw!r} is not a number"
 
 
+def _plain_numbers(line: str, width: int) -> list[float] | None:
+    """The values of a line of ``width`` plain numbers, or None for any other line.
+
+    Most lines are such: ``float`` reads them at C speed, and on a line without non-ASCII
+    characters, underscores or an n (nan, inf) it takes exactly the cells `CSV_NUMBER` matches.
+    """
+    if not line.isascii() or "_" in line or "n" in line or "N" in line:
+        return None
+    cells = line.split(",")
+    if len(cells) != width:
+        return None
+    try:
+        return list(map(float, cells))
+    except ValueError:
+        return None
+
+
 def read_csv_table(path: str) -> Table:
     """A CSV table: the first non-blank line not starting with ``#`` is the header."""
     header: list[tuple[str, int]] | None = None
@@ -194,34 +212,24 @@ def read_csv_table(path: str) -> Table:
                     raise InputError(f"{path}:{number}:{column}: column {name!r} appears twice")
                 names.append(name)
             continue
-        # Most lines are plain numbers: float() reads them, and without non-ASCII characters,
-        # underscores or an n (nan, inf) it reads exactly the cells CSV_NUMBER matches.
-        if line.isascii() and "_" not in line and "n" not in line and "N" not in line:
-            cells = line.split(",")
-            if len(cells) == len(names):
-                try:
-                    block.append(list(map(float, cells)))
-                except ValueError:
-                    pass
-                else:
-                    lines.append(number)
-                    if len(block) == BLOCK:
-                        blocks.append(np.array(block, dtype=float))
-                        block = []
-                    continue
-        if _skipped(line):
-            continue
-        fields = _csv_fields(line)
-        if len(fields) != len(names):
-            raise InputError(f"{path}:{number}:1: {len(fields)} fields, but the header has {len(names)}")
-        values = []
-        for name, (raw, _) in zip(names, fields):
-            value, problem = _csv_cell(raw)
-            if problem is not None and name not in problems:
-                problems[name] = (len(lines), problem)
-            values.append(value)
+        values = _plain_numbers(line, len(names))
+        if values is None:
+            if _skipped(line):
+                continue
+            fields = _csv_fields(line)
+            if len(fields) != len(names):
+                raise InputError(f"{path}:{number}:1: {len(fields)} fields, but the header has {len(names)}")
+            values = []
+            for name, (raw, _) in zip(names, fields):
+                value, problem = _csv_cell(raw)
+                if problem is not None and name not in problems:
+                    problems[name] = (len(lines), problem)
+                values.append(value)
         block.append(values)
         lines.append(number)
+        if len(block) == BLOCK:
+            blocks.append(np.array(block, dtype=float))
+            block = []
     if header is None:
         raise InputError(f"{path}: no header line (an empty file?)")
     table = np.concatenate(blocks + [np.array(block, dtype=float).reshape(-1, len(names))])
@@ -231,7 +239,7 @@ def read_csv_table(path: str) -> Table:
         line = int(line_of_row[row])
         if name is None:
             return line, 1
-        text = next(text for number, text in enumerate(_lines(path), start=1) if number == line)
+        text = next(itertools.islice(_lines(path), line - 1, None))
         return line, _csv_fields(text)[names.index(name)][1]
 
     return Table(path, {name: table[:, k] for k, name in enumerate(names)}, len(line_of_row), locate, problems)
@@ -287,6 +295,16 @@ def _value(text: str, index: int):
         raise
 
 
+def _next(text: str, end: int, closer: str) -> tuple[int, bool]:
+    """After a member ending at ``end``: the container's end and True, or the next member's start and False."""
+    index = _skip(text, end)
+    if text.startswith(closer, index):
+        return index + 1, True
+    if not text.startswith(",", index):
+        raise json.JSONDecodeError("Expecting ',' delimiter", text, index)
+    return _skip(text, index + 1), False
+
+
 def _each_element(text: str, index: int, each: Callable[[object, int], None]) -> int:
     """Call ``each(value, offset)`` for the elements of the JSON array at ``index``; its end."""
     index = _skip(text, index + 1)
@@ -295,12 +313,9 @@ def _each_element(text: str, index: int, each: Callable[[object, int], None]) ->
     while True:
         value, end = _value(text, index)
         each(value, index)
-        index = _skip(text, end)
-        if text.startswith("]", index):
-            return index + 1
-        if not text.startswith(",", index):
-            raise json.JSONDecodeError("Expecting ',' delimiter", text, index)
-        index = _skip(text, index + 1)
+        index, closed = _next(text, end, "]")
+        if closed:
+            return index
 
 
 def _each_member(text: str, index: int, each: Callable[[str, int, object, int], None]) -> int:
@@ -322,12 +337,9 @@ def _each_member(text: str, index: int, each: Callable[[str, int, object, int], 
         start = _skip(text, start + 1)
         value, end = _value(text, start)
         each(key, index, value, start)
-        index = _skip(text, end)
-        if text.startswith("}", index):
-            return index + 1
-        if not text.startswith(",", index):
-            raise json.JSONDecodeError("Expecting ',' delimiter", text, index)
-        index = _skip(text, index + 1)
+        index, closed = _next(text, end, "}")
+        if closed:
+            return index
 
 
 class _JsonColumns:
