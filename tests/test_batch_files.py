@@ -89,6 +89,7 @@ def test_inputs_that_cannot_run_are_results(tmp_path, inputs):
     assert results[0].ok
     assert results[1] == FileResult(twin, None, f"{twin}: its output {tmp_path / 'out' / 'a.csv'} would also be that of {inputs[0]}; give the inputs different names")
     assert "cannot tell the output format" in results[2].error
+    assert interpolate_files([inputs[0], inputs[0]], tmp_path / "out", rate=10.0)[1].error == f"{inputs[0]}: given twice (also as {inputs[0]})"
     assert results[3].error.startswith(str(tmp_path / "missing.csv"))
     # An output that would replace its input is refused, and the input is left as it was.
     before = open(inputs[0], "rb").read()

@@ -137,7 +137,9 @@ def _planned(inputs, output_dir: str, format: str | None, options: dict) -> tupl
                 error = str(problem)
         if output is not None:
             key = os.path.normcase(os.path.abspath(output))
-            if key in claimed:
+            if key in claimed and os.path.realpath(path) == os.path.realpath(claimed[key]):
+                error = f"{path}: given twice (also as {claimed[key]})"
+            elif key in claimed:
                 error = f"{path}: its output {output} would also be that of {claimed[key]}; give the inputs different names"
             claimed.setdefault(key, path)
         if error is not None:
