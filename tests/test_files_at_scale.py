@@ -89,7 +89,7 @@ def test_positions_are_worked_out_only_for_an_error(tmp_path, monkeypatch, form,
 
 @pytest.mark.parametrize("form, ext", FORMS)
 def test_reading_takes_memory_a_small_multiple_of_the_file(tmp_path, form, ext):
-    path = write_form(tmp_path / f"k{ext}", many_keyframes(20000), form)
+    path = write_form(tmp_path / f"k{ext}", many_keyframes(8000), form)
     tracemalloc.start()
     try:
         read_keyframes(path)

@@ -35,7 +35,7 @@ QUATERNION_NORM_TOLERANCE = 1e-3
 CSV_NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 """A number in a CSV cell: decimal, ASCII digits, no underscores (``float`` alone takes ``1_0`` and ``١``)."""
 CSV_NOT_FINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
-BLOCK = 65536
+BLOCK = 4096
 """CSV rows converted to an array at a time."""
 
 
