@@ -12,6 +12,7 @@ they are read, and the line and column of a cell are worked out only for an erro
 from __future__ import annotations
 
 import bisect
+import difflib
 import itertools
 import json
 import json.decoder
@@ -192,6 +193,22 @@ def _plain_numbers(line: str, width: int) -> list[float] | None:
         return None
 
 
+SEPARATORS = {";": "semicolons", "\t": "tabs", "|": "vertical bars"}
+"""Column separators of other CSV dialects, named in the error for a header that uses one."""
+
+
+def _comma_separated(path: str, number: int, header: list[tuple[str, int]]) -> None:
+    """An error naming the separator of a header that is not separated by commas (``t;qw;qx;qy;qz``)."""
+    if len(header) != 1:
+        return
+    for separator, name in SEPARATORS.items():
+        if separator in header[0][0]:
+            raise InputError(
+                f"{path}:{number}:1: the header is separated by {name} ({header[0][0]!r}); riemcubic reads "
+                "comma-separated files: replace the separators by commas (and any decimal commas by points)"
+            )
+
+
 def read_csv_table(path: str) -> Table:
     """A CSV table: the first non-blank line not starting with ``#`` is the header."""
     header: list[tuple[str, int]] | None = None
@@ -204,6 +221,7 @@ def read_csv_table(path: str) -> Table:
             if _skipped(line):
                 continue
             header = _csv_fields(line)
+            _comma_separated(path, number, header)
             names = []
             for name, column in header:
                 if not name:
@@ -546,17 +564,39 @@ def _columns(table: Table, names: tuple[str, ...], required: bool) -> np.ndarray
     raise InputError(f"{table.where(name, row)}: column {name!r}: {message}")
 
 
+def _columns_found(table: Table) -> str:
+    """The file's column names, for an error about missing ones."""
+    return f"columns: {', '.join(map(repr, table.columns)) or 'none'}"
+
+
 def _group(table: Table, names: tuple[str, ...], what: str) -> bool:
     """Whether the file has the column group ``names``; an error if it has only part of it."""
     present = [name for name in names if name in table.columns]
     if present and len(present) != len(names):
         missing = [name for name in names if name not in table.columns]
-        raise InputError(f"{table.path}: {what} need columns {','.join(names)}; missing {','.join(missing)}")
+        others = [name for name in table.columns if name not in names]
+        guesses = [match for name in missing for match in difflib.get_close_matches(name, others, n=1, cutoff=0.5)]
+        guess = f"; is {', '.join(map(repr, guesses))} meant?" if guesses else ""
+        raise InputError(f"{table.path}: {what} need columns {','.join(names)}; missing {','.join(missing)} ({_columns_found(table)}){guess}")
     return bool(present)
 
 
-def _orientation(table: Table, euler: str | None, degrees: bool) -> tuple[Rotation, tuple[str, ...]]:
-    """The keyframes' rotations and the columns they come from."""
+def _angles_in_radians(table: Table, names: tuple[str, ...], values: np.ndarray) -> None:
+    """An error if an angle read as radians is above 2 pi, which only degrees make likely.
+
+    The angle of a rotation vector is its norm; Euler angles are each an angle.
+    """
+    angles = np.linalg.norm(values, axis=1, keepdims=True) if names == ROTATION_VECTOR else np.abs(values)
+    for row, k in np.argwhere(angles > 2 * math.pi)[:1]:
+        what = f"the rotation vector's angle |({','.join(names)})|" if names == ROTATION_VECTOR else f"the Euler angle {names[k]}"
+        raise InputError(
+            f"{table.where(names[k], row)}: {what} = {float(angles[row, k]):.4g} is above 2 pi: are the angles in degrees? "
+            "Add --degrees (or --radians if they are radians)"
+        )
+
+
+def _orientation(table: Table, euler: str | None, degrees: bool, radians: bool = False) -> tuple[Rotation, tuple[str, ...]]:
+    """The keyframes' rotations and the columns they come from; ``radians`` allows angles above 2 pi."""
     forms = {
         "qw,qx,qy,qz": _group(table, QUATERNION, "quaternions"),
         "rx,ry,rz": _group(table, ROTATION_VECTOR, "rotation vectors"),
@@ -566,7 +606,7 @@ def _orientation(table: Table, euler: str | None, degrees: bool) -> tuple[Rotati
     if len(found) > 1:
         raise InputError(f"{table.path}: the orientation is given twice ({' and '.join(found)}); keep one")
     if not found:
-        raise InputError(f"{table.path}: no orientation columns: need qw,qx,qy,qz or rx,ry,rz or e1,e2,e3 (with --euler)")
+        raise InputError(f"{table.path}: no orientation columns: need qw,qx,qy,qz or rx,ry,rz or e1,e2,e3 (with --euler) ({_columns_found(table)})")
     if forms["e1,e2,e3"] != (euler is not None):
         if euler is None:
             raise InputError(f"{table.path}: Euler angle columns e1,e2,e3 need --euler SEQ (for example --euler ZYX)")
@@ -591,12 +631,14 @@ def _orientation(table: Table, euler: str | None, degrees: bool) -> tuple[Rotati
     # A rotation vector whose norm overflows gives NaN quaternions.
     for row in np.flatnonzero(~np.isfinite(rotations.as_quat()).all(axis=1))[:1]:
         raise InputError(f"{table.where(names[0], row)}: columns {','.join(names)}: too large to give a rotation in double precision")
+    if not (degrees or radians):
+        _angles_in_radians(table, names, values)
     return rotations, names
 
 
 def _times(table: Table) -> np.ndarray:
     if "t" not in table.columns:
-        raise InputError(f"{table.path}: no 't' column (columns: {', '.join(map(repr, table.columns)) or 'none'})")
+        raise InputError(f"{table.path}: no 't' column ({_columns_found(table)})")
     t = _columns(table, ("t",), required=True)[:, 0]
     for row in np.flatnonzero(np.diff(t) <= 0)[:1] + 1:
         # Times written with more digits than a double holds can read as the same double.
@@ -608,7 +650,7 @@ def _times(table: Table) -> np.ndarray:
     return t
 
 
-def read_keyframes(path: str, euler: str | None = None, degrees: bool = False, frame: str = "body") -> Keyframes:
+def read_keyframes(path: str, euler: str | None = None, degrees: bool = False, frame: str = "body", radians: bool = False) -> Keyframes:
     """Read keyframes from a CSV or JSON file.
 
     Parameters
@@ -622,6 +664,9 @@ def read_keyframes(path: str, euler: str | None = None, degrees: bool = False, f
         Euler angles and rotation vectors in degrees.
     frame : {"body", "spatial"}, optional
         Frame of the ``wx,wy,wz`` columns; they are returned in the body frame.
+    radians : bool, optional
+        Euler angles and rotation vectors in radians even above 2 pi. Without it or ``degrees``,
+        an angle above 2 pi is an error: degrees read as radians give a wrong motion silently.
 
     Returns
     -------
@@ -636,7 +681,7 @@ def read_keyframes(path: str, euler: str | None = None, degrees: bool = False, f
     times = _times(table)
     if times.size < 2:
         raise InputError(f"{path}: need at least 2 keyframes, found {times.size}")
-    rotations, orientation_columns = _orientation(table, euler, degrees)
+    rotations, orientation_columns = _orientation(table, euler, degrees, radians)
     w = _columns(table, ANGULAR_VELOCITY, required=False) if _group(table, ANGULAR_VELOCITY, "angular velocities") else None
     if w is not None and frame == "spatial":
         with np.errstate(over="ignore", invalid="ignore"):
