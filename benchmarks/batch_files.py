@@ -47,7 +47,7 @@ def write_files(folder: str, files: int, keyframes: int, seed: int) -> list[str]
 
 
 def on_threads(paths: list[str], out: str, rate: float) -> None:
-    jobs, _ = _planned(paths, out, None, _checked_options(rate, None, None, None, None, False, "body", False))
+    jobs, _ = _planned(paths, out, None, _checked_options(rate, None, None, None, None, False, False, "body", False))
     with concurrent.futures.ThreadPoolExecutor(2) as pool:
         assert all(result.ok for result in pool.map(_run, jobs))
 
@@ -67,7 +67,7 @@ def writing_share(path: str, out: str, rate: float) -> float:
     output_files.TableWriter.write = timed
     try:
         start = time.perf_counter()
-        (job,), _ = _planned([path], out, None, _checked_options(rate, None, None, None, None, False, "body", False))
+        (job,), _ = _planned([path], out, None, _checked_options(rate, None, None, None, None, False, False, "body", False))
         assert _run(job).ok
         return spent[0] / (time.perf_counter() - start)
     finally:

@@ -96,7 +96,7 @@ def output_path(input: PathLike, output_dir: PathLike, format: str | None = None
     return os.path.join(os.fspath(output_dir), f"{stem}.{format}")
 
 
-def _checked_options(rate, samples, at, bc, euler, degrees, frame, force) -> dict:
+def _checked_options(rate, samples, at, bc, euler, degrees, radians, frame, force) -> dict:
     """The options of ``riemcubic interpolate``, checked as its command line checks them."""
     from riemcubic.cli import _count, _euler_sequence, _positive_float
 
@@ -117,10 +117,13 @@ def _checked_options(rate, samples, at, bc, euler, degrees, frame, force) -> dic
                 raise ValueError(f"{name}: {error}") from None
     if bc not in (None, "natural", "clamped", "periodic"):
         raise ValueError(f"bc must be None, 'natural', 'clamped' or 'periodic', got {bc!r}")
+    if degrees and radians:
+        raise ValueError("give degrees or radians, not both")
     if frame not in ("body", "spatial"):
         raise ValueError(f"frame must be 'body' or 'spatial', got {frame!r}")
     at = None if at is None else os.fspath(at)
-    return dict(options, at=at, bc=bc, degrees=bool(degrees), frame=frame, force=bool(force))
+    # format: each job's output path already has its extension.
+    return dict(options, at=at, bc=bc, degrees=bool(degrees), radians=bool(radians), frame=frame, force=bool(force), format=None)
 
 
 def _planned(inputs, output_dir: str, format: str | None, options: dict) -> tuple[list[_Job | None], list[FileResult | None]]:
@@ -153,11 +156,11 @@ def _planned(inputs, output_dir: str, format: str | None, options: dict) -> tupl
 
 def _run(job: _Job) -> FileResult:
     """Interpolate one file as ``riemcubic interpolate`` does; its error, if any, as a value."""
-    from riemcubic.cli import UsageError, _interpolate
+    from riemcubic.cli import UsageError, interpolate_file
 
     args = argparse.Namespace(keyframes=job.input, output=job.output, **job.options)
     try:
-        _interpolate(args)
+        interpolate_file(args, progress=False)
     except (UsageError, ValueError, SolverError, OSError) as error:
         message = str(error)
         return FileResult(job.input, None, message if job.input in message else f"{job.input}: {message}")
@@ -207,6 +210,7 @@ def interpolate_files(
     bc: str | None = None,
     euler: str | None = None,
     degrees: bool = False,
+    radians: bool = False,
     frame: str = "body",
     format: str | None = None,
     force: bool = False,
@@ -236,6 +240,9 @@ def interpolate_files(
         The axis sequence of Euler angle columns ``e1,e2,e3`` (scipy's convention).
     degrees : bool
         Euler angles and rotation vectors are in degrees.
+    radians : bool
+        They are in radians even where an angle is above 2 pi; without this or ``degrees``, such
+        a file fails, its error suggesting degrees.
     frame : {"body", "spatial"}
         Frame of the angular velocities, in the inputs and the outputs.
     format : {None, "csv", "json"}
@@ -265,7 +272,9 @@ def interpolate_files(
     """
     from riemcubic.progress import ProgressBar
 
-    options = _checked_options(rate, samples, at, bc, euler, degrees, frame, force)
+    from riemcubic.output_files import OutputError
+
+    options = _checked_options(rate, samples, at, bc, euler, degrees, radians, frame, force)
     if format not in (None, "csv", "json"):
         raise ValueError(f"format must be None, 'csv' or 'json', got {format!r}")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers == 0 or workers < -1:
@@ -273,7 +282,10 @@ def interpolate_files(
     if workers == -1:
         workers = os.cpu_count() or 1
     output_dir = os.fspath(output_dir)
-    os.makedirs(output_dir, exist_ok=True)
+    try:
+        os.makedirs(output_dir, exist_ok=True)
+    except OSError as error:
+        raise OutputError(f"{output_dir}: cannot make the output folder: {error.strerror}") from None
     jobs, results = _planned(inputs, output_dir, format, options)
     runnable = [job for job in jobs if job is not None]
     places = [i for i, job in enumerate(jobs) if job is not None]

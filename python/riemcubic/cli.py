@@ -21,13 +21,19 @@ EXAMPLES = {
   riemcubic interpolate keys.csv -o motion.csv --rate 100
   riemcubic interpolate keys.json -o motion.json --samples 1000 --bc periodic
   riemcubic interpolate keys.csv -o motion.csv --at times.csv --euler ZYX --degrees
+  riemcubic interpolate keys.csv -o - --rate 100 --format json      (to standard output)
+  riemcubic interpolate clips/ more/*.csv -o motions/ --rate 100 --workers 4
 
 The keyframe file (CSV with a header line, or JSON) names its columns: t; the orientation as
 qw,qx,qy,qz (any order), rx,ry,rz (rotation vector) or e1,e2,e3 (Euler angles, with --euler);
 optionally wx,wy,wz (angular velocity: the Hermite spline through them) and px,py,pz (position:
 a pose; with vx,vy,vz for the linear velocity). The output has the columns
 t,qw,qx,qy,qz,wx,wy,wz,ax,ay,az (a = covariant angular acceleration) and, for poses,
-px,py,pz,vx,vy,vz,dvx,dvy,dvz, every number to full double precision.""",
+px,py,pz,vx,vy,vz,dvx,dvy,dvz, every number to full double precision.
+
+Several inputs (files, folders of .csv and .json files, glob patterns) need -o OUTDIR/: each is
+written to OUTDIR/STEM.csv or .json. A file that fails does not stop the others; each failure is
+one line on stderr, and the exit code is 2 if any failed.""",
     "compare": """example:
   riemcubic compare keys.csv --plot compare.png
 
@@ -128,17 +134,32 @@ def _euler_sequence(text: str) -> str:
     return text
 
 
-def _keyframe_options(parser: argparse.ArgumentParser, bc: bool = True) -> None:
-    parser.add_argument("keyframes", metavar="KEYFRAMES", help="keyframe file, .csv or .json")
+def _workers(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1 and value != -1:
+        raise argparse.ArgumentTypeError(f"must be a positive whole number or -1 (one per CPU), got {value}")
+    return value
+
+
+def _keyframe_options(parser: argparse.ArgumentParser, many: bool = False) -> None:
+    """The options every command takes: the keyframes and how to read them, and the end conditions."""
+    if many:
+        parser.add_argument("keyframes", metavar="KEYFRAMES", nargs="+", help="keyframe files (.csv or .json), folders of them or glob patterns")
+    else:
+        parser.add_argument("keyframes", metavar="KEYFRAMES", help="keyframe file, .csv or .json")
     parser.add_argument("--euler", metavar="SEQ", type=_euler_sequence, help="columns e1,e2,e3 are Euler angles about SEQ (scipy's convention: ZYX intrinsic, xyz extrinsic)")
-    parser.add_argument("--degrees", action="store_true", help="Euler angles and rotation vectors are in degrees")
+    units = parser.add_mutually_exclusive_group()
+    units.add_argument("--degrees", action="store_true", help="Euler angles and rotation vectors are in degrees")
+    units.add_argument("--radians", action="store_true", help="they are in radians even where an angle is above 2 pi (otherwise an error: degrees taken for radians)")
     parser.add_argument("--frame", choices=("body", "spatial"), default="body", help="frame of the angular velocity and acceleration columns, in and out (default: body)")
-    if bc:
-        parser.add_argument(
-            "--bc",
-            choices=("natural", "clamped", "periodic"),
-            help="end conditions without angular velocities (default natural); clamped takes wx,wy,wz (and vx,vy,vz) of the first and last rows",
-        )
+    parser.add_argument(
+        "--bc",
+        choices=("natural", "clamped", "periodic"),
+        help="end conditions without angular velocities (default natural); clamped takes wx,wy,wz (and vx,vy,vz) of the first and last rows",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -149,14 +170,19 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--version", action="version", version=f"riemcubic {__version__}")
-    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    # Not required: with no command, main prints the help (argparse would print one error line).
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     def command(name: str, summary: str) -> argparse.ArgumentParser:
         return commands.add_parser(name, help=summary, description=summary, epilog=EXAMPLES[name], formatter_class=argparse.RawDescriptionHelpFormatter)
 
     interpolate = command("interpolate", "sample the spline through keyframes into a CSV or JSON file")
-    _keyframe_options(interpolate)
-    interpolate.add_argument("-o", "--output", metavar="OUT", required=True, help="output file, .csv or .json")
+    _keyframe_options(interpolate, many=True)
+    interpolate.add_argument(
+        "-o", "--output", metavar="OUT", required=True, help="output file (.csv or .json), - for standard output, or a folder OUTDIR/ for one output per input"
+    )
+    interpolate.add_argument("--format", choices=("csv", "json"), help="output format: of standard output (default csv) or of each file in OUTDIR/ (default: the input's)")
+    interpolate.add_argument("--workers", metavar="N", type=_workers, default=1, help="with several inputs, interpolate N files at a time in worker processes (-1: one per CPU; default 1)")
     interpolate.add_argument("--force", action="store_true", help="write the output even above 1e9 rows or beyond the free space of its file system")
     when = interpolate.add_mutually_exclusive_group(required=True)
     when.add_argument("--rate", metavar="HZ", type=_positive_float, help="sample at t0 + k/HZ up to the last keyframe")
@@ -165,7 +191,7 @@ def build_parser() -> argparse.ArgumentParser:
     interpolate.set_defaults(run=_interpolate)
 
     compare = command("compare", "compare riemcubic with scipy's RotationSpline, SLERP and SQUAD on keyframes")
-    _keyframe_options(compare, bc=False)
+    _keyframe_options(compare)
     compare.add_argument("--plot", metavar="FILE", help="also draw |w| and |w'| against time (.png or .svg)")
     compare.set_defaults(run=_compare)
 
@@ -179,10 +205,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+STDOUT = "-"
+"""``-o -``: the table goes to standard output."""
+
+
 def _read(args):
     from riemcubic.keyframe_files import read_keyframes
 
-    return read_keyframes(args.keyframes, euler=args.euler, degrees=args.degrees, frame=args.frame)
+    return read_keyframes(args.keyframes, euler=args.euler, degrees=args.degrees, frame=args.frame, radians=args.radians)
 
 
 def _not_an_input(output: str, inputs: dict[str, str | None]) -> None:
@@ -192,14 +222,70 @@ def _not_an_input(output: str, inputs: dict[str, str | None]) -> None:
             raise UsageError(f"interpolate: -o {output} is the {what}; write the output to another file")
 
 
+def _many(args) -> bool:
+    """Whether ``interpolate`` writes one output per input into a folder."""
+    from riemcubic.batch_files import expand_inputs
+
+    first = args.keyframes[0]
+    return (
+        len(args.keyframes) > 1
+        or args.output.endswith(("/", os.sep))
+        or os.path.isdir(args.output)
+        or expand_inputs(first) != [(first, None)]
+    )
+
+
 def _interpolate(args) -> int:
+    if _many(args):
+        if args.output == STDOUT:
+            raise UsageError("interpolate: several inputs need a folder for their outputs (-o OUTDIR/), not standard output")
+        return _interpolate_many(args)
+    interpolate_file(argparse.Namespace(**dict(vars(args), keyframes=args.keyframes[0])))
+    return 0
+
+
+def _interpolate_many(args) -> int:
+    from riemcubic.batch_files import interpolate_files
+
+    options = {name: getattr(args, name) for name in ("rate", "samples", "at", "bc", "euler", "degrees", "radians", "frame", "format", "force", "workers")}
+    results = interpolate_files(args.keyframes, args.output, progress=True, **options)
+    failed = [result for result in results if not result.ok]
+    for result in failed:
+        print(f"riemcubic: error: {result.error}", file=sys.stderr)
+    return 2 if failed else 0
+
+
+@contextlib.contextmanager
+def _table_stream(path: str):
+    """An open text stream for a table: standard output, or a file written whole or not at all."""
+    from riemcubic.output_files import atomic_output
+
+    if path == STDOUT:
+        yield sys.stdout
+        sys.stdout.flush()
+        return
+    with atomic_output(path) as temporary, open(temporary, "w") as stream:
+        yield stream
+
+
+def interpolate_file(args, progress: bool = True) -> None:
+    """``riemcubic interpolate KEYFRAMES -o OUT`` for one file, as `riemcubic.interpolate_files` runs it for each.
+
+    ``args`` holds the command's options, with ``keyframes`` one path; ``progress`` draws the
+    progress bar of the rows on stderr (a terminal only).
+    """
     from riemcubic.keyframe_files import read_times
-    from riemcubic.output_files import TableWriter, atomic_output, check_room, estimated_size, output_kind
+    from riemcubic.output_files import TableWriter, check_room, estimated_size, output_kind
     from riemcubic.progress import ProgressBar
     from riemcubic.trajectory import SampleTimes, evenly_spaced_times, given_times, rate_times, trajectory
 
-    kind = output_kind(args.output)
-    _not_an_input(args.output, {"keyframe file": args.keyframes, "times file": args.at})
+    if args.output == STDOUT:
+        kind = args.format or "csv"
+    else:
+        kind = output_kind(args.output)
+        if args.format not in (None, kind):
+            raise UsageError(f"interpolate: --format {args.format}, but -o {args.output} names a .{kind} file")
+        _not_an_input(args.output, {"keyframe file": args.keyframes, "times file": args.at})
     keyframes = _read(args)
     motion = trajectory(keyframes, args.bc, args.frame)
     start, end = float(keyframes.times[0]), float(keyframes.times[-1])
@@ -212,8 +298,9 @@ def _interpolate(args) -> int:
     # Rows at a few times across the span give the text per row, and so the size of the file.
     spread = np.linspace(0.0, end - start, 16)
     sample = motion.rows(SampleTimes(start + spread, spread))
-    check_room(args.output, count, estimated_size(motion.columns, kind, sample, count), args.force)
-    with atomic_output(args.output) as temporary, open(temporary, "w") as stream, ProgressBar(count, "interpolate") as bar:
+    if args.output != STDOUT:
+        check_room(args.output, count, estimated_size(motion.columns, kind, sample, count), args.force)
+    with _table_stream(args.output) as stream, ProgressBar(count if progress else 0, "interpolate") as bar:
         writer = TableWriter(stream, motion.columns, kind)
         last = None
         for times in chunks:
@@ -222,7 +309,6 @@ def _interpolate(args) -> int:
             last = rows[-1, 1:5]
             bar.advance(len(rows))
         writer.close()
-    return 0
 
 
 def _compare(args) -> int:
@@ -236,11 +322,11 @@ def _compare(args) -> int:
         picture_kind(args.plot, (".png", ".svg"))
     keyframes = _read(args)
     with ProgressBar(2, "compare") as bar:
-        spline = rotation_spline(keyframes)
+        spline = rotation_spline(keyframes, args.bc)
         bar.advance(1)
         entries = compare(spline, keyframes.rotations)
         bar.advance(1)
-    print(f"{keyframes.path}: {keyframes.times.size} keyframes on [{float(keyframes.times[0])!r}, {float(keyframes.times[-1])!r}] s\n")
+    print(f"{keyframes.path}: {keyframes.times.size} keyframes on [{float(keyframes.times[0]):.4g}, {float(keyframes.times[-1]):.4g}] s\n")
     print(format_table(entries))
     if args.plot:
         from riemcubic.plots import plot_comparison
@@ -279,8 +365,18 @@ def main(argv: list[str] | None = None) -> int:
         # the writer refuse with an error naming the keyframes.
         with warnings.catch_warnings(), _terminating_signals_unwind():
             warnings.simplefilter("ignore", RuntimeWarning)
-            args = build_parser().parse_args(argv)
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            if args.command is None:
+                parser.print_help(sys.stderr)
+                return 2
             return args.run(args)
+    except BrokenPipeError:
+        # Whatever read standard output stopped (`| head`): end quietly, as a writer killed by
+        # SIGPIPE would, and keep the interpreter's last flush of stdout from failing again.
+        with contextlib.suppress(OSError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + signal.SIGPIPE
     except (UsageError, ValueError, SolverError, OSError) as error:
         print(f"riemcubic: error: {error}", file=sys.stderr)
         return 2

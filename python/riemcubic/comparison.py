@@ -54,7 +54,7 @@ def format_table(entries: list[Entry], extra: dict[str, list[str]] | None = None
         rows.append(
             [entry.name]
             + [values[k] for values in extra.values()]
-            + [f"{_small(m.phi, '.6g')}{mark}", f"{_small(m.peak_acceleration, '.6g')}{mark}", _small(m.largest_jump, ".3g")]
+            + [f"{_small(m.phi, '.4g')}{mark}", f"{_small(m.peak_acceleration, '.4g')}{mark}", _small(m.largest_jump, ".3g")]
         )
     names = ["method", *header]
     widths = [max(len(str(row[i])) for row in [names, *rows]) for i in range(len(names))]
