@@ -176,3 +176,18 @@ def test_a_file_separated_otherwise_is_named_as_such(tmp_path, capsys, separator
     message = one_error_line(capsys)
     assert message.startswith(f"{keys}:1:1: the header is separated by {name}") and "comma-separated" in message
     assert not (tmp_path / "p.png").exists()
+
+
+def test_the_cores_numbers_print_to_four_digits(tmp_path, capsys, monkeypatch):
+    import riemcubic.trajectory
+    from riemcubic import SolverError
+
+    def failing(*args, **kwargs):  # the solver converges on any cheap data: its failure is simulated
+        raise SolverError("the Hermite solve on interval 1 did not converge (residual 1.7579564172570166e0)")
+
+    monkeypatch.setattr(riemcubic.trajectory, "RotationSpline", failing)
+    keys = write_keyframes(tmp_path / "1e3.csv", w=W)
+    assert run(["interpolate", keys, "-o", tmp_path / "out.csv", "--rate", "1"]) == 2
+    assert one_error_line(capsys).endswith("1e3.csv (keyframes on line 3 and 4): the Hermite solve on interval 1 did not converge (residual 1.758)")
+    assert run(["interpolate", keys, "-o", f"{tmp_path}/out/", "--rate", "1"]) == 2
+    assert one_error_line(capsys) == f"{keys} (keyframes on line 3 and 4): the Hermite solve on interval 1 did not converge (residual 1.758)"

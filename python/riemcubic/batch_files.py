@@ -156,13 +156,13 @@ def _planned(inputs, output_dir: str, format: str | None, options: dict) -> tupl
 
 def _run(job: _Job) -> FileResult:
     """Interpolate one file as ``riemcubic interpolate`` does; its error, if any, as a value."""
-    from riemcubic.cli import UsageError, interpolate_file
+    from riemcubic.cli import UsageError, interpolate_file, readable
 
     args = argparse.Namespace(keyframes=job.input, output=job.output, **job.options)
     try:
         interpolate_file(args, progress=False)
     except (UsageError, ValueError, SolverError, OSError) as error:
-        message = str(error)
+        message = readable(str(error))
         return FileResult(job.input, None, message if job.input in message else f"{job.input}: {message}")
     except Exception as error:  # a defect in riemcubic must not cost the other files their outputs
         return FileResult(job.input, None, f"{job.input}: unexpected {type(error).__name__}: {error}")

@@ -6,6 +6,7 @@ import argparse
 import contextlib
 import math
 import os
+import re
 import signal
 import sys
 import threading
@@ -53,6 +54,19 @@ Plots the angular velocity and acceleration of the spline through the keyframes 
 A free rigid body tumbling through the intermediate-axis flip; writes demo.png and demo.csv
 (its keyframes) in the current folder and prints how well each method recovers the motion.""",
 }
+
+
+CORE_NUMBER = re.compile(r"(?<![\w./-])-?\d+(?:\.\d+)?e-?(?:0|[1-9]\d*)(?![\w.])")
+"""A number as the compiled core writes it in messages, every digit of the double (``1.7579564172570166e0``).
+
+Python's own exponents always have a sign and two digits (``1e-05``, ``1e+16``), so numbers the
+package writes in full on purpose (times that must be told apart) do not match.
+"""
+
+
+def readable(message: str) -> str:
+    """``message`` with the core's numbers to 4 significant digits, for people."""
+    return CORE_NUMBER.sub(lambda number: f"{float(number[0]):.4g}", message)
 
 
 class UsageError(Exception):
@@ -378,7 +392,7 @@ def main(argv: list[str] | None = None) -> int:
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 128 + signal.SIGPIPE
     except (UsageError, ValueError, SolverError, OSError) as error:
-        print(f"riemcubic: error: {error}", file=sys.stderr)
+        print(f"riemcubic: error: {readable(str(error))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("riemcubic: interrupted", file=sys.stderr)
