@@ -191,3 +191,10 @@ def test_the_cores_numbers_print_to_four_digits(tmp_path, capsys, monkeypatch):
     assert one_error_line(capsys).endswith("1e3.csv (keyframes on line 3 and 4): the Hermite solve on interval 1 did not converge (residual 1.758)")
     assert run(["interpolate", keys, "-o", f"{tmp_path}/out/", "--rate", "1"]) == 2
     assert one_error_line(capsys) == f"{keys} (keyframes on line 3 and 4): the Hermite solve on interval 1 did not converge (residual 1.758)"
+
+
+def test_table_numbers_take_more_digits_only_to_tell_values_apart():
+    from riemcubic.comparison import _digits_that_tell_apart
+
+    assert _digits_that_tell_apart([20.5166, 20.5186, 23.8798, 1e-15]) == ["20.517", "20.519", "23.88", "< 1e-12"]
+    assert _digits_that_tell_apart([2.43199, 2.40472, 2.43199]) == ["2.432", "2.405", "2.432"]

@@ -43,18 +43,30 @@ def _small(value: float, spec: str) -> str:
     return "< 1e-12" if value < 1e-12 else format(value, spec)
 
 
+def _digits_that_tell_apart(values: list[float], least: int = 4, most: int = 10) -> list[str]:
+    """``values`` to ``least`` significant digits, or as many more as it takes for unequal values
+    to print unequal (so that a table still shows which of two close curves has the lower Phi)."""
+    resolved = {value if value >= 1e-12 else 0.0 for value in values}
+    for digits in range(least, most + 1):
+        texts = [_small(value, f".{digits}g") for value in values]
+        if len(set(texts)) == len(resolved):
+            break
+    return texts
+
+
 def format_table(entries: list[Entry], extra: dict[str, list[str]] | None = None) -> str:
     """A plain-text table: Phi, peak |w'|, largest knot jump of |w|, and ``extra`` columns first."""
     extra = extra or {}
     header = [*extra, "Phi (rad^2/s^3)", "peak |w'| (rad/s^2)", "max jump of w at a knot (rad/s)"]
+    phi = _digits_that_tell_apart([entry.metrics.phi for entry in entries])
+    peak = _digits_that_tell_apart([entry.metrics.peak_acceleration for entry in entries])
     rows = []
     for k, entry in enumerate(entries):
-        m = entry.metrics
         mark = "" if entry.smooth else " *"
         rows.append(
             [entry.name]
             + [values[k] for values in extra.values()]
-            + [f"{_small(m.phi, '.4g')}{mark}", f"{_small(m.peak_acceleration, '.4g')}{mark}", _small(m.largest_jump, ".3g")]
+            + [f"{phi[k]}{mark}", f"{peak[k]}{mark}", _small(entry.metrics.largest_jump, ".3g")]
         )
     names = ["method", *header]
     widths = [max(len(str(row[i])) for row in [names, *rows]) for i in range(len(names))]
