@@ -33,24 +33,35 @@ def python_snippets(markdown: str) -> list[str]:
     return re.findall(r"```python\n(.*?)```", markdown, flags=re.DOTALL)
 
 
-@pytest.mark.parametrize("index", range(len(python_snippets((ROOT / "README.md").read_text()))))
-def test_each_readme_snippet_runs_on_its_own(index):
-    snippet = python_snippets((ROOT / "README.md").read_text())[index]
-    exec(compile(snippet, f"README.md snippet {index}", "exec"), {"__name__": f"readme_{index}"})
+SNIPPET_PAGES = ["README.md", "docs/smoothing.md"]
+
+
+@pytest.mark.parametrize(
+    "page, index",
+    [(page, i) for page in SNIPPET_PAGES for i in range(len(python_snippets((ROOT / page).read_text())))],
+)
+def test_each_snippet_runs_on_its_own(page, index):
+    snippet = python_snippets((ROOT / page).read_text())[index]
+    exec(compile(snippet, f"{page} snippet {index}", "exec"), {"__name__": f"snippet_{index}"})
 
 
 NUMBER = re.compile(r"-?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
 
 
-def test_the_reduced_equation_page_quotes_what_its_example_prints():
+@pytest.mark.parametrize(
+    "page, example, before",
+    [
+        ("reduced-equation.md", "reduced_equation.py", "which prints"),
+        ("smoothing.md", "smoothing_demo.py", "at 4001\ntimes:"),
+    ],
+)
+def test_the_docs_quote_what_their_examples_print(page, example, before):
     """The same lines with the same numbers; values at rounding level (below 1e-9) need only
     stay there, since their last digits depend on the machine's libraries."""
-    page = (ROOT / "docs" / "reduced-equation.md").read_text()
-    quoted = re.search(r"which prints\n\n((?:    .*\n)+)", page).group(1)
+    text = (ROOT / "docs" / page).read_text()
+    quoted = re.search(re.escape(before) + r"\n\n((?:    .*\n)+)", text).group(1)
     quoted_lines = [line[4:] for line in quoted.splitlines()]
-    run = subprocess.run(
-        [sys.executable, str(ROOT / "examples" / "reduced_equation.py")], capture_output=True, text=True, check=True
-    )
+    run = subprocess.run([sys.executable, str(ROOT / "examples" / example)], capture_output=True, text=True, check=True)
     printed_lines = run.stdout.splitlines()
     assert [NUMBER.sub("#", line) for line in printed_lines] == [NUMBER.sub("#", line) for line in quoted_lines]
     for printed, quoted in zip(printed_lines, quoted_lines):
