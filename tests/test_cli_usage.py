@@ -4,8 +4,10 @@ errors that show what the file has."""
 
 import os
 import re
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 from cli_files import ROTATIONS, TIMES, W, csv_text, keyframe_columns, write_keyframes
@@ -198,3 +200,25 @@ def test_table_numbers_take_more_digits_only_to_tell_values_apart():
 
     assert _digits_that_tell_apart([20.5166, 20.5186, 23.8798, 1e-15]) == ["20.517", "20.519", "23.88", "< 1e-12"]
     assert _digits_that_tell_apart([2.43199, 2.40472, 2.43199]) == ["2.432", "2.405", "2.432"]
+
+
+@pytest.mark.parametrize("number, to", [(signal.SIGINT, "group"), (signal.SIGTERM, "command")])
+def test_stopping_many_files_leaves_no_temporary_file(tmp_path, clips, number, to):
+    (walk, wave), bad = clips
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "riemcubic", "interpolate", walk, wave, "-o", f"{out}/", "--samples", "5000000", "--workers", "2"]
+    # A session of its own, to signal the workers with the command as a terminal or a service manager does.
+    process = subprocess.Popen(command, stderr=subprocess.PIPE, start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        # Millions of rows: writing lasts far longer than this loop takes to see the files.
+        while not (out.exists() and any(name.endswith(".part.csv") for name in os.listdir(out))):
+            assert process.poll() is None, process.stderr.read()
+            time.sleep(0.01)
+        os.killpg(process.pid, number) if to == "group" else process.send_signal(number)
+        assert process.wait(timeout=60) == (130 if number == signal.SIGINT else 128 + number)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+    stopped = "interrupted" if number == signal.SIGINT else f"stopped by {signal.Signals(number).name}"
+    assert process.stderr.read().decode() == f"riemcubic: {stopped}\n"
+    assert os.listdir(out) == []

@@ -13,6 +13,7 @@ import glob
 import multiprocessing
 import operator
 import os
+import signal
 from dataclasses import dataclass
 from typing import Iterable, Iterator, Sequence, Union
 
@@ -169,6 +170,58 @@ def _run(job: _Job) -> FileResult:
     return FileResult(job.input, job.output, None)
 
 
+STOPPING = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+"""Signals that stop a worker process: Ctrl-C reaches it with the command, SIGTERM and SIGHUP
+from a service manager or the command itself."""
+_writing = False
+"""In a worker process: whether a file is being interpolated."""
+_stopping = False
+"""In a worker process: whether a stop signal has come."""
+
+
+class _Stopped(BaseException):
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _stop_worker(signum, frame):
+    global _stopping
+    # A second signal (Ctrl-C reaches the worker, then the command stops it) must not interrupt
+    # the clean-up. Not by SIG_IGN: a signal already caught would then raise OSError anywhere.
+    if _stopping:
+        return
+    _stopping = True
+    if _writing:
+        raise _Stopped(signum)  # unwinds through atomic_output, which removes the partial file
+    os._exit(128 + signum)
+
+
+def _start_worker() -> None:
+    for number in STOPPING:
+        signal.signal(number, _stop_worker)
+
+
+def _run_in_worker(job: _Job) -> FileResult:
+    """`_run` in a worker process, which a stop ends quietly, without a traceback or a partial file.
+
+    The command that waits for the worker reports the stop; the pool's own loop would print a
+    traceback for a KeyboardInterrupt.
+    """
+    global _writing
+    try:
+        _writing = True
+        return _run(job)
+    except _Stopped as stop:
+        os._exit(128 + stop.signum)
+    finally:
+        _writing = False
+
+
+def _worker_lost(job: _Job) -> FileResult:
+    return FileResult(job.input, None, f"{job.input}: the worker process interpolating it ended unexpectedly (killed, or out of memory?)")
+
+
 def _completed_locally(jobs: Sequence[_Job], workers: int) -> Iterator[tuple[int, FileResult]]:
     if workers == 1 or len(jobs) <= 1:
         for index, job in enumerate(jobs):
@@ -178,11 +231,22 @@ def _completed_locally(jobs: Sequence[_Job], workers: int) -> Iterator[tuple[int
     # would take turns. Spawned rather than forked, so that no worker inherits a lock held by
     # another thread of this process (the Rust core's thread pool, a caller's threads).
     context = multiprocessing.get_context("spawn")
-    executor = concurrent.futures.ProcessPoolExecutor(min(workers, len(jobs)), mp_context=context)
+    executor = concurrent.futures.ProcessPoolExecutor(min(workers, len(jobs)), mp_context=context, initializer=_start_worker)
     try:
-        futures = {executor.submit(_run, job): index for index, job in enumerate(jobs)}
+        futures = {executor.submit(_run_in_worker, job): index for index, job in enumerate(jobs)}
         for future in concurrent.futures.as_completed(futures):
-            yield futures[future], future.result()
+            index = futures[future]
+            try:
+                yield index, future.result()
+            except concurrent.futures.process.BrokenProcessPool:
+                yield index, _worker_lost(jobs[index])
+    except BaseException:
+        # Stopped (Ctrl-C, SIGTERM, an error here): the workers stop too, each removing the
+        # file it was writing, rather than finishing files nobody waits for.
+        processes = getattr(executor, "_processes", None) or {}  # the pool's own: it has no public way to stop them
+        for process in list(processes.values()):
+            process.terminate()
+        raise
     finally:
         executor.shutdown(wait=True, cancel_futures=True)
 
