@@ -213,7 +213,7 @@ def files(tmp_path):
         (["interpolate", "{d}/good_w.csv", "-o", "{out}", "--rate", "1", "--bc", "natural"], "does not use the wx,wy,wz columns"),
         (["interpolate", "{d}/good.csv", "-o", "{out}", "--rate", "1", "--bc", "periodic"], "{d}/good.csv: periodic ends need"),
         (["plot", "{d}/good.csv", "-o", "{d}/p.jpg"], "{d}/p.jpg: cannot tell the picture format"),
-        (["compare", "{d}/good.csv", "--plot", "{d}/p.html"], "{d}/p.html: cannot tell the picture format"),
+        (["compare", "{d}/good.csv", "--plot", "{d}/p.jpg"], "{d}/p.jpg: cannot tell the picture format"),
         (["compare", "{d}/bad_cell.csv"], "{d}/bad_cell.csv:3:5:"),
         (["frobnicate"], "argument COMMAND: invalid choice"),
     ],

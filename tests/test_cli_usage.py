@@ -4,6 +4,7 @@ errors that show what the file has."""
 
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -12,6 +13,7 @@ import time
 import pytest
 from cli_files import ROTATIONS, TIMES, W, csv_text, keyframe_columns, write_keyframes
 from scipy.spatial.transform import Rotation
+from test_plots import load_in_chromium
 
 from riemcubic.cli import main
 
@@ -222,3 +224,16 @@ def test_stopping_many_files_leaves_no_temporary_file(tmp_path, clips, number, t
     stopped = "interrupted" if number == signal.SIGINT else f"stopped by {signal.Signals(number).name}"
     assert process.stderr.read().decode() == f"riemcubic: {stopped}\n"
     assert os.listdir(out) == []
+
+
+def test_compare_draws_an_interactive_page_that_loads(tmp_path, capsys):
+    pytest.importorskip("plotly")
+    browser = shutil.which("chromium") or shutil.which("chromium-browser")
+    keys = write_keyframes(tmp_path / "keys.csv")
+    page = tmp_path / "compare.html"
+    assert run(["compare", keys, "--plot", page]) == 0
+    assert "SLERP (piecewise): impulse in w'" in page.read_text()
+    if browser is None:
+        pytest.skip("headless Chromium is not installed (Debian package 'chromium')")
+    errors, plots, svgs, _ = load_in_chromium(browser, page, tmp_path)
+    assert errors == [] and plots == 1 and svgs >= 1

@@ -180,6 +180,8 @@ _stopping = False
 
 
 class _Stopped(BaseException):
+    """A stop signal in a worker process, raised where it is so that it unwinds."""
+
     def __init__(self, signum: int):
         super().__init__(signum)
         self.signum = signum
@@ -237,9 +239,10 @@ def _completed_locally(jobs: Sequence[_Job], workers: int) -> Iterator[tuple[int
         for future in concurrent.futures.as_completed(futures):
             index = futures[future]
             try:
-                yield index, future.result()
+                result = future.result()
             except concurrent.futures.process.BrokenProcessPool:
-                yield index, _worker_lost(jobs[index])
+                result = _worker_lost(jobs[index])
+            yield index, result
     except BaseException:
         # Stopped (Ctrl-C, SIGTERM, an error here): the workers stop too, each removing the
         # file it was writing, rather than finishing files nobody waits for.

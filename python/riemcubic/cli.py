@@ -206,7 +206,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     compare = command("compare", "compare riemcubic with scipy's RotationSpline, SLERP and SQUAD on keyframes")
     _keyframe_options(compare)
-    compare.add_argument("--plot", metavar="FILE", help="also draw |w| and |w'| against time (.png or .svg)")
+    compare.add_argument("--plot", metavar="FILE", help="also draw |w| and |w'| against time (.png, .svg or interactive .html)")
     compare.set_defaults(run=_compare)
 
     plot = command("plot", "draw the motion through keyframes: .png, .svg or interactive .html")
@@ -333,7 +333,7 @@ def _compare(args) -> int:
     if args.plot:
         from riemcubic.plots import picture_kind
 
-        picture_kind(args.plot, (".png", ".svg"))
+        picture_kind(args.plot)
     keyframes = _read(args)
     with ProgressBar(2, "compare") as bar:
         spline = rotation_spline(keyframes, args.bc)

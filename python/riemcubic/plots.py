@@ -264,8 +264,38 @@ def _plot_motion_html(s: MotionSamples, path: str, title: str) -> None:
 
 def plot_comparison(entries, knots: np.ndarray, path: str, title: str) -> None:
     """|w| and |w'| against time for each compared curve, knots marked, and any curve's impulses at the knots."""
-    picture_kind(path, (".png", ".svg"))
-    save_figure(comparison_figure(entries, knots, title), path)
+    if picture_kind(path) == ".html":
+        _plot_comparison_html(entries, knots, path, title)
+    else:
+        save_figure(comparison_figure(entries, knots, title), path)
+
+
+def _plot_comparison_html(entries, knots: np.ndarray, path: str, title: str) -> None:
+    """`comparison_figure`'s panels, interactive: |w|, |w'| (dotted between keyframes where w jumps) and the impulses."""
+    from matplotlib.colors import to_hex
+
+    go, make_subplots = _plotly()
+    impulsive = _impulsive(entries, knots)
+    titles = ["angular speed |w| (rad/s)", "angular acceleration |w'| (rad/s<sup>2</sup>)"]
+    if impulsive:
+        titles.append("where w jumps at a keyframe, w' there is an impulse (a Dirac delta) of the jump's size: |w(t+) - w(t-)| (rad/s)")
+    figure = make_subplots(rows=len(titles), cols=1, shared_xaxes=True, subplot_titles=titles)
+    colours = {name: to_hex(colour) for name, colour in method_colours(entries).items()}
+    for entry in entries:
+        m, line = entry.metrics, {"color": colours[entry.name]}
+        figure.add_trace(go.Scatter(x=m.t, y=m.speed, name=entry.name, legendgroup=entry.name, line=line), 1, 1)
+        dotted = {} if entry.smooth else {"dash": "dot"}
+        figure.add_trace(go.Scatter(x=m.t, y=m.acceleration, name=f"{entry.name}: |w'|", legendgroup=entry.name, showlegend=False, line={**line, **dotted}), 2, 1)
+    for entry in impulsive:
+        figure.add_trace(go.Bar(x=knots[1:-1], y=entry.metrics.knot_jumps, name=f"{entry.name}: impulse in w'", marker={"color": colours[entry.name]}, width=0.3 * float(np.diff(knots).min())), 3, 1)
+    # The keyframe times as faint lines behind each panel, all at once (add_vline per line is slow).
+    axes = [("x", "y")] + [(f"x{row}", f"y{row}") for row in range(2, len(titles) + 1)]
+    lines = {"type": "line", "y0": 0, "y1": 1, "line": {"color": "#e0e0e0", "width": 1}, "layer": "below"}
+    figure.update_layout(shapes=[dict(lines, x0=float(t), x1=float(t), xref=x, yref=f"{y} domain") for x, y in axes for t in knots])
+    figure.update_xaxes(title_text=TIME_LABEL, row=len(titles), col=1)
+    figure.update_layout(title=title, height=300 * len(titles))
+    with atomic_output(path) as temporary:
+        figure.write_html(temporary, include_plotlyjs=True, full_html=True)
 
 
 def comparison_figure(entries, knots: np.ndarray, title: str):
