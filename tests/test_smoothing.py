@@ -129,7 +129,6 @@ def _least_squares_geodesic(t, q):
     return Rotation.from_rotvec(best.x[:3]), best.x[3:], tm
 
 
-@pytest.mark.xfail(strict=True, reason="large lam: the iteration from the data does not converge yet (needs continuation in lam)")
 def test_large_lam_gives_the_least_squares_geodesic():
     t, q = noisy_rotations(10, 0.1)
     x0, xi, tm = _least_squares_geodesic(t, q)
@@ -139,7 +138,6 @@ def test_large_lam_gives_the_least_squares_geodesic():
     assert gaps[1] < 1e-4 and gaps[1] < 0.03 * gaps[0]
 
 
-@pytest.mark.xfail(strict=True, reason="large lam: the iteration from the data does not converge yet (needs continuation in lam)")
 def test_sphere_large_lam_gives_the_least_squares_great_circle():
     rng = np.random.default_rng(RNG_SEED)
     t = np.linspace(0, 1, 9)

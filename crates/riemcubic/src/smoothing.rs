@@ -21,6 +21,7 @@ use crate::ambient::manifold::{Euclidean, Manifold};
 use crate::ambient::spline::ManifoldSpline;
 use crate::error::{Error, Result};
 use crate::numerics::block_tridiagonal::BlockTridiagonal;
+use crate::numerics::continuation::continuation;
 use crate::pose::PoseSpline;
 use crate::so3::spline::RotationSpline;
 use crate::validate;
@@ -34,6 +35,12 @@ const ACCEPT: f64 = 1e-10;
 const FLOOR: f64 = 1e-9;
 const MAX_ITERATIONS: usize = 60;
 const MAX_HALVINGS: usize = 12;
+/// A solve gives up when `STALL` iterations have not lowered its largest relative residual
+/// by `STALL_RATIO`.
+const STALL: usize = 6;
+const STALL_RATIO: f64 = 0.5;
+/// The largest move of a knot in one step, in chords of the data.
+const REACH: f64 = 4.0;
 
 /// One interval's covariant acceleration and jerk at its start (in the first knot's tangent
 /// coordinates) and at its end (in the second knot's), in unscaled time.
@@ -365,13 +372,15 @@ const MODEL_CONTRACTION: f64 = 0.1;
 /// The Krylov solve of a Newton step: its relative tolerance and its number of products.
 const KRYLOV_TOLERANCE: f64 = 1e-3;
 const KRYLOV_PRODUCTS: usize = 12;
-/// The largest coordinate change of a finite-difference product.
-const DIFFERENCE_STEP: f64 = 1e-7;
+/// The largest coordinate change of a central-difference product: its error is of the step's
+/// square, where a forward difference's first-order error swamps the nearly singular directions
+/// of a large `lam` (the residual then stalls near 1e-9).
+const DIFFERENCE_STEP: f64 = 1e-5;
 
 /// The smoothing spline of `data` at the (checked) `times`, with `lam > 0` and the (checked)
-/// `weights`. Steps from the model Jacobian `M` while they contract well (on `R^n` the first is
-/// exact); then inexact Newton steps, `J M^-1 y = -r` by GMRES with `J` applied by finite
-/// differences of the exact residuals, each step kept only if it lowers the residuals.
+/// `weights`: [`solve`] from the data; where that fails (a large `lam`, whose model is nearly
+/// singular), continuation in `lam` from a smaller one that the data start solves, each solution
+/// the start of the next, in geometric steps that shrink after a failure.
 pub(crate) fn fit<S: Space>(
     space: &S,
     times: &[f64],
@@ -380,24 +389,106 @@ pub(crate) fn fit<S: Space>(
     lam: f64,
 ) -> Result<Fit<S>> {
     let d = space.dimension();
+    let from_data = || (data.to_vec(), vec![DVector::zeros(d); times.len()]);
+    let direct = match solve(space, times, data, weights, lam, from_data()) {
+        Ok(it) => return Ok(it.into_fit()),
+        Err(error) => error,
+    };
+    let mut low = lam;
+    let mut solved = loop {
+        low *= LAM_DESCENT;
+        if low < lam * LAM_RANGE {
+            return Err(direct);
+        }
+        if let Ok(it) = solve(space, times, data, weights, low, from_data()) {
+            break it;
+        }
+    };
+    let reached = continuation(FIRST_STEP, MAX_STEP, MIN_STEP, |_, next| {
+        let start = (solved.points.clone(), solved.velocities.clone());
+        let at = low * (lam / low).powf(next);
+        solve(space, times, data, weights, at, start)
+            .map(|it| solved = it)
+            .is_ok()
+    });
+    if reached {
+        Ok(solved.into_fit())
+    } else {
+        Err(direct)
+    }
+}
+
+/// The factor between the `lam` tried from the data when the given one fails, and the
+/// smallest of them relative to the given one.
+const LAM_DESCENT: f64 = 0.01;
+const LAM_RANGE: f64 = 1e-12;
+/// First, largest and smallest steps of the continuation, as fractions of `log(lam / low)`.
+const FIRST_STEP: f64 = 0.25;
+const MAX_STEP: f64 = 0.5;
+const MIN_STEP: f64 = 1e-3;
+
+/// The conditions at `lam` solved from `start` (knot points and velocities). Steps from the
+/// model Jacobian `M` while they contract well (on `R^n` the first is exact); then inexact
+/// Newton steps, `J M^-1 y = -r` by GMRES with `J` applied by central differences of the exact
+/// residuals, each step kept only if it lowers the residuals.
+fn solve<S: Space>(
+    space: &S,
+    times: &[f64],
+    data: &[S::Point],
+    weights: &[f64],
+    lam: f64,
+    start: (Vec<S::Point>, Vec<DVector<f64>>),
+) -> Result<Iterate<S>> {
+    let d = space.dimension();
     let n = times.len() - 1;
     let coupling: Vec<f64> = weights.iter().map(|w| w / lam).collect();
     let evaluate =
         |(points, velocities)| iterate(space, times, data, &coupling, points, velocities);
-    let mut it = evaluate((data.to_vec(), vec![DVector::zeros(d); n + 1]))?;
+    let mut it = evaluate(start)?;
+    // The shortest interval at each knot, and the longest chord of the data: no step moves a
+    // knot by more than `REACH` chords (nor its velocity by more than that over its interval),
+    // which keeps the Hermite solves of a far-off model step (a large `lam` leaves the model
+    // nearly singular) from running on wild end data.
+    let spacing: Vec<f64> = (0..=n)
+        .map(|k| {
+            let before = if k > 0 {
+                times[k] - times[k - 1]
+            } else {
+                f64::INFINITY
+            };
+            let after = if k < n {
+                times[k + 1] - times[k]
+            } else {
+                f64::INFINITY
+            };
+            before.min(after)
+        })
+        .collect();
+    let reach = data
+        .windows(2)
+        .filter_map(|pair| space.log(&pair[0], &pair[1]))
+        .map(|l| l.amax())
+        .fold(f64::MIN_POSITIVE, f64::max);
     let mut krylov = false;
+    let mut history = Vec::with_capacity(MAX_ITERATIONS);
     for _ in 0..MAX_ITERATIONS {
         let (worst, relative) = it.conditions.worst();
-        let transports: Vec<DMatrix<f64>> = (0..n)
-            .map(|k| space.transport(&it.points[k], &it.points[k + 1]))
-            .collect();
         if relative <= ACCEPT {
-            return Ok(it.into_fit());
+            return Ok(it);
         }
         let failed = Error::SmoothingFailed {
             knot: worst,
             residual: relative,
         };
+        // Crawling steps mean a start too far for these steps: the caller's continuation in
+        // `lam` then takes shorter ones.
+        if history.len() >= STALL && relative > STALL_RATIO * history[history.len() - STALL] {
+            return Err(failed);
+        }
+        history.push(relative);
+        let transports: Vec<DMatrix<f64>> = (0..n)
+            .map(|k| space.transport(&it.points[k], &it.points[k + 1]))
+            .collect();
         let model = system(times, &transports, &coupling, d)
             .factor(false)
             .ok_or(failed.clone())?;
@@ -407,8 +498,12 @@ pub(crate) fn fit<S: Space>(
             let product = |u: &DVector<f64>| {
                 let p = precondition(u)?;
                 let eps = DIFFERENCE_STEP / p.amax().max(1e-300);
-                let moved = evaluate(it.moved(space, &split(&(&p * eps), 2 * d))).ok()?;
-                Some((flatten(&moved.conditions.residuals) - &r) / eps)
+                let ahead = evaluate(it.moved(space, &split(&(&p * eps), 2 * d))).ok()?;
+                let behind = evaluate(it.moved(space, &split(&(&p * -eps), 2 * d))).ok()?;
+                Some(
+                    (flatten(&ahead.conditions.residuals) - flatten(&behind.conditions.residuals))
+                        / (2.0 * eps),
+                )
             };
             gmres(product, &-&r, KRYLOV_TOLERANCE, KRYLOV_PRODUCTS).and_then(|y| precondition(&y))
         } else {
@@ -418,7 +513,15 @@ pub(crate) fn fit<S: Space>(
         .ok_or(failed.clone())?;
         let step = split(&step, 2 * d);
         let merit = it.conditions.merit();
-        let mut fraction = 1.0;
+        let mut fraction = step
+            .iter()
+            .enumerate()
+            .map(|(k, s)| {
+                let h = spacing[k];
+                let far = s.rows(0, d).amax().max(h * s.rows(d, d).amax());
+                (REACH * reach / far).min(1.0)
+            })
+            .fold(1.0, f64::min);
         let mut next = None;
         for _ in 0..MAX_HALVINGS {
             let scaled: Vec<DVector<f64>> = step.iter().map(|s| s * fraction).collect();
@@ -438,7 +541,7 @@ pub(crate) fn fit<S: Space>(
                 krylov |= next.conditions.worst().1 > MODEL_CONTRACTION * relative;
                 it = next;
             }
-            None if relative <= FLOOR => return Ok(it.into_fit()),
+            None if relative <= FLOOR => return Ok(it),
             None if !krylov => krylov = true,
             None => return Err(failed),
         }
@@ -602,7 +705,7 @@ mod tests {
     fn rotation_smoothing_meets_its_conditions() {
         let (times, vectors) = noisy(40, 0.05);
         let q: Vec<UnitQuaternion<f64>> = vectors.iter().map(so3::exp).collect();
-        for lam in [1e-4, 1e-2, 1.0] {
+        for lam in [1e-4, 1e-2, 1.0, 1e4] {
             let s = RotationSpline::smooth(&times, &q, lam, None).unwrap();
             let worst = rotation_conditions(&s, &times, &q);
             assert!(worst < 1e-9, "lam {lam}: {worst}");
