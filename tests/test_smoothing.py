@@ -4,6 +4,7 @@ samples, the limits lam -> 0 and lam -> infinity, bad input, pickling."""
 from __future__ import annotations
 
 import pickle
+from unittest import mock
 
 import numpy as np
 import pytest
@@ -201,3 +202,50 @@ def test_bad_input_names_the_argument(kwargs, match):
     points = q.apply([0.0, 0.0, 1.0])
     with pytest.raises(ValueError, match=match):
         ManifoldSpline(Sphere(2), t, points, **kwargs)
+
+
+def _scipys_gcv_lam(t, y, w):
+    """The lam scipy's make_smoothing_spline(lam=None) chooses (its GCV search, spied on)."""
+    import scipy.interpolate._bsplines as bsplines
+
+    search = bsplines._compute_optimal_gcv_parameter
+    chosen = []
+    with mock.patch.object(bsplines, "_compute_optimal_gcv_parameter", lambda *a: chosen.append(search(*a)) or chosen[-1]):
+        make_smoothing_spline(t, y, w=w)
+    return float(chosen[0])
+
+
+@pytest.mark.parametrize("weighted", [False, True])
+def test_gcv_chooses_scipys_lam_on_the_line_and_on_scaled_copies_in_r3(weighted):
+    rng = np.random.default_rng(RNG_SEED)
+    t = np.sort(rng.uniform(0, 3, 40))
+    y = np.sin(2 * t) + 0.2 * rng.normal(size=40)
+    w = rng.uniform(0.2, 2.0, 40) if weighted else None
+    theirs = _scipys_gcv_lam(t, y, w)
+    xatol = 1e-5  # minimize_scalar's bounded search tolerance, scipy's default
+    line = ManifoldSpline(Euclidean(1), t, y[:, None], smoothing="gcv", weights=w)
+    assert abs(line.smoothing - theirs) < xatol, (line.smoothing, theirs)
+    # One lam for R^3: the coordinates' scores summed over a common tr(A) / (N d), whose
+    # minimiser for copies of one signal at any scale is that signal's.
+    space = ManifoldSpline(Euclidean(3), t, np.outer(y, [1.0, -2.0, 0.5]), smoothing="gcv", weights=w)
+    assert abs(space.smoothing - theirs) < xatol, (space.smoothing, theirs)
+    # Negative control: another signal chooses another lam.
+    other = ManifoldSpline(Euclidean(1), t, (y + np.sin(9 * t))[:, None], smoothing="gcv", weights=w)
+    assert abs(other.smoothing - theirs) > 100 * xatol
+
+
+def test_gcv_on_so3_beats_interpolation_on_a_smooth_noisy_motion():
+    n = 30
+    t = np.linspace(0.0, 2.0, n)
+    rng = np.random.default_rng(RNG_SEED)
+    truth = lambda s: Rotation.from_rotvec(np.stack([0.8 * s, np.sin(1.3 * s), 0.3 * s**2], axis=1))
+    q = truth(t) * Rotation.from_rotvec(0.05 * rng.normal(size=(n, 3)))
+    spline = RotationSpline(t, q, smoothing="gcv")
+    assert np.isfinite(spline.smoothing) and 0 < spline.smoothing < n
+    s = np.linspace(t[0], t[-1], 801)
+    error = lambda curve: np.sqrt(np.mean((curve(s).inv() * truth(s)).magnitude() ** 2))
+    smoothed, interpolated = error(spline), error(RotationSpline(t, q))
+    assert smoothed < 0.7 * interpolated, (smoothed, interpolated)
+    assert spline.kind == "smoothing" and np.allclose(
+        spline.residuals(), RotationSpline(t, q, smoothing=spline.smoothing).residuals(), atol=1e-12
+    )

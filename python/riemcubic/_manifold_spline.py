@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from riemcubic import _validation as check
-from riemcubic._smoothing import Smoothable
+from riemcubic._smoothing import Smoothable, fit
 from riemcubic._core import ManifoldSplineCore
 
 BOUNDARY_CONDITIONS = ("natural", "clamped", "periodic")
@@ -171,8 +171,15 @@ class ManifoldSpline(Smoothable):
         span (on `Euclidean` space, the end cubic polynomials). False: NaN rows. "periodic":
         times wrap with period ``times[-1] - times[0]``. "raise": a ``ValueError`` naming the
         first such time. Default: "periodic" for ``bc="periodic"``, else True.
-    smoothing : float, optional
+    smoothing : float or "gcv", optional
         The smoothing parameter ``lam > 0`` (scipy's ``lam``). Default None: interpolate.
+        ``"gcv"``: the ``lam`` that generalised cross-validation chooses, scipy's criterion and
+        search (``make_smoothing_spline`` with ``lam=None``): the minimum over ``0 < lam < N``
+        (bounded Brent) of ``(sum_i d_i^2 / N) / (1 - tr(A) / (N d))^2``, ``d_i`` the residuals,
+        ``A`` the influence matrix and ``d`` the dimension. On ``Euclidean(1)`` exactly scipy's; on
+        ``Euclidean(n)`` the coordinates' scores summed (one ``lam`` for all); on a curved
+        space ``tr(A)`` is that of the conditions linearised at the solution (an estimate); ``smoothing`` is then the
+        ``lam`` chosen.
     weights : array_like, shape (N,), optional
         The weights ``w_i >= 0`` of the points, with ``smoothing`` (default all ones; at least
         two positive).
@@ -244,7 +251,12 @@ class ManifoldSpline(Smoothable):
         self._residuals = None
         if self._smoothing is not None:
             w = check.weights(weights, t.size)
-            self._core, self._residuals = ManifoldSplineCore.smooth(*space, t, x, self._smoothing, bool(project), w)
+            self._core, self._residuals, self._smoothing = fit(
+                lambda lam: ManifoldSplineCore.smooth(*space, t, x, lam, bool(project), w),
+                self._smoothing,
+                t.size,
+                manifold.dimension,
+            )
             self._kind = "smoothing"
             return
         if bc not in BOUNDARY_CONDITIONS:

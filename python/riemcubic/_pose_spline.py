@@ -9,6 +9,7 @@ from scipy.spatial.transform import Rotation
 from riemcubic import _validation as check
 from riemcubic._core import PoseSplineCore
 from riemcubic._manifold_spline import Euclidean, ManifoldSpline
+from riemcubic._smoothing import fit
 from riemcubic._rotation_spline import BOUNDARY_CONDITIONS, RotationSpline
 
 #: scipy's ``RigidTransform`` where the installed scipy has it (1.16 on), else ``None``.
@@ -52,11 +53,17 @@ class PoseSpline:
         ``(start, end)`` velocities for ``bc="clamped"``.
     frame : {"body", "spatial"}, optional
         Frame of the given angular velocities. Default "body".
-    smoothing : float, optional
+    smoothing : float or "gcv", optional
         The smoothing parameter ``lam > 0``: the smoothing spline minimises
         ``sum_i w_i (|p(t_i) - p_i|^2 / L^2 + angle_i^2) + lam Phi``, which splits into
         ``make_smoothing_spline`` of the positions and the `RotationSpline` smoothing spline of
         the orientations with the same ``lam`` (``L`` cancels). Default None: interpolate.
+        ``"gcv"``: the ``lam`` that generalised cross-validation chooses, scipy's criterion and
+        search (``make_smoothing_spline`` with ``lam=None``): the minimum over ``0 < lam < N``
+        (bounded Brent) of ``(sum_i d_i^2 / N) / (1 - tr(A) / (N d))^2``, ``d_i`` the residuals,
+        ``A`` the influence matrix and ``d`` the dimension (6), with
+        ``d_i^2 = |p(t_i) - p_i|^2 / L^2 + angle_i^2`` and ``tr(A)`` the positions' plus the
+        orientations' (linearised at the solution); ``smoothing`` is then the ``lam`` chosen.
     weights : array_like, shape (N,), optional
         The weights ``w_i >= 0`` of the poses, with ``smoothing``.
     extrapolate : bool or {"periodic", "raise"}, optional
@@ -134,7 +141,16 @@ class PoseSpline:
         self._residuals = None
         if self._smoothing is not None:
             w = check.weights(weights, t.size)
-            self._core, self._residuals = PoseSplineCore.smooth(t, p, quats, self._smoothing, scale, w)
+            # The pose metric's squared distance: |dp|^2 / L^2 + angle^2.
+            n = t.size
+            metric = np.concatenate([np.full(n, scale**-2), np.ones(n)])
+            self._core, self._residuals, self._smoothing = fit(
+                lambda lam: PoseSplineCore.smooth(t, p, quats, lam, scale, w),
+                self._smoothing,
+                n,
+                6,
+                lambda r: metric * r**2,
+            )
             self._kind = "smoothing"
             return
         if (linear_velocities is None) != (angular_velocities is None):

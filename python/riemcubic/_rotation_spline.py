@@ -6,7 +6,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from riemcubic import _validation as check
-from riemcubic._smoothing import Smoothable
+from riemcubic._smoothing import Smoothable, fit
 from riemcubic._core import RotationSplineCore
 
 BOUNDARY_CONDITIONS = ("natural", "clamped", "periodic")
@@ -48,10 +48,16 @@ class RotationSpline(Smoothable):
         ``rotations[0] == rotations[-1]`` to 1e-12 rad.
     end_angular_velocities : tuple of two array_like of shape (3,), optional
         ``(w_start, w_end)`` in rad/s, for ``bc="clamped"``.
-    smoothing : float, optional
+    smoothing : float or "gcv", optional
         The smoothing parameter ``lam > 0`` (s^3, as scipy's ``lam``). Default None: interpolate.
         Small ``lam`` approaches the natural interpolating spline, large ``lam`` the
         least-squares geodesic.
+        ``"gcv"``: the ``lam`` that generalised cross-validation chooses, scipy's criterion and
+        search (``make_smoothing_spline`` with ``lam=None``): the minimum over ``0 < lam < N``
+        (bounded Brent) of ``(sum_i d_i^2 / N) / (1 - tr(A) / (N d))^2``, ``d_i`` the residuals,
+        ``A`` the influence matrix and ``d`` the dimension (3). ``tr(A)`` is that of the conditions linearised at
+        the solution (an estimate on this curved space); ``smoothing`` is then the
+        ``lam`` chosen.
     weights : array_like, shape (N,), optional
         The weights ``w_i >= 0`` of the keyframes, with ``smoothing`` (default all ones; at
         least two positive).
@@ -139,7 +145,9 @@ class RotationSpline(Smoothable):
         self._rotations = rots
         if self._smoothing is not None:
             w = check.weights(weights, t.size)
-            self._core, self._residuals = RotationSplineCore.smooth(t, quats, self._smoothing, w, workers=workers)
+            self._core, self._residuals, self._smoothing = fit(
+                lambda lam: RotationSplineCore.smooth(t, quats, lam, w, workers=workers), self._smoothing, t.size, 3
+            )
             self._kind = "smoothing"
             return
         if angular_velocities is not None:

@@ -100,21 +100,24 @@ def extrapolation_as_given(core_name: str):
     return next(value for value, name in _EXTRAPOLATION.items() if name == core_name)
 
 
-def smoothing(value, weights, **others) -> float | None:
-    """The smoothing parameter: None (interpolate) or a positive finite number; ``weights`` only
-    with it, and none of ``others`` (the interpolation-only arguments given, by name) with it."""
+def smoothing(value, weights, **others) -> float | str | None:
+    """The smoothing parameter: None (interpolate), ``"gcv"`` or a positive finite number;
+    ``weights`` only with it, and none of ``others`` (the interpolation-only arguments given, by
+    name) with it."""
     if value is None:
         if weights is not None:
             raise ValueError("`weights` apply only with `smoothing`")
         return None
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"`smoothing` must be None or a positive number, got {value!r}")
-    lam = float(value)
-    if not (np.isfinite(lam) and lam > 0):
-        raise ValueError(f"`smoothing` must be positive and finite, got {value!r}")
     for name, given in others.items():
         if given:
             raise ValueError(f"`{name}` does not apply with `smoothing` (a smoothing spline has natural ends)")
+    if isinstance(value, str) and value == "gcv":
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"`smoothing` must be None, 'gcv' or a positive number, got {value!r}")
+    lam = float(value)
+    if not (np.isfinite(lam) and lam > 0):
+        raise ValueError(f"`smoothing` must be positive and finite, got {value!r}")
     return lam
 
 

@@ -216,8 +216,8 @@ impl RotationSplineCore {
         Ok(Self { inner, pool })
     }
 
-    /// Smoothing spline with parameter `lam` and `weights` (N,) or None; returns the spline
-    /// and the rotation angle to each keyframe (N,).
+    /// Smoothing spline with parameter `lam` and `weights` (N,) or None; returns the spline,
+    /// the rotation angle to each keyframe (N,) and the trace of the influence matrix.
     #[staticmethod]
     #[pyo3(signature = (times, quaternions, lam, weights=None, workers=1))]
     fn smooth<'py>(
@@ -227,7 +227,7 @@ impl RotationSplineCore {
         lam: f64,
         weights: Option<Vec<f64>>,
         workers: isize,
-    ) -> PyResult<(Self, Bound<'py, PyArray1<f64>>)> {
+    ) -> PyResult<(Self, Bound<'py, PyArray1<f64>>, f64)> {
         let pool = pool(workers)?;
         let times = times.as_array().to_vec();
         let rotations =
@@ -245,6 +245,7 @@ impl RotationSplineCore {
                 pool,
             },
             residuals,
+            smoothed.influence,
         ))
     }
 
@@ -487,7 +488,8 @@ impl ManifoldSplineCore {
     }
 
     /// Smoothing spline on the space `kind` of dimension `n` with parameter `lam` and `weights`
-    /// (N,) or None; returns the spline and the geodesic distance to each keyframe (N,).
+    /// (N,) or None; returns the spline, the geodesic distance to each keyframe (N,) and the
+    /// trace of the influence matrix.
     #[staticmethod]
     #[pyo3(signature = (kind, n, times, points, lam, project, weights=None))]
     #[allow(clippy::too_many_arguments)]
@@ -500,21 +502,21 @@ impl ManifoldSplineCore {
         lam: f64,
         project: bool,
         weights: Option<Vec<f64>>,
-    ) -> PyResult<(Self, Bound<'py, PyArray1<f64>>)> {
+    ) -> PyResult<(Self, Bound<'py, PyArray1<f64>>, f64)> {
         let space = parse_space(kind, n)?;
         let times = times.as_array().to_vec();
         let points = dynamic_rows(&points);
-        let mut residuals = Vec::new();
+        let (mut residuals, mut influence) = (Vec::new(), 0.0);
         let inner = py
             .detach(|| {
                 on_space!(space, m => ManifoldSpline::smooth(m, &times, &points, lam, weights.as_deref(), project)
                     .map(|s| {
-                        residuals = s.residuals;
+                        (residuals, influence) = (s.residuals, s.influence);
                         s.spline
                     }))
             })
             .map_err(to_py_err)?;
-        Ok((Self { inner }, PyArray1::from_vec(py, residuals)))
+        Ok((Self { inner }, PyArray1::from_vec(py, residuals), influence))
     }
 
     /// Samples `quantity` ('point', 'velocity', 'acceleration', 'jerk') at `times`: (M, m);
@@ -671,7 +673,8 @@ impl PoseSplineCore {
     }
 
     /// Smoothing pose spline with parameter `lam` and `weights` (N,) or None; returns the
-    /// spline and the position distances then rotation angles to the keyframes (2N,).
+    /// spline, the position distances then rotation angles to the keyframes (2N,) and the
+    /// trace of the influence matrix.
     #[staticmethod]
     #[pyo3(signature = (times, positions, quaternions, lam, length_scale, weights=None))]
     fn smooth<'py>(
@@ -682,7 +685,7 @@ impl PoseSplineCore {
         lam: f64,
         length_scale: f64,
         weights: Option<Vec<f64>>,
-    ) -> PyResult<(Self, Bound<'py, PyArray1<f64>>)> {
+    ) -> PyResult<(Self, Bound<'py, PyArray1<f64>>, f64)> {
         let times = times.as_array().to_vec();
         let positions = vectors("positions", &positions)?;
         let rotations =
@@ -706,6 +709,7 @@ impl PoseSplineCore {
                 inner: smoothed.spline,
             },
             residuals,
+            smoothed.influence,
         ))
     }
 

@@ -87,6 +87,8 @@ pub(crate) struct Fit<S: Space> {
     pub spline: S::Spline,
     /// `log_{x_i} q_i` at every knot.
     pub misfits: Vec<DVector<f64>>,
+    /// The trace of the influence matrix (see [`Smoothed::influence`]).
+    pub influence: f64,
 }
 
 /// Checks the smoothing parameter and the weights (all ones if `None`), returning the weights.
@@ -358,11 +360,33 @@ impl<S: Space> Iterate<S> {
             .unzip()
     }
 
-    fn into_fit(self) -> Fit<S> {
-        Fit {
+    /// The fit, with the trace of `d x_i / d q_j` for the linearised conditions at this
+    /// iterate: `dz = J^-1 diag(c_k) dq` enters through the jerk rows (`-c_k log_{x_k} q_k`),
+    /// so block `k` contributes `c_k tr([J^-1]_kk)` of its point rows and jerk columns. `J` is
+    /// the model system, exact on `R^n`.
+    fn into_fit(self, space: &S, times: &[f64], coupling: &[f64]) -> Result<Fit<S>> {
+        let d = space.dimension();
+        let transports: Vec<DMatrix<f64>> = self
+            .points
+            .windows(2)
+            .map(|pair| space.transport(&pair[0], &pair[1]))
+            .collect();
+        let blocks = system(times, &transports, coupling, d)
+            .inverse_diagonal()
+            .ok_or(Error::SmoothingFailed {
+                knot: 0,
+                residual: f64::NAN,
+            })?;
+        let influence = blocks
+            .iter()
+            .zip(coupling)
+            .map(|(b, c)| c * b.view((0, d), (d, d)).trace())
+            .sum();
+        Ok(Fit {
             spline: self.spline,
             misfits: self.misfits,
-        }
+            influence,
+        })
     }
 }
 
@@ -389,9 +413,10 @@ pub(crate) fn fit<S: Space>(
     lam: f64,
 ) -> Result<Fit<S>> {
     let d = space.dimension();
+    let coupling: Vec<f64> = weights.iter().map(|w| w / lam).collect();
     let from_data = || (data.to_vec(), vec![DVector::zeros(d); times.len()]);
     let direct = match solve(space, times, data, weights, lam, from_data()) {
-        Ok(it) => return Ok(it.into_fit()),
+        Ok(it) => return it.into_fit(space, times, &coupling),
         Err(error) => error,
     };
     let mut low = lam;
@@ -412,7 +437,7 @@ pub(crate) fn fit<S: Space>(
             .is_ok()
     });
     if reached {
-        Ok(solved.into_fit())
+        solved.into_fit(space, times, &coupling)
     } else {
         Err(direct)
     }
@@ -561,6 +586,13 @@ pub struct Smoothed<S> {
     /// The geodesic distance `d(x(t_i), q_i)` at every keyframe (for poses, of the positions
     /// then of the orientations: `2 (N + 1)` values).
     pub residuals: Vec<f64>,
+    /// The trace of the influence matrix `A = d x(t_i) / d q_j` (tangent coordinates), the
+    /// effective number of parameters that generalised cross-validation divides by: on `R^n`
+    /// exactly that of the linear smoother (scipy's `tr(A)` per coordinate, times `n`); on a
+    /// curved space that of the conditions linearised at the solution in the knots' tangent
+    /// coordinates with the Euclidean cubic's Jacobian. For poses, the positions' plus the
+    /// orientations'.
+    pub influence: f64,
 }
 
 fn distances(misfits: &[DVector<f64>]) -> Vec<f64> {
@@ -585,6 +617,7 @@ impl RotationSpline {
             residuals: distances(&fit.misfits),
             spline: fit.spline,
             lam,
+            influence: fit.influence,
         })
     }
 }
@@ -611,6 +644,7 @@ impl<M: Manifold> ManifoldSpline<M> {
             residuals: distances(&fit.misfits),
             spline: fit.spline,
             lam,
+            influence: fit.influence,
         })
     }
 }
@@ -643,6 +677,7 @@ impl PoseSpline {
             spline: PoseSpline::from_parts(position.spline, orientation.spline, length_scale)?,
             lam,
             residuals,
+            influence: position.influence + orientation.influence,
         })
     }
 }

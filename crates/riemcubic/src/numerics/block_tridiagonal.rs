@@ -150,6 +150,38 @@ where
         self.diag.len()
     }
 
+    /// The diagonal blocks of the plain system's inverse, in O(n): with the Schur complements
+    /// `F_i = D_i - L_i F_{i-1}^-1 U_{i-1}` from above and `G_i = D_i - U_i G_{i+1}^-1 L_{i+1}`
+    /// from below, block `i` of the inverse is `(F_i + G_i - D_i)^-1`. `None` if one of these
+    /// is singular.
+    pub fn inverse_diagonal(&self) -> Option<Vec<OMatrix<f64, D, D>>> {
+        let n = self.len();
+        let mut above: Vec<OMatrix<f64, D, D>> = Vec::with_capacity(n);
+        for i in 0..n {
+            let mut f = self.diag[i].clone();
+            if i > 0 {
+                f -= &self.lower[i] * above[i - 1].clone().try_inverse()? * &self.upper[i - 1];
+            }
+            above.push(f);
+        }
+        let mut below = self.diag[n - 1].clone();
+        let mut blocks = vec![
+            OMatrix::<f64, D, D>::zeros_generic(
+                below.shape_generic().0,
+                below.shape_generic().1
+            );
+            n
+        ];
+        for i in (0..n).rev() {
+            if i + 1 < n {
+                below = &self.diag[i]
+                    - &self.upper[i] * below.clone().try_inverse()? * &self.lower[i + 1];
+            }
+            blocks[i] = (&above[i] + &below - &self.diag[i]).try_inverse()?;
+        }
+        Some(blocks)
+    }
+
     /// The plain or `cyclic` system factored for [`Factored::solve`]; `None` if a pivot block
     /// is singular.
     pub fn factor(&self, cyclic: bool) -> Option<Factored<D>> {
@@ -238,6 +270,21 @@ mod tests {
             }
         }
         m
+    }
+
+    #[test]
+    fn inverse_diagonal_matches_the_dense_inverse() {
+        for d in [1, 2, 3] {
+            for n in 1..7 {
+                let s = system(n, d);
+                let inverse = dense(&s, d, false).try_inverse().unwrap();
+                let blocks = s.inverse_diagonal().unwrap();
+                for (i, block) in blocks.iter().enumerate() {
+                    let expected = inverse.view((d * i, d * i), (d, d));
+                    assert!((block - expected).amax() < 1e-12, "d {d} n {n} block {i}");
+                }
+            }
+        }
     }
 
     #[test]
