@@ -7,8 +7,8 @@ thread pool of two (what ``workers=2`` would do with threads); and ``workers=2``
 processes, their start-up included). It also prints the share of one file's time spent writing
 rows as text, the part that holds the GIL, and the CPU time of each contestant (the workers'
 included). The load average is printed beside the results: on a machine busy with other work the
-parallel figures mean little (where the kernel groups a session's processes for scheduling, as
-Linux's autogroup does, more processes of one session get no more CPU than one).
+parallel figures mean little (where the kernel groups the processes started from one terminal
+for scheduling, as Linux's autogroup does, more of them get no more CPU than one).
 
 Run ``python benchmarks/batch_files.py --help`` for the options.
 """

@@ -209,7 +209,7 @@ def test_stopping_many_files_leaves_no_temporary_file(tmp_path, clips, number, t
     (walk, wave), bad = clips
     out = tmp_path / "out"
     command = [sys.executable, "-m", "riemcubic", "interpolate", walk, wave, "-o", f"{out}/", "--samples", "5000000", "--workers", "2"]
-    # A session of its own, to signal the workers with the command as a terminal or a service manager does.
+    # A process group of its own, to signal the workers with the command as a terminal or a service manager does.
     process = subprocess.Popen(command, stderr=subprocess.PIPE, start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         # Millions of rows: writing lasts far longer than this loop takes to see the files.
