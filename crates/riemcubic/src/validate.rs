@@ -44,6 +44,18 @@ pub(crate) fn keyframes(times: &[f64], rotations: usize) -> Result<()> {
     Ok(())
 }
 
+/// An output buffer of `width` values for each of `queries` times.
+pub(crate) fn output(out: &[f64], width: usize, queries: usize) -> Result<()> {
+    if out.len() == width * queries {
+        return Ok(());
+    }
+    Err(Error::LengthMismatch {
+        argument: "out",
+        expected: width * queries,
+        got: out.len(),
+    })
+}
+
 /// `expected` finite vectors.
 pub(crate) fn vectors(argument: &'static str, v: &[Vector3<f64>], expected: usize) -> Result<()> {
     if v.len() != expected {

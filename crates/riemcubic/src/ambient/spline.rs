@@ -486,13 +486,7 @@ impl<M: Manifold> ManifoldSpline<M> {
         out: &mut [f64],
     ) -> Result<()> {
         let width = self.manifold.ambient_dimension();
-        if out.len() != width * times.len() {
-            return Err(Error::LengthMismatch {
-                argument: "out",
-                expected: width * times.len(),
-                got: out.len(),
-            });
-        }
+        validate::output(out, width, times.len())?;
         let times = extrapolate::queries(&self.times, times, extrapolate)?;
         let [before, after] = match extrapolate {
             Extrapolate::Continue => {

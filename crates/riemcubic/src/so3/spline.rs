@@ -525,13 +525,7 @@ impl RotationSpline {
         out: &mut [f64],
     ) -> Result<()> {
         let width = quantity.width();
-        if out.len() != width * times.len() {
-            return Err(Error::LengthMismatch {
-                argument: "out",
-                expected: width * times.len(),
-                got: out.len(),
-            });
-        }
+        validate::output(out, width, times.len())?;
         let times = extrapolate::queries(&self.times, times, extrapolate)?;
         let beyond = self.beyond(&times, extrapolate)?;
         let (times, beyond) = (&*times, &beyond);
