@@ -7,9 +7,10 @@
 //! iteration on that Newton system takes only steps that lower `Phi` (or, once `Phi`'s changes
 //! fall below its rounding, the residuals), so it converges to a minimum from any start where
 //! the Hermite pieces exist, instead of to whichever critical point is nearest. Each trial's
-//! pieces are solved by Newton from their first-order prediction alone: a step whose pieces do
-//! not solve that way is too long and is shortened, which keeps each piece in its winding class.
-//! From several starts the lowest minimum wins.
+//! pieces are followed from the last iterate's, which keeps each in its winding class; where a
+//! piece's path of solutions folds, the minimum of `Phi` along that branch lies on the fold,
+//! where the C2 conditions cannot hold, so that piece is solved afresh (another branch) and the
+//! trial's energy decides. From several starts the first minimum reached wins.
 
 use nalgebra::{DMatrix, DVector, Dyn};
 use rayon::prelude::*;
@@ -29,9 +30,10 @@ const MIN_FOLLOW_STEP: f64 = 1.0 / 64.0;
 /// Steps tried, accepted or not, from one start.
 const MAX_TRIALS: usize = 500;
 /// The damping that is first tried once a Newton step is rejected, and the largest: beyond it
-/// a step is about `1e-12` of the gradient step and the iteration has stalled.
+/// a step is about `1e-6` of the gradient step and the iteration has stalled (descents that
+/// converge on hard data stay below about 30).
 const MIN_DAMPING: f64 = 1e-4;
-const MAX_DAMPING: f64 = 1e12;
+const MAX_DAMPING: f64 = 1e6;
 /// An accepted step must lower `Phi` by at least this fraction of the model's prediction.
 const SUFFICIENT_DECREASE: f64 = 1e-4;
 /// `Phi` is summed from interval energies each good to about this, relative: changes below it
@@ -44,7 +46,7 @@ pub(crate) enum Start<'a> {
     Scratch,
     /// Each from the given unknowns, else from scratch.
     Guesses(Vec<DVector<f64>>),
-    /// Each followed from its solution in this iterate.
+    /// Each followed from its solution in this iterate, else from scratch.
     Follow(&'a Iterate),
 }
 
@@ -121,7 +123,9 @@ impl Iterate {
                     Start::Guesses(guesses) => intervals
                         .solve(k, v, Some(guesses[k].clone()))
                         .or_else(|_| intervals.solve(k, v, None))?,
-                    Start::Follow(it) => follow(intervals, k, it, v)?,
+                    Start::Follow(it) => {
+                        follow(intervals, k, it, v).or_else(|_| intervals.solve(k, v, None))?
+                    }
                 };
                 let energy = intervals.energy(k, v, &solved.unknowns)?;
                 Ok((solved, energy))
@@ -279,33 +283,26 @@ pub(crate) fn descend<I: Intervals + Sync>(
     Ok(it)
 }
 
-/// The lowest of the minima reached from each of `starts`; `Err` is the first start's error
-/// if none converges.
-pub(crate) fn lowest<I: Intervals + Sync>(
+/// The minimum reached from the first of `starts` whose descent converges; `Err` is the first
+/// start's error if none does.
+pub(crate) fn first_minimum<I: Intervals + Sync>(
     intervals: &I,
     layout: &Layout,
     starts: impl IntoIterator<Item = (Vec<DVector<f64>>, Start<'static>)>,
 ) -> Result<Iterate> {
-    let mut best: Option<Iterate> = None;
     let mut first_error = None;
     for (start, from) in starts {
         match descend(intervals, layout, start, from) {
-            Ok(it) => {
-                if best.as_ref().is_none_or(|b| it.energy < b.energy) {
-                    best = Some(it);
-                }
-            }
+            Ok(it) => return Ok(it),
             Err(e) => {
                 first_error.get_or_insert(e);
             }
         }
     }
-    best.ok_or_else(|| {
-        first_error.unwrap_or(Error::SplineFailed {
-            knot: 0,
-            residual: f64::NAN,
-        })
-    })
+    Err(first_error.unwrap_or(Error::SplineFailed {
+        knot: 0,
+        residual: f64::NAN,
+    }))
 }
 
 /// Solves the C2 conditions for the knot velocities: `velocities` holds the given ones (clamped

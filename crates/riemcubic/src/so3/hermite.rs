@@ -672,6 +672,38 @@ fn along_winding<const D: usize>(
     following(data, &RotationVectorCubic::new(&end, &data.w0, &data.w1))
 }
 
+/// Continuation in a parameter `p` from near 0 to 1 through the Hermite problems `at(p)`
+/// (`at(1)` the data), each solved by Newton from `guess(p, last)`, `last` the previous
+/// parameter and solution if any. `Err` carries the smallest residual of the failed solves.
+fn along_path<const D: usize>(
+    (first_step, min_step): (f64, f64),
+    at: impl Fn(f64) -> HermiteData,
+    guess: impl Fn(f64, Option<(f64, &Unknowns)>) -> Unknowns,
+) -> Result<HermiteSolution<D>, f64> {
+    let mut last: Option<(f64, HermiteSolution<D>)> = None;
+    let mut best = f64::INFINITY;
+    let reached = continuation::continuation(first_step, MAX_HEAD_STEP, min_step, |_, next| {
+        let start = guess(
+            next,
+            last.as_ref().map(|(p, solved)| (*p, &solved.unknowns)),
+        );
+        match newton::<D>(&at(next), start) {
+            Ok(solved) => {
+                last = Some((next, solved));
+                true
+            }
+            Err(residual) => {
+                best = best.min(residual);
+                false
+            }
+        }
+    });
+    match last {
+        Some((_, solved)) if reached => Ok(solved),
+        _ => Err(best),
+    }
+}
+
 /// [`along_cubic`] on one cubic, which must meet the data.
 pub(crate) fn following<const D: usize>(
     data: &HermiteData,
@@ -689,36 +721,47 @@ pub(crate) fn following<const D: usize>(
             w1: w * sigma,
         }
     };
-    let mut last: Option<(f64, HermiteSolution<D>)> = None;
-    let mut best = f64::INFINITY;
-    let reached =
-        continuation::continuation(FIRST_HEAD, MAX_HEAD_STEP, MIN_HEAD_STEP, |_, next| {
-            let problem = head(next);
-            let guess = match &last {
-                None => problem.first_guess(),
-                Some((sigma, solved)) => {
-                    let ratio = next / sigma;
-                    let mut p = solved.unknowns;
-                    p.fixed_rows_mut::<3>(0).scale_mut(ratio * ratio);
-                    p.fixed_rows_mut::<3>(3).scale_mut(ratio * ratio * ratio);
-                    p
-                }
-            };
-            match newton::<D>(&problem, guess) {
-                Ok(solved) => {
-                    last = Some((next, solved));
-                    true
-                }
-                Err(residual) => {
-                    best = best.min(residual);
-                    false
-                }
-            }
-        });
-    match last {
-        Some((_, solved)) if reached => Ok(solved),
-        _ => Err(best),
-    }
+    along_path::<D>((FIRST_HEAD, MIN_HEAD_STEP), head, |next, last| match last {
+        None => head(next).first_guess(),
+        Some((sigma, unknowns)) => {
+            let ratio = next / sigma;
+            let mut p = *unknowns;
+            p.fixed_rows_mut::<3>(0).scale_mut(ratio * ratio);
+            p.fixed_rows_mut::<3>(3).scale_mut(ratio * ratio * ratio);
+            p
+        }
+    })
+}
+
+/// First and smallest steps of [`flattening`] in the scale of the rotation vectors.
+const FIRST_SCALE: f64 = 0.125;
+const MIN_SCALE_STEP: f64 = 1.0 / 1024.0;
+
+/// The Riemannian cubic that continues `cubic` (which must meet the data) as the rotation
+/// vectors grow from zero: at scale `mu` the problem is that of `cubic.scaled(mu)`, which for
+/// small `mu` is nearly flat and solved from the cubic itself, and each larger scale is solved
+/// from the last one's unknowns grown in proportion. Another path than [`following`]'s between
+/// the same two ends, so it folds elsewhere.
+pub(crate) fn flattening<const D: usize>(
+    data: &HermiteData,
+    cubic: &RotationVectorCubic,
+) -> Result<HermiteSolution<D>, f64> {
+    let at = |mu: f64| {
+        if mu >= 1.0 {
+            return *data;
+        }
+        let (r, w) = cubic.scaled(mu).at(1.0);
+        HermiteData {
+            x0: data.x0,
+            x1: data.x0 * so3::exp(&r),
+            w0: data.w0 * mu,
+            w1: w,
+        }
+    };
+    along_path::<D>((FIRST_SCALE, MIN_SCALE_STEP), at, |next, last| match last {
+        None => Unknowns::from(cubic.scaled(next).unknowns()),
+        Some((mu, unknowns)) => unknowns * (next / mu),
+    })
 }
 
 /// Solves the Hermite problem from `guess`; if `None`, from the fourth-order guess, or where

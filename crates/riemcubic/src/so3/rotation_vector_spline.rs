@@ -151,6 +151,16 @@ impl RotationVectorCubic {
         (r, rate_per_rotvec_dot(&r) * r_dot)
     }
 
+    /// The same curve with every rotation vector scaled by `mu`: as `mu -> 0` its Hermite
+    /// problem flattens into the Lie algebra's, whose cubic it is.
+    pub fn scaled(&self, mu: f64) -> Self {
+        Self {
+            w0: self.w0 * mu,
+            c0: self.c0 * mu,
+            c1: self.c1 * mu,
+        }
+    }
+
     /// The unknowns `(W'(0), C)` of the Hermite problem that start Newton on the Riemannian
     /// cubic nearest this curve: `W'(0) = 2 c1` and `W''(0) = 6 c0 - w0 x c1`, and the reduced
     /// equation `W'' = W' x W + C` gives `C`.

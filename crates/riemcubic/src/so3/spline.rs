@@ -269,14 +269,14 @@ impl RotationSpline {
             fast => fast,
         };
         // Hard data: the joint iteration's critical point need not be the minimum. Descend
-        // from the model's guess and from scipy's curve, and keep the lowest of those minima
-        // and the joint iteration's solution.
-        let mut starts = vec![(
-            velocities.iter().map(dynamic).collect(),
-            descent::Start::Scratch,
-        )];
+        // from scipy's curve, else from the model's guess, and keep the lower of that minimum
+        // and the joint iteration's solution. scipy's start comes first: its descent ends
+        // below scipy's energy, and costs a fraction of the other's, whose pieces start far
+        // from any minimum.
+        let mut starts = Vec::new();
         if let Some(rates) = problem.rotation_vector_rates(&chords) {
-            // Each piece followed along scipy's from a short head of it, so in its winding.
+            // Each piece continued from scipy's (from a short head of it, else from its
+            // flattened shape), so in its winding.
             let guesses = (0..n)
                 .into_par_iter()
                 .map(|k| {
@@ -284,7 +284,11 @@ impl RotationSpline {
                     let cubic = RotationVectorCubic::new(&chords[k], &data.w0, &data.w1);
                     let guess = within_reach(&data, k)
                         .ok()
-                        .and_then(|()| hermite::following::<6>(&data, &cubic).ok())
+                        .and_then(|()| {
+                            hermite::following::<6>(&data, &cubic)
+                                .or_else(|_| hermite::flattening::<6>(&data, &cubic))
+                                .ok()
+                        })
                         .map_or_else(|| cubic.unknowns().into(), |solved| solved.unknowns);
                     DVector::from_column_slice(guess.as_slice())
                 })
@@ -294,8 +298,12 @@ impl RotationSpline {
                 descent::Start::Guesses(guesses),
             ));
         }
+        starts.push((
+            velocities.iter().map(dynamic).collect(),
+            descent::Start::Scratch,
+        ));
         let intervals = So3Intervals { times, rotations };
-        let descended = descent::lowest(&intervals, &layout.shared, starts);
+        let descended = descent::first_minimum(&intervals, &layout.shared, starts);
         match (fast, descended) {
             (Some(fast), Ok(lowest)) if fast.energy() <= lowest.energy => Ok(fast),
             (Some(fast), Err(_)) => Ok(fast),
