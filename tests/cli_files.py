@@ -1,4 +1,5 @@
-"""Keyframe files for the CLI tests, written and read back independently of riemcubic's readers."""
+"""Keyframe files for the CLI tests, written and read back independently of riemcubic's readers, and
+checks of what the command writes against the Python API."""
 
 import json
 
@@ -42,3 +43,20 @@ def read_output(path):
     names = lines[0].split(",")
     values = np.array([[float(x) for x in line.split(",")] for line in lines[1:]])
     return {name: values[:, k] for k, name in enumerate(names)}
+
+
+def quaternions(out):
+    """The output's orientations as scipy's (x, y, z, w) quaternions."""
+    return np.column_stack([out["qx"], out["qy"], out["qz"], out["qw"]])
+
+
+def vectors(out, names):
+    return np.column_stack([out[name] for name in names.split()])
+
+
+def assert_matches_spline(out, spline, frame="body"):
+    """The output's rotations, angular velocities and accelerations are ``spline``'s at its times."""
+    t = out["t"]
+    assert np.max((spline(t).inv() * Rotation.from_quat(quaternions(out))).magnitude()) < 1e-14
+    assert np.allclose(vectors(out, "wx wy wz"), spline.angular_velocity(t, frame), rtol=0, atol=1e-13)
+    assert np.allclose(vectors(out, "ax ay az"), spline.angular_acceleration(t, frame), rtol=0, atol=1e-13)

@@ -10,28 +10,26 @@ import pytest
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
 from scipy.spatial.transform import Rotation
 
-from cli_files import POSITIONS, ROTATIONS, TIMES, V, W, csv_text, keyframe_columns, read_output, write_keyframes
+from cli_files import (
+    POSITIONS,
+    ROTATIONS,
+    TIMES,
+    V,
+    W,
+    assert_matches_spline,
+    csv_text,
+    keyframe_columns,
+    quaternions,
+    read_output,
+    vectors,
+    write_keyframes,
+)
 
 from riemcubic import RotationSpline, SolverError
 from riemcubic.cli import main
 
 def run(*argv):
     return main([str(a) for a in argv])
-
-
-def quaternions(out):
-    return np.column_stack([out["qx"], out["qy"], out["qz"], out["qw"]])
-
-
-def vectors(out, names):
-    return np.column_stack([out[name] for name in names.split()])
-
-
-def assert_matches_spline(out, spline, frame="body"):
-    t = out["t"]
-    assert np.max((spline(t).inv() * Rotation.from_quat(quaternions(out))).magnitude()) < 1e-14
-    assert np.allclose(vectors(out, "wx wy wz"), spline.angular_velocity(t, frame), rtol=0, atol=1e-13)
-    assert np.allclose(vectors(out, "ax ay az"), spline.angular_acceleration(t, frame), rtol=0, atol=1e-13)
 
 
 def test_natural_spline_sampled_at_a_rate(tmp_path):
