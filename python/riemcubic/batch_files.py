@@ -37,11 +37,15 @@ class FileResult:
         The file written, or None if this input failed.
     error : str or None
         One line naming the input and what is wrong, or None if the output was written.
+    report : str or None
+        For a smoothing spline, the line ``riemcubic interpolate --smooth`` prints for the file:
+        the lam used and the largest and RMS residuals at the keyframes; else None.
     """
 
     input: str
     output: str | None
     error: str | None
+    report: str | None = None
 
     @property
     def ok(self) -> bool:
@@ -97,14 +101,15 @@ def output_path(input: PathLike, output_dir: PathLike, format: str | None = None
     return os.path.join(os.fspath(output_dir), f"{stem}.{format}")
 
 
-def _checked_options(rate, samples, at, bc, euler, degrees, radians, frame, force) -> dict:
+def _checked_options(rate, samples, at, bc, euler, degrees, radians, frame, force, smoothing) -> dict:
     """The options of ``riemcubic interpolate``, checked as its command line checks them."""
-    from riemcubic.cli import _count, _euler_sequence, _positive_float
+    from riemcubic.cli import _count, _euler_sequence, _positive_float, _smoothing
+    from riemcubic.smoothing_report import check_smoothing
 
     if sum(option is not None for option in (rate, samples, at)) != 1:
         raise ValueError("give exactly one of rate, samples and at")
-    checks = {"rate": _positive_float, "samples": _count, "euler": _euler_sequence}
-    options = {"rate": rate, "samples": samples, "euler": euler}
+    checks = {"rate": _positive_float, "samples": _count, "euler": _euler_sequence, "smoothing": _smoothing}
+    options = {"rate": rate, "samples": samples, "euler": euler, "smoothing": smoothing}
     for name, check in checks.items():
         if options[name] is not None:
             try:
@@ -122,9 +127,11 @@ def _checked_options(rate, samples, at, bc, euler, degrees, radians, frame, forc
         raise ValueError("give degrees or radians, not both")
     if frame not in ("body", "spatial"):
         raise ValueError(f"frame must be 'body' or 'spatial', got {frame!r}")
+    check_smoothing(smoothing, bc)
     at = None if at is None else os.fspath(at)
-    # format: each job's output path already has its extension.
-    return dict(options, at=at, bc=bc, degrees=bool(degrees), radians=bool(radians), frame=frame, force=bool(force), format=None)
+    # format: each job's output path already has its extension; the command's --residuals takes one input.
+    smooth = options.pop("smoothing")
+    return dict(options, at=at, bc=bc, degrees=bool(degrees), radians=bool(radians), frame=frame, force=bool(force), format=None, smooth=smooth, residuals=None)
 
 
 def _planned(inputs, output_dir: str, format: str | None, options: dict) -> tuple[list[_Job | None], list[FileResult | None]]:
@@ -161,13 +168,13 @@ def _run(job: _Job) -> FileResult:
 
     args = argparse.Namespace(keyframes=job.input, output=job.output, **job.options)
     try:
-        interpolate_file(args, progress=False)
+        report = interpolate_file(args, progress=False)
     except (UsageError, ValueError, SolverError, OSError) as error:
         message = readable(str(error))
         return FileResult(job.input, None, message if job.input in message else f"{job.input}: {message}")
     except Exception as error:  # a defect in riemcubic must not cost the other files their outputs
         return FileResult(job.input, None, f"{job.input}: unexpected {type(error).__name__}: {error}")
-    return FileResult(job.input, job.output, None)
+    return FileResult(job.input, job.output, None, report)
 
 
 STOPPING = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
@@ -281,6 +288,7 @@ def interpolate_files(
     frame: str = "body",
     format: str | None = None,
     force: bool = False,
+    smoothing=None,
     workers: int = 1,
     client=None,
     progress: bool = False,
@@ -316,6 +324,10 @@ def interpolate_files(
         Format of every output; None: each input's own.
     force : bool
         Write outputs even above 1e9 rows or beyond the free space.
+    smoothing : None, float or "gcv"
+        The smoothing spline instead of the interpolating one, as ``--smooth``: lam >= 0 (0
+        interpolates) or ``"gcv"``; natural ends, so ``bc`` None or "natural", and files with
+        velocity columns fail. Each result's ``report`` gives the lam used and the residuals.
     workers : int
         Processes interpolating files side by side (-1: one per CPU). Ignored with ``client``.
     client : dask.distributed.Client, optional
@@ -341,7 +353,7 @@ def interpolate_files(
 
     from riemcubic.output_files import OutputError
 
-    options = _checked_options(rate, samples, at, bc, euler, degrees, radians, frame, force)
+    options = _checked_options(rate, samples, at, bc, euler, degrees, radians, frame, force, smoothing)
     if format not in (None, "csv", "json"):
         raise ValueError(f"format must be None, 'csv' or 'json', got {format!r}")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers == 0 or workers < -1:

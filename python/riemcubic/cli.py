@@ -24,6 +24,7 @@ EXAMPLES = {
   riemcubic interpolate keys.csv -o motion.csv --at times.csv --euler ZYX --degrees
   riemcubic interpolate keys.csv -o - --rate 100 --format json      (to standard output)
   riemcubic interpolate clips/ more/*.csv -o motions/ --rate 100 --workers 4
+  riemcubic interpolate noisy.csv -o motion.csv --rate 100 --smooth gcv --residuals residuals.csv
 
 The keyframe file (CSV with a header line, or JSON) names its columns: t; the orientation as
 qw,qx,qy,qz (any order), rx,ry,rz (rotation vector) or e1,e2,e3 (Euler angles, with --euler);
@@ -34,14 +35,27 @@ px,py,pz,vx,vy,vz,dvx,dvy,dvz, every number to full double precision.
 
 Several inputs (files, folders of .csv and .json files, glob patterns) need -o OUTDIR/: each is
 written to OUTDIR/STEM.csv or .json. A file that fails does not stop the others; each failure is
-one line on stderr, and the exit code is 2 if any failed.""",
+one line on stderr, and the exit code is 2 if any failed.
+
+--smooth LAM fits the smoothing spline instead, the minimiser of sum_i d_i^2 + LAM Phi, d_i the
+residual at keyframe i: the angle (rad) from the curve at t_i to its orientation (for poses,
+d_i^2 = |p(t_i) - p_i|^2 + angle^2, positions in the file's unit). LAM >= 0 is in s^3, as
+scipy's lam; 0 is the natural interpolating spline; --smooth gcv chooses it by generalised
+cross-validation. Every keyframe weighs the same. The smoothing spline has natural ends: it
+takes no --bc clamped or periodic and no wx,wy,wz or vx,vy,vz columns. For each file a line on
+stderr gives the lam used (in full: give it again as --smooth to get the same curve) and the
+largest and RMS residuals; --residuals FILE (.csv or .json, one input) writes them per
+keyframe: columns t,angle (rad) and, for poses, distance.""",
     "compare": """example:
   riemcubic compare keys.csv --plot compare.png
+  riemcubic compare noisy.csv --smooth gcv
 
 Compares riemcubic (natural, or Hermite when the file has wx,wy,wz) with scipy's
 RotationSpline, piecewise SLERP and SQUAD on the same keyframes: Phi = integral |w'|^2 dt,
 the peak |w'| and the largest jump of w at a knot, all measured the same way from each
-curve's rotations alone.""",
+curve's rotations alone. With --smooth LAM|gcv the riemcubic curve is the smoothing spline of
+the orientations (see riemcubic interpolate --help; the peers still interpolate): a line gives
+the lam used, and the table the largest and RMS angle (rad) from each curve to the keyframes.""",
     "plot": """examples:
   riemcubic plot keys.csv -o motion.png
   riemcubic plot keys.csv -o motion.html    (interactive; needs pip install 'riemcubic[html]')
@@ -136,6 +150,29 @@ def _count(text: str) -> int:
     return value
 
 
+def _smoothing(text: str) -> float | str:
+    from riemcubic.smoothing_report import GCV
+
+    if text == GCV:
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is neither a number nor gcv") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be gcv or a number >= 0, got {text}")
+    return value
+
+
+def _smooth_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--smooth",
+        metavar="LAM|gcv",
+        type=_smoothing,
+        help="the smoothing spline with parameter LAM >= 0 (s^3, scipy's lam; 0 interpolates), or with the lam generalised cross-validation chooses (gcv)",
+    )
+
+
 def _euler_sequence(text: str) -> str:
     try:
         Rotation.from_euler(text, [0.0] * len(text))
@@ -198,6 +235,8 @@ def build_parser() -> argparse.ArgumentParser:
     interpolate.add_argument("--format", choices=("csv", "json"), help="output format: of standard output (default csv) or of each file in OUTDIR/ (default: the input's)")
     interpolate.add_argument("--workers", metavar="N", type=_workers, default=1, help="with several inputs, interpolate N files at a time in worker processes (-1: one per CPU; default 1)")
     interpolate.add_argument("--force", action="store_true", help="write the output even above 1e9 rows or beyond the free space of its file system")
+    _smooth_option(interpolate)
+    interpolate.add_argument("--residuals", metavar="FILE", help="with --smooth and one input: write the residual at each keyframe to FILE (.csv or .json)")
     when = interpolate.add_mutually_exclusive_group(required=True)
     when.add_argument("--rate", metavar="HZ", type=_positive_float, help="sample at t0 + k/HZ up to the last keyframe")
     when.add_argument("--samples", metavar="N", type=_count, help="N evenly spaced samples, both ends included")
@@ -206,6 +245,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     compare = command("compare", "compare riemcubic with scipy's RotationSpline, SLERP and SQUAD on keyframes")
     _keyframe_options(compare)
+    _smooth_option(compare)
     compare.add_argument("--plot", metavar="FILE", help="also draw |w| and |w'| against time (.png, .svg or interactive .html)")
     compare.set_defaults(run=_compare)
 
@@ -229,11 +269,11 @@ def _read(args):
     return read_keyframes(args.keyframes, euler=args.euler, degrees=args.degrees, frame=args.frame, radians=args.radians)
 
 
-def _not_an_input(output: str, inputs: dict[str, str | None]) -> None:
-    """Refuse an output path that names one of the input files."""
+def _not_an_input(output: str, inputs: dict[str, str | None], option: str = "-o") -> None:
+    """Refuse an output path (of ``option``) that names one of the input files."""
     for what, path in inputs.items():
         if path is not None and os.path.exists(output) and os.path.exists(path) and os.path.samefile(output, path):
-            raise UsageError(f"interpolate: -o {output} is the {what}; write the output to another file")
+            raise UsageError(f"interpolate: {option} {output} is the {what}; write the output to another file")
 
 
 def _many(args) -> bool:
@@ -250,11 +290,20 @@ def _many(args) -> bool:
 
 
 def _interpolate(args) -> int:
+    from riemcubic.smoothing_report import check_smoothing
+
+    if args.residuals is not None and args.smooth is None:
+        raise UsageError("interpolate: --residuals needs --smooth: an interpolating spline meets every keyframe")
+    check_smoothing(args.smooth, args.bc)
     if _many(args):
         if args.output == STDOUT:
             raise UsageError("interpolate: several inputs need a folder for their outputs (-o OUTDIR/), not standard output")
+        if args.residuals is not None:
+            raise UsageError("interpolate: --residuals takes one input; with several, each file's line on stderr gives its largest and RMS residuals")
         return _interpolate_many(args)
-    interpolate_file(argparse.Namespace(**dict(vars(args), keyframes=args.keyframes[0])))
+    report = interpolate_file(argparse.Namespace(**dict(vars(args), keyframes=args.keyframes[0])))
+    if report is not None:
+        print(f"riemcubic: {report}", file=sys.stderr)
     return 0
 
 
@@ -262,7 +311,10 @@ def _interpolate_many(args) -> int:
     from riemcubic.batch_files import interpolate_files
 
     options = {name: getattr(args, name) for name in ("rate", "samples", "at", "bc", "euler", "degrees", "radians", "frame", "format", "force", "workers")}
-    results = interpolate_files(args.keyframes, args.output, progress=True, **options)
+    results = interpolate_files(args.keyframes, args.output, progress=True, smoothing=args.smooth, **options)
+    for result in results:
+        if result.report is not None:
+            print(f"riemcubic: {result.report}", file=sys.stderr)
     failed = [result for result in results if not result.ok]
     for result in failed:
         print(f"riemcubic: error: {result.error}", file=sys.stderr)
@@ -282,14 +334,15 @@ def _table_stream(path: str):
         yield stream
 
 
-def interpolate_file(args, progress: bool = True) -> None:
+def interpolate_file(args, progress: bool = True) -> str | None:
     """``riemcubic interpolate KEYFRAMES -o OUT`` for one file, as `riemcubic.interpolate_files` runs it for each.
 
     ``args`` holds the command's options, with ``keyframes`` one path; ``progress`` draws the
-    progress bar of the rows on stderr (a terminal only).
+    progress bar of the rows on stderr (a terminal only). Returns, for a smoothing spline, the
+    line that reports its lam and residuals (naming the file); None otherwise.
     """
     from riemcubic.keyframe_files import read_times
-    from riemcubic.output_files import TableWriter, check_room, estimated_size, output_kind
+    from riemcubic.output_files import TableWriter, atomic_output, check_room, estimated_size, output_kind
     from riemcubic.progress import ProgressBar
     from riemcubic.trajectory import SampleTimes, evenly_spaced_times, given_times, rate_times, trajectory
 
@@ -300,8 +353,13 @@ def interpolate_file(args, progress: bool = True) -> None:
         if args.format not in (None, kind):
             raise UsageError(f"interpolate: --format {args.format}, but -o {args.output} names a .{kind} file")
         _not_an_input(args.output, {"keyframe file": args.keyframes, "times file": args.at})
+    if args.residuals is not None:
+        residuals_kind = output_kind(args.residuals)
+        _not_an_input(args.residuals, {"keyframe file": args.keyframes, "times file": args.at}, "--residuals")
+        if os.path.abspath(args.residuals) == os.path.abspath(args.output):
+            raise UsageError(f"interpolate: --residuals {args.residuals} is also -o; write them to another file")
     keyframes = _read(args)
-    motion = trajectory(keyframes, args.bc, args.frame)
+    motion = trajectory(keyframes, args.bc, args.frame, args.smooth)
     start, end = float(keyframes.times[0]), float(keyframes.times[-1])
     if args.rate is not None:
         count, chunks = rate_times(start, end, args.rate)
@@ -314,38 +372,55 @@ def interpolate_file(args, progress: bool = True) -> None:
     sample = motion.rows(SampleTimes(start + spread, spread))
     if args.output != STDOUT:
         check_room(args.output, count, estimated_size(motion.columns, kind, sample, count), args.force)
-    with _table_stream(args.output) as stream, ProgressBar(count if progress else 0, "interpolate") as bar:
-        writer = TableWriter(stream, motion.columns, kind)
-        last = None
-        for times in chunks:
-            rows = motion.rows(times, last)
-            writer.write(rows)
-            last = rows[-1, 1:5]
-            bar.advance(len(rows))
-        writer.close()
+    with contextlib.ExitStack() as outputs:
+        if args.residuals is not None:
+            # Written first and kept until the table is complete: both files appear, or neither.
+            with open(outputs.enter_context(atomic_output(args.residuals)), "w") as stream:
+                writer = TableWriter(stream, motion.fit.columns, residuals_kind)
+                writer.write(motion.fit.rows())
+                writer.close()
+        with _table_stream(args.output) as stream, ProgressBar(count if progress else 0, "interpolate") as bar:
+            writer = TableWriter(stream, motion.columns, kind)
+            last = None
+            for times in chunks:
+                rows = motion.rows(times, last)
+                writer.write(rows)
+                last = rows[-1, 1:5]
+                bar.advance(len(rows))
+            writer.close()
+    return None if motion.fit is None else f"{keyframes.path}: {motion.fit.summary()}"
 
 
 def _compare(args) -> int:
-    from riemcubic.comparison import compare, format_table
+    from riemcubic.comparison import compare, format_table, residual_columns
     from riemcubic.progress import ProgressBar
+    from riemcubic.smoothing_report import check_smoothing, lam_text
     from riemcubic.trajectory import rotation_spline
 
+    check_smoothing(args.smooth, args.bc)
     if args.plot:
         from riemcubic.plots import picture_kind
 
         picture_kind(args.plot)
     keyframes = _read(args)
     with ProgressBar(2, "compare") as bar:
-        spline = rotation_spline(keyframes, args.bc)
+        spline = rotation_spline(keyframes, args.bc, smoothing=args.smooth)
         bar.advance(1)
         entries = compare(spline, keyframes.rotations)
         bar.advance(1)
     print(f"{keyframes.path}: {keyframes.times.size} keyframes on [{float(keyframes.times[0]):.4g}, {float(keyframes.times[-1]):.4g}] s\n")
-    print(format_table(entries))
+    title = f"{keyframes.path}: riemcubic and its peers"
+    extra = None
+    if args.smooth is not None:
+        lam = spline.smoothing or 0.0  # --smooth 0 is the interpolating spline, which has no lam of its own
+        print(f"riemcubic's curve: the smoothing spline of the orientations, {lam_text(lam, args.smooth)}; the peers interpolate\n")
+        title = f"{keyframes.path}: riemcubic smoothing (lam = {lam:.4g}) and its peers"
+        extra = residual_columns(entries, keyframes.times, keyframes.rotations)
+    print(format_table(entries, extra))
     if args.plot:
         from riemcubic.plots import plot_comparison
 
-        plot_comparison(entries, keyframes.times, args.plot, f"{keyframes.path}: riemcubic and its peers")
+        plot_comparison(entries, keyframes.times, args.plot, title)
     return 0
 
 

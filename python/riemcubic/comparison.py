@@ -4,9 +4,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from riemcubic import RotationSpline
 from riemcubic.curve_metrics import CurveMetrics, measure
 from riemcubic.peers import peer_curves
+from riemcubic.smoothing_report import max_and_rms
 
 JUMP_TOLERANCE = 1e-6
 """Angular velocity jumps (rad/s, relative to the peak speed) above this mark a curve as not C1."""
@@ -36,6 +39,20 @@ def compare(spline: RotationSpline, rotations) -> list[Entry]:
     times = spline.times
     curves = {riemcubic_name(spline): spline, **peer_curves(times, rotations)}
     return [Entry(name, curve, measure(curve, times)) for name, curve in curves.items()]
+
+
+def residual_columns(entries: list[Entry], times, rotations) -> dict[str, list[str]]:
+    """`format_table` columns of each curve's largest and RMS angle to the keyframes (rad).
+
+    Measured as the rest, from each curve's rotations alone: at each keyframe time, the angle
+    of ``curve(t_i)^-1 R_i``. Interpolants meet the keyframes (to round-off); a smoothing spline
+    does not.
+    """
+    stats = [max_and_rms((entry.curve(np.asarray(times)).inv() * rotations).magnitude()) for entry in entries]
+    return {
+        "max residual (rad)": [_small(largest, ".4g") for largest, _ in stats],
+        "RMS residual (rad)": [_small(rms, ".4g") for _, rms in stats],
+    }
 
 
 def _small(value: float, spec: str) -> str:

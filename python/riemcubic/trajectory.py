@@ -10,8 +10,9 @@ from typing import Iterator
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
-from riemcubic import RotationSpline, SolverError
+from riemcubic import PoseSpline, RotationSpline, SolverError
 from riemcubic.keyframe_files import ANGULAR_VELOCITY, LINEAR_VELOCITY, InputError, Keyframes
+from riemcubic.smoothing_report import Fit
 
 ROTATION_COLUMNS = ("t", "qw", "qx", "qy", "qz", "wx", "wy", "wz", "ax", "ay", "az")
 """Time, unit quaternion, angular velocity (rad/s) and covariant angular acceleration (rad/s^2)."""
@@ -65,15 +66,30 @@ def _in_file(keyframes: Keyframes, build):
         raise SolverError(f"{where}: {error}") from None
 
 
-def rotation_spline(keyframes: Keyframes, bc: str | None = None, origin: float = 0.0) -> RotationSpline:
+def _not_smoothed(keyframes: Keyframes, values: np.ndarray | None, names: tuple[str, ...]) -> None:
+    """Refuse velocity columns with ``--smooth``: the smoothing spline fits positions and orientations only."""
+    if values is not None:
+        raise InputError(
+            f"{keyframes.path}: --smooth does not use the {','.join(names)} columns (a smoothing spline fits the "
+            "orientations and positions alone, with natural ends); remove those columns, or drop --smooth"
+        )
+
+
+def rotation_spline(keyframes: Keyframes, bc: str | None = None, origin: float = 0.0, smoothing=None) -> RotationSpline:
     """The Riemannian cubic spline the keyframes ask for, in time measured from ``origin``.
 
-    With ``wx,wy,wz`` in every row and no ``bc``: the Hermite spline through them. With ``bc``
+    With ``smoothing`` (``--smooth``: a lam > 0 or ``"gcv"``): the smoothing spline of the
+    orientations; lam 0, its limit, is the natural interpolating spline. Otherwise, with
+    ``wx,wy,wz`` in every row and no ``bc``: the Hermite spline through them. With ``bc``
     ``"clamped"``: the C2 spline with the first and last rows' angular velocities. Otherwise the
     C2 spline with ``bc`` (natural by default).
     """
-    kind, w = _ends(keyframes, keyframes.angular_velocities, ANGULAR_VELOCITY, bc, "angular velocities")
     t, rotations = keyframes.times - origin, keyframes.rotations
+    if smoothing is not None:
+        _not_smoothed(keyframes, keyframes.angular_velocities, ANGULAR_VELOCITY)
+        if smoothing != 0:
+            return _in_file(keyframes, lambda: RotationSpline(t, rotations, smoothing=smoothing))
+    kind, w = _ends(keyframes, keyframes.angular_velocities, ANGULAR_VELOCITY, bc, "angular velocities")
     if kind == "hermite":
         return _in_file(keyframes, lambda: RotationSpline(t, rotations, w))
     if kind == "clamped":
@@ -90,7 +106,7 @@ def pose_path_with_scipy_positions(keyframes: Keyframes, bc: str | None = None, 
     or ``CubicSpline`` with the same end conditions. The position spline is a scipy ``PPoly``:
     ``p(t, nu)`` is its ``nu``-th derivative.
 
-    This is the one place to switch to ``riemcubic.PoseSpline`` once it exists.
+    (`smoothed_pose_path` is the smoothing spline of poses, with ``riemcubic.PoseSpline``.)
     """
     orientation = rotation_spline(keyframes, bc, origin)
     kind, v = _ends(keyframes, keyframes.linear_velocities, LINEAR_VELOCITY, bc, "linear velocities")
@@ -123,12 +139,44 @@ def _finite_intervals(keyframes: Keyframes, values: np.ndarray) -> None:
         )
 
 
+class _PosePosition:
+    """The position part of a `PoseSpline`, called as scipy's ``PPoly``: ``p(t, nu)`` is its ``nu``-th derivative."""
+
+    def __init__(self, pose: PoseSpline):
+        self._part = pose.position_spline
+
+    def __call__(self, t, nu: int = 0) -> np.ndarray:
+        part = self._part
+        return (part, part.velocity, part.acceleration)[nu](t)
+
+
+def smoothed_pose_path(keyframes: Keyframes, smoothing, origin: float = 0.0):
+    """The smoothing spline of keyframes with positions: ``(rotation spline, position spline, Fit)``.
+
+    ``PoseSpline`` with length scale 1: one lam for both parts (the file's length unit weighs
+    positions against radians when GCV chooses it); lam 0, its limit, is the natural
+    interpolating spline of `pose_path_with_scipy_positions`. The position spline is called as
+    there.
+    """
+    _not_smoothed(keyframes, keyframes.linear_velocities, LINEAR_VELOCITY)
+    _not_smoothed(keyframes, keyframes.angular_velocities, ANGULAR_VELOCITY)
+    if smoothing == 0:
+        orientation, position = pose_path_with_scipy_positions(keyframes, "natural", origin)
+        zero = np.zeros(keyframes.times.size)
+        return orientation, position, Fit(smoothing, 0.0, keyframes.times, zero, zero)
+    t = keyframes.times - origin
+    pose = _in_file(keyframes, lambda: PoseSpline(t, keyframes.positions, keyframes.rotations, smoothing=smoothing))
+    distances, angles = pose.residuals()
+    return pose.orientation_spline, _PosePosition(pose), Fit(smoothing, pose.smoothing, keyframes.times, angles, distances)
+
+
 @dataclass
 class Trajectory:
     """A motion through keyframes, sampled into rows of ``columns``.
 
     The splines run in time measured from ``origin`` (the first keyframe's time), so that large
-    absolute times, such as Unix timestamps, lose no precision inside the splines.
+    absolute times, such as Unix timestamps, lose no precision inside the splines. ``fit`` is
+    the smoothing spline's distance to the keyframes, None for an interpolating one.
     """
 
     keyframes: Keyframes
@@ -136,6 +184,7 @@ class Trajectory:
     position: object | None
     frame: str = "body"
     origin: float = 0.0
+    fit: Fit | None = None
 
     @property
     def columns(self) -> tuple[str, ...]:
@@ -181,13 +230,22 @@ def continuous_signs(q: np.ndarray, previous: np.ndarray | None = None) -> np.nd
     return q * flips[:, None]
 
 
-def trajectory(keyframes: Keyframes, bc: str | None = None, frame: str = "body") -> Trajectory:
-    """The trajectory a keyframe file asks for (a pose path when it has positions), in time from its first keyframe."""
+def trajectory(keyframes: Keyframes, bc: str | None = None, frame: str = "body", smoothing=None) -> Trajectory:
+    """The trajectory a keyframe file asks for (a pose path when it has positions), in time from its first keyframe.
+
+    With ``smoothing`` (``--smooth``: lam >= 0 or ``"gcv"``; ``bc`` None or natural), the
+    smoothing spline and its `Fit`; lam 0 is the natural interpolating spline, at distance 0.
+    """
     origin = float(keyframes.times[0])
-    if keyframes.positions is not None:
+    if keyframes.positions is None:
+        orientation = rotation_spline(keyframes, bc, origin, smoothing)
+        fit = None if smoothing is None else Fit(smoothing, orientation.smoothing or 0.0, keyframes.times, orientation.residuals())
+        return Trajectory(keyframes, orientation, None, frame, origin, fit)
+    if smoothing is None:
         orientation, position = pose_path_with_scipy_positions(keyframes, bc, origin)
         return Trajectory(keyframes, orientation, position, frame, origin)
-    return Trajectory(keyframes, rotation_spline(keyframes, bc, origin), None, frame, origin)
+    orientation, position, fit = smoothed_pose_path(keyframes, smoothing, origin)
+    return Trajectory(keyframes, orientation, position, frame, origin, fit)
 
 
 MAX_SAMPLES = 10**12
