@@ -75,9 +75,24 @@ def test_steps_of_96_to_153_degrees_give_less_than_half_scipys_energy():
     assert assert_not_above(spline, times, peer_energy) < 0.5 * peer_energy
 
 
-@pytest.mark.parametrize("seed", range(6))
-def test_random_walks_of_large_steps_stay_below_scipy(seed):
-    times, rotations = random_walk(seed)
+def uniformly_random(seed, n=30):
+    """n uniformly random rotations 0.1 to 1 s apart: chords anywhere up to pi, and where a
+    short interval has a large one the motion must spin fast through its neighbours."""
+    rng = np.random.default_rng(seed)
+    times = np.cumsum(rng.uniform(0.1, 1.0, n))
+    return times, Rotation.random(n, random_state=rng)
+
+
+# Uniformly random seeds 3, 17, 37 and 59 raised that the C2 conditions did not converge, and
+# 23 ended above scipy's energy, before scipy's start was continued through its flattened shape
+# and folded pieces were sought on other branches.
+@pytest.mark.parametrize(
+    "keyframes, seed",
+    [(random_walk, seed) for seed in range(6)] + [(uniformly_random, seed) for seed in [*range(12), 17, 23, 37, 59]],
+    ids=lambda value: getattr(value, "__name__", str(value)),
+)
+def test_hard_keyframes_stay_below_scipy(keyframes, seed):
+    times, rotations = keyframes(seed)
     peer, peer_energy = scipy_curve(times, rotations)
     natural = RotationSpline(times, rotations)
     check_spline(natural, times, rotations)
@@ -143,7 +158,7 @@ def test_never_above_scipy_on_hard_keyframes():
     """Over 150 generated sets with spacings over up to a decade, where scipy's curve meets its
     keyframes: every natural C2 spline returned has no more energy than it. A set may raise
     that it is beyond the solver's reach only where scipy's curve turns through more than five
-    turns on an interval; one set (measured) raises that its descent stalled, a known gap."""
+    turns on an interval; none may raise that its descent stalled."""
     rng = np.random.default_rng(25)
     compared, stalled = 0, []
     for _ in range(150):
@@ -162,18 +177,17 @@ def test_never_above_scipy_on_hard_keyframes():
             assert_not_above(spline, times, peer[1])
             compared += 1
     assert compared > 140
-    assert len(stalled) <= 1, stalled
+    assert not stalled, stalled
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(0, 2**32 - 1))
 def test_spacings_over_six_decades_meet_every_condition_or_raise(seed):
     """Interval lengths over three and six decades: most need more than five turns on some
-    interval and raise, naming it; those that return meet every condition. Neither the energy
-    nor where it raises is asserted against scipy's curve: over three decades about one set in
-    twenty ends above scipy's energy, and some raise where scipy's curve stays just within five
-    turns (known gaps: a piece in scipy's winding class does not solve, its continuation folds,
-    or the descent's pieces would turn further than scipy's)."""
+    interval and raise, naming it; those that return meet every condition and have no more
+    energy than scipy's curve where it meets its keyframes. Where it raises is not asserted
+    against scipy's curve: some raise where scipy's curve stays within five turns (known gap:
+    the descent's pieces would turn further than scipy's, or it stalls)."""
     times, rotations = hard_keyframes(np.random.default_rng(seed), decades=[3.0, 6.0])
     try:
         spline = RotationSpline(times, rotations)
@@ -181,6 +195,9 @@ def test_spacings_over_six_decades_meet_every_condition_or_raise(seed):
         check_solver_error(error, times.size)
         return
     check_spline(spline, times, rotations)
+    peer = scipy_curve(times, rotations)
+    if peer is not None:
+        assert_not_above(spline, times, peer[1])
 
 
 @pytest.mark.parametrize("turns", [2, 4])

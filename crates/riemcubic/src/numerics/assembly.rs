@@ -160,6 +160,12 @@ pub(crate) trait Intervals {
     /// descent step whose pieces do not solve so is too long); without, by whatever the space's
     /// Hermite solve needs.
     fn solve(&self, k: usize, v: Pair, guess: Option<DVector<f64>>) -> Result<Sensitivity>;
+    /// Interval `k` at knot velocities `v` on the branch of lowest `Phi` among the solutions
+    /// the space's solver finds: where the path a descent follows folds, the piece beyond.
+    /// By default the space's own solve.
+    fn lowest_branch(&self, k: usize, v: Pair) -> Result<Sensitivity> {
+        self.solve(k, v, None)
+    }
     /// `Phi` on interval `k` (unscaled time) of the solution `unknowns` at knot velocities `v`.
     fn energy(&self, k: usize, v: Pair, unknowns: &DVector<f64>) -> Result<f64>;
     /// The length of interval `k`.

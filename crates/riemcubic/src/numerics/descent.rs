@@ -9,8 +9,9 @@
 //! the Hermite pieces exist, instead of to whichever critical point is nearest. Each trial's
 //! pieces are followed from the last iterate's, which keeps each in its winding class; where a
 //! piece's path of solutions folds, the minimum of `Phi` along that branch lies on the fold,
-//! where the C2 conditions cannot hold, so that piece is solved afresh (another branch) and the
-//! trial's energy decides. From several starts the first minimum reached wins.
+//! where the C2 conditions cannot hold, so that piece is taken on the lowest of the branches
+//! the space's solver finds, and the trial's energy decides. From several starts the first
+//! minimum reached wins.
 
 use nalgebra::{DMatrix, DVector, Dyn};
 use rayon::prelude::*;
@@ -46,7 +47,8 @@ pub(crate) enum Start<'a> {
     Scratch,
     /// Each from the given unknowns, else from scratch.
     Guesses(Vec<DVector<f64>>),
-    /// Each followed from its solution in this iterate, else from scratch.
+    /// Each followed from its solution in this iterate; where that folds, on the lowest
+    /// branch the space finds ([`Intervals::lowest_branch`]).
     Follow(&'a Iterate),
 }
 
@@ -123,8 +125,8 @@ impl Iterate {
                     Start::Guesses(guesses) => intervals
                         .solve(k, v, Some(guesses[k].clone()))
                         .or_else(|_| intervals.solve(k, v, None))?,
-                    Start::Follow(it) => {
-                        follow(intervals, k, it, v).or_else(|_| intervals.solve(k, v, None))?
+                    Start::Follow(from) => {
+                        follow(intervals, k, from, v).or_else(|_| intervals.lowest_branch(k, v))?
                     }
                 };
                 let energy = intervals.energy(k, v, &solved.unknowns)?;

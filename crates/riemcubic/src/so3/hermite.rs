@@ -764,6 +764,52 @@ pub(crate) fn flattening<const D: usize>(
     })
 }
 
+/// The Riemannian cubic in the winding class of `cubic` (which must meet the data): continued
+/// from it by [`following`], else by [`flattening`], else by either on the time-reversed
+/// problem from the reversed cubic (whose paths fold elsewhere again).
+pub(crate) fn in_class_of<const D: usize>(
+    data: &HermiteData,
+    cubic: &RotationVectorCubic,
+) -> Result<HermiteSolution<D>, f64> {
+    let forwards = following::<D>(data, cubic)
+        .or_else(|first| flattening::<D>(data, cubic).map_err(|second| first.min(second)));
+    forwards.or_else(|first| {
+        // Reversed, `x(1 - s)` has velocity `-W(1 - s)`, so `W'(0) = W'_rev(1)`, `C = -C_rev`.
+        let reversed = HermiteData {
+            x0: data.x1,
+            x1: data.x0,
+            w0: -data.w1,
+            w1: -data.w0,
+        };
+        let back_cubic = RotationVectorCubic::new(&-cubic.at(1.0).0, &reversed.w0, &reversed.w1);
+        let back = following::<6>(&reversed, &back_cubic)
+            .or_else(|_| flattening::<6>(&reversed, &back_cubic))
+            .map_err(|second| first.min(second))?;
+        let c = -back.unknowns.fixed_rows::<3>(3);
+        newton::<D>(data, unknowns(&back.end_acceleration, &c)).map_err(|third| first.min(third))
+    })
+}
+
+/// How many of [`WINDINGS`] [`branches`] follows: the lowest-energy pieces wind least, and
+/// each further winding costs more to follow.
+const BRANCH_WINDINGS: usize = 5;
+
+/// Solutions of the Hermite problem found without a guess: Newton's from the fourth-order
+/// guess and the one along the rotation-vector cubic of each of the first
+/// [`BRANCH_WINDINGS`] windings of the chord.
+pub(crate) fn branches<const D: usize>(data: &HermiteData) -> Vec<HermiteSolution<D>> {
+    let mut found: Vec<HermiteSolution<D>> = newton::<D>(data, data.first_guess())
+        .ok()
+        .into_iter()
+        .collect();
+    found.extend(
+        WINDINGS[..BRANCH_WINDINGS]
+            .iter()
+            .filter_map(|&winding| along_winding::<D>(data, winding).ok()),
+    );
+    found
+}
+
 /// Solves the Hermite problem from `guess`; if `None`, from the fourth-order guess, or where
 /// Newton fails from it (large data, beyond the reach of the series), from the second-order
 /// cubic, then by continuation from rest, then along rotation-vector cubics. `Err` carries

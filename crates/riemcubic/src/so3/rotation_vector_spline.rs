@@ -19,6 +19,14 @@ const ITERATIONS: usize = 10;
 const TOLERANCE: f64 = 1e-9;
 /// Below this angle the coefficients are their Taylor series (as scipy's).
 const SMALL: f64 = 1e-4;
+/// Gauss-Legendre nodes on `[-1, 1]` and weights, five points (exact to degree nine).
+const GAUSS_LEGENDRE_5: [(f64, f64); 5] = [
+    (-0.906_179_845_938_664, 0.236_926_885_056_189_1),
+    (-0.538_469_310_105_683_1, 0.478_628_670_499_366_5),
+    (0.0, 0.568_888_888_888_888_9),
+    (0.538_469_310_105_683_1, 0.478_628_670_499_366_5),
+    (0.906_179_845_938_664, 0.236_926_885_056_189_1),
+];
 
 /// `(I - k1 hat(r) + k2 hat(r)^2)`: body angular velocity per unit of `r'` at `r`.
 fn rate_per_rotvec_dot(r: &Vector3<f64>) -> Matrix3<f64> {
@@ -151,6 +159,30 @@ impl RotationVectorCubic {
         (r, rate_per_rotvec_dot(&r) * r_dot)
     }
 
+    /// `Phi` of this curve in scaled time, `int_0^1 |W'|^2 ds`: Gauss-Legendre quadrature on
+    /// panels of at most a radian of `r`'s growth, good to about 1e-9 relative.
+    pub fn energy(&self) -> f64 {
+        let growth = self.w0.norm() + self.c0.norm() * 3.0 + self.c1.norm() * 2.0;
+        let panels = (growth.ceil() as usize).clamp(2, 4096);
+        let width = 1.0 / panels as f64;
+        (0..panels)
+            .map(|p| {
+                GAUSS_LEGENDRE_5
+                    .iter()
+                    .map(|&(node, weight)| {
+                        let s = (p as f64 + 0.5 + 0.5 * node) * width;
+                        let r = ((self.c0 * s + self.c1) * s + self.w0) * s;
+                        let r_dot = (self.c0 * (3.0 * s) + self.c1 * 2.0) * s + self.w0;
+                        let r_ddot = self.c0 * (6.0 * s) + self.c1 * 2.0;
+                        let w_dot = rate_per_rotvec_dot(&r) * r_ddot + quadratic_term(&r, &r_dot);
+                        weight * w_dot.norm_squared()
+                    })
+                    .sum::<f64>()
+                    * (0.5 * width)
+            })
+            .sum()
+    }
+
     /// The same curve with every rotation vector scaled by `mu`: as `mu -> 0` its Hermite
     /// problem flattens into the Lie algebra's, whose cubic it is.
     pub fn scaled(&self, mu: f64) -> Self {
@@ -192,5 +224,48 @@ mod tests {
         let (b, _) = cubic.at(s + d);
         let numeric = so3::log(&(so3::exp(&a).inverse() * so3::exp(&b))) / (2.0 * d);
         assert!((numeric - cubic.at(s).1).norm() < 1e-7);
+    }
+
+    #[test]
+    fn energy_is_the_integral_of_the_squared_acceleration_of_the_velocity() {
+        // Against the composite Simpson rule on W' by central differences of `at`'s velocity,
+        // for a mild cubic and one turning several times.
+        for (r, w0, w1) in [
+            (
+                Vector3::new(0.3, -0.2, 0.5),
+                Vector3::new(0.4, 0.1, -0.3),
+                Vector3::new(-0.2, 0.6, 0.1),
+            ),
+            (
+                Vector3::new(1.2, -0.7, 2.1),
+                Vector3::new(9.0, 3.0, -6.0),
+                Vector3::new(-12.0, 1.5, 18.0),
+            ),
+        ] {
+            let cubic = RotationVectorCubic::new(&r, &w0, &w1);
+            let (steps, d) = (20_000, 1e-5);
+            let squared = |s: f64| {
+                let (lo, hi) = ((s - d).max(0.0), (s + d).min(1.0));
+                ((cubic.at(hi).1 - cubic.at(lo).1) / (hi - lo)).norm_squared()
+            };
+            let simpson: f64 = (0..=steps)
+                .map(|i| {
+                    let weight = if i == 0 || i == steps {
+                        1.0
+                    } else if i % 2 == 1 {
+                        4.0
+                    } else {
+                        2.0
+                    };
+                    weight * squared(i as f64 / steps as f64)
+                })
+                .sum::<f64>()
+                / (3.0 * steps as f64);
+            let energy = cubic.energy();
+            assert!(
+                (energy - simpson).abs() < 1e-6 * simpson,
+                "{energy} against {simpson}"
+            );
+        }
     }
 }

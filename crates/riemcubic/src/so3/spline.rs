@@ -246,33 +246,43 @@ impl RotationSpline {
             h: &h,
             layout: &layout,
         };
-        let fast = if n > WINDOW_THRESHOLD {
-            problem
-                .joint((velocities.clone(), None), IMPATIENT_DAMPING)
-                .or_else(|| {
-                    let (v, unknowns) = problem.windowed(&velocities);
-                    problem.joint((v, Some(unknowns)), MIN_DAMPING)
-                })
-        } else {
-            problem.joint((velocities.clone(), None), MIN_DAMPING)
-        }
-        .map(|(velocities, intervals)| {
-            let dense = intervals
-                .into_intervals()
-                .zip(rotations)
-                .map(|(i, x0)| i.dense.into_solved(x0))
-                .collect();
-            Self::assemble(times, velocities, PackedSegments::new(dense))
-        });
-        let fast = match fast {
-            Some(fast) if !fast.is_hard(&chords) => return Ok(fast),
-            fast => fast,
+        let joint = || {
+            if n > WINDOW_THRESHOLD {
+                problem
+                    .joint((velocities.clone(), None), IMPATIENT_DAMPING)
+                    .or_else(|| {
+                        let (v, unknowns) = problem.windowed(&velocities);
+                        problem.joint((v, Some(unknowns)), MIN_DAMPING)
+                    })
+            } else {
+                problem.joint((velocities.clone(), None), MIN_DAMPING)
+            }
+            .map(|(velocities, intervals)| {
+                let dense = intervals
+                    .into_intervals()
+                    .zip(rotations)
+                    .map(|(i, x0)| i.dense.into_solved(x0))
+                    .collect();
+                Self::assemble(times, velocities, PackedSegments::new(dense))
+            })
         };
-        // Hard data: the joint iteration's critical point need not be the minimum. Descend
-        // from scipy's curve, else from the model's guess, and keep the lower of that minimum
-        // and the joint iteration's solution. scipy's start comes first: its descent ends
-        // below scipy's energy, and costs a fraction of the other's, whose pieces start far
-        // from any minimum.
+        // Chords beyond HARD_ANGLE make the data hard at once: the joint iteration's critical
+        // point need not be the minimum, and it often stalls there, at a cost of several
+        // descents; it is tried only if the descents fail.
+        let hard_chords = chords.iter().any(|c| c.norm() > HARD_ANGLE);
+        let fast = if hard_chords {
+            None
+        } else {
+            match joint() {
+                Some(fast) if !fast.is_hard(&chords) => return Ok(fast),
+                fast => fast,
+            }
+        };
+        // Hard data: descend from scipy's curve, else from the model's guess, and keep the
+        // lower of that minimum and the joint iteration's solution. scipy's start comes first:
+        // its descent ends below scipy's energy, and costs a fraction of the other's, whose
+        // pieces start far from any minimum.
+        let intervals = So3Intervals { times, rotations };
         let mut starts = Vec::new();
         if let Some(rates) = problem.rotation_vector_rates(&chords) {
             // Each piece continued from scipy's (from a short head of it, else from its
@@ -284,12 +294,8 @@ impl RotationSpline {
                     let cubic = RotationVectorCubic::new(&chords[k], &data.w0, &data.w1);
                     let guess = within_reach(&data, k)
                         .ok()
-                        .and_then(|()| {
-                            hermite::following::<6>(&data, &cubic)
-                                .or_else(|_| hermite::flattening::<6>(&data, &cubic))
-                                .ok()
-                        })
-                        .map_or_else(|| cubic.unknowns().into(), |solved| solved.unknowns);
+                        .and_then(|()| intervals.scipy_piece(&data, &cubic))
+                        .unwrap_or_else(|| cubic.unknowns().into());
                     DVector::from_column_slice(guess.as_slice())
                 })
                 .collect();
@@ -302,7 +308,6 @@ impl RotationSpline {
             velocities.iter().map(dynamic).collect(),
             descent::Start::Scratch,
         ));
-        let intervals = So3Intervals { times, rotations };
         let descended = descent::first_minimum(&intervals, &layout.shared, starts);
         match (fast, descended) {
             (Some(fast), Ok(lowest)) if fast.energy() <= lowest.energy => Ok(fast),
@@ -317,6 +322,7 @@ impl RotationSpline {
                 let dense = problem.pieces(&velocities, &unknowns)?;
                 Ok(Self::assemble(times, velocities, dense))
             }
+            (None, Err(error)) if hard_chords => joint().ok_or(error),
             (None, Err(error)) => Err(error),
         }
     }

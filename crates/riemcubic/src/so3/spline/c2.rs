@@ -39,6 +39,10 @@ pub(super) const WINDOW_MARGIN: usize = 16;
 /// The joint iteration on a spline longer than [`WINDOW_THRESHOLD`] hands over to the windows
 /// once its damping falls below this.
 pub(super) const IMPATIENT_DAMPING: f64 = 1.0 / 8.0;
+/// A piece in the winding class of scipy's may exceed scipy's piece's energy by this much
+/// (relative) before other branches are sought: the quadrature of scipy's is good to about
+/// 1e-9.
+const SCIPY_ENERGY_MARGIN: f64 = 1e-6;
 
 /// One interval's solution linearised in the knot velocities (unscaled units): `w'` at its
 /// start and end and their derivatives with respect to the velocities at its two knots.
@@ -1057,6 +1061,65 @@ pub(super) struct So3Intervals<'a> {
 }
 
 impl So3Intervals<'_> {
+    /// `Phi` in scaled time of the solution `p` of the Hermite problem `data`.
+    pub(super) fn scaled_energy(
+        &self,
+        data: &HermiteData,
+        p: &hermite::Unknowns,
+    ) -> std::result::Result<f64, ()> {
+        let (_, _, segments) = hermite::accurate(data, p, true).ok_or(())?;
+        Ok(segments
+            .iter()
+            .map(|s| s.polynomials().acceleration_energy())
+            .sum())
+    }
+
+    /// The unknowns of a piece with the Hermite data `data` of scipy's rates, `cubic` scipy's
+    /// piece: in its winding class ([`hermite::in_class_of`]) if that piece has at most
+    /// scipy's energy, else the lowest-energy piece found, that one included. So the Hermite
+    /// spline through these pieces has at most scipy's energy wherever they are found. `None`
+    /// if no piece is.
+    pub(super) fn scipy_piece(
+        &self,
+        data: &HermiteData,
+        cubic: &RotationVectorCubic,
+    ) -> Option<hermite::Unknowns> {
+        let limit = cubic.energy() * (1.0 + SCIPY_ENERGY_MARGIN);
+        let in_class = hermite::in_class_of::<6>(data, cubic).ok();
+        let energy = |p: &hermite::Unknowns| self.scaled_energy(data, p).unwrap_or(f64::INFINITY);
+        match in_class {
+            Some(piece) if energy(&piece.unknowns) <= limit => Some(piece.unknowns),
+            in_class => in_class
+                .into_iter()
+                .chain(hermite::branches::<6>(data))
+                .map(|piece| (energy(&piece.unknowns), piece.unknowns))
+                .min_by(|a, b| a.0.total_cmp(&b.0))
+                .map(|(_, unknowns)| unknowns),
+        }
+    }
+
+    /// The assembly's view of interval `k`'s solution of its Hermite problem `data`.
+    fn sensitivity(
+        &self,
+        k: usize,
+        data: &HermiteData,
+        solution: &hermite::HermiteSolution<9>,
+    ) -> Result<Sensitivity> {
+        let derivatives = &solution.derivatives;
+        Sensitivity::new(
+            DVector::from_column_slice(solution.unknowns.as_slice()),
+            &DMatrix::from_column_slice(6, 9, derivatives.residual.as_slice()),
+            &dynamic(&solution.end_acceleration),
+            &DMatrix::from_column_slice(3, 9, derivatives.end_acceleration.as_slice()),
+            self.length(k),
+            data.velocity_scale(),
+        )
+        .ok_or(Error::HermiteFailed {
+            interval: k,
+            residual: f64::NAN,
+        })
+    }
+
     /// Interval `k`'s Hermite problem at knot velocities `v`.
     pub(super) fn data(&self, k: usize, [v0, v1]: Pair) -> HermiteData {
         let h = self.length(k);
@@ -1102,7 +1165,6 @@ impl Intervals for So3Intervals<'_> {
     }
 
     fn solve(&self, k: usize, v: Pair, guess: Option<DVector<f64>>) -> Result<Sensitivity> {
-        let h = self.length(k);
         let data = self.data(k, v);
         within_reach(&data, k)?;
         let solution = match guess {
@@ -1112,32 +1174,34 @@ impl Intervals for So3Intervals<'_> {
             None => hermite::solve::<9>(&data, None),
         }
         .map_err(hermite_failure(k))?;
-        let derivatives = &solution.derivatives;
-        Sensitivity::new(
-            DVector::from_column_slice(solution.unknowns.as_slice()),
-            &DMatrix::from_column_slice(6, 9, derivatives.residual.as_slice()),
-            &dynamic(&solution.end_acceleration),
-            &DMatrix::from_column_slice(3, 9, derivatives.end_acceleration.as_slice()),
-            h,
-            data.velocity_scale(),
-        )
-        .ok_or(Error::HermiteFailed {
-            interval: k,
-            residual: f64::NAN,
-        })
+        self.sensitivity(k, &data, &solution)
+    }
+
+    fn lowest_branch(&self, k: usize, v: Pair) -> Result<Sensitivity> {
+        let data = self.data(k, v);
+        within_reach(&data, k)?;
+        let lowest = hermite::branches::<9>(&data)
+            .into_iter()
+            .filter_map(|solution| {
+                let energy = self.scaled_energy(&data, &solution.unknowns).ok()?;
+                Some((energy, solution))
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .ok_or(Error::HermiteFailed {
+                interval: k,
+                residual: f64::NAN,
+            })?;
+        self.sensitivity(k, &data, &lowest.1)
     }
 
     fn energy(&self, k: usize, v: Pair, unknowns: &DVector<f64>) -> Result<f64> {
-        let data = self.data(k, v);
         let p = hermite::Unknowns::from_column_slice(unknowns.as_slice());
-        let (_, _, segments) = hermite::accurate(&data, &p, true).ok_or(Error::HermiteFailed {
-            interval: k,
-            residual: f64::NAN,
-        })?;
-        let scaled: f64 = segments
-            .iter()
-            .map(|s| s.polynomials().acceleration_energy())
-            .sum();
+        let scaled =
+            self.scaled_energy(&self.data(k, v), &p)
+                .map_err(|()| Error::HermiteFailed {
+                    interval: k,
+                    residual: f64::NAN,
+                })?;
         Ok(scaled / self.length(k).powi(3))
     }
 }
