@@ -185,7 +185,8 @@ def test_never_above_scipy_on_hard_keyframes():
 def test_spacings_over_six_decades_meet_every_condition_or_raise(seed):
     """Interval lengths over three and six decades: most need more than five turns on some
     interval and raise, naming it; those that return meet every condition and have no more
-    energy than scipy's curve where it meets its keyframes. Where it raises is not asserted
+    energy than scipy's curve where it meets its keyframes within five turns on every interval
+    (beyond, scipy's start is out of the solver's reach). Where it raises is not asserted
     against scipy's curve: some raise where scipy's curve stays within five turns (known gap:
     the descent's pieces would turn further than scipy's, or it stalls)."""
     times, rotations = hard_keyframes(np.random.default_rng(seed), decades=[3.0, 6.0])
@@ -197,7 +198,9 @@ def test_spacings_over_six_decades_meet_every_condition_or_raise(seed):
     check_spline(spline, times, rotations)
     peer = scipy_curve(times, rotations)
     if peer is not None:
-        assert_not_above(spline, times, peer[1])
+        w = np.linalg.norm(peer[0](times, 1), axis=1)
+        if (np.maximum(w[:-1], w[1:]) * np.diff(times)).max() <= MAX_TURN:
+            assert_not_above(spline, times, peer[1])
 
 
 @pytest.mark.parametrize("turns", [2, 4])
