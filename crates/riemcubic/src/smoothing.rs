@@ -205,58 +205,31 @@ fn conditions(
     }
 }
 
-/// The Euclidean cubic's derivatives of the acceleration and jerk at an interval's start (in
-/// the first knot's coordinates) or end (the second's) with respect to the point and velocity
-/// coordinates `(a, b)` of its first and second knot; `t` carries the second knot's
-/// coordinates to the first's. Returns `[[accel_first, accel_second], [jerk_first, jerk_second]]`,
-/// each `d x 2d`.
-fn model(h: f64, t: &DMatrix<f64>, at_end: bool) -> [[DMatrix<f64>; 2]; 2] {
-    let d = t.nrows();
-    let i = DMatrix::<f64>::identity(d, d);
-    let join = |a: DMatrix<f64>, b: DMatrix<f64>| {
-        let mut m = DMatrix::zeros(d, 2 * d);
-        m.columns_mut(0, d).copy_from(&a);
-        m.columns_mut(d, d).copy_from(&b);
-        m
-    };
-    let (h2, h3) = (h * h, h * h * h);
-    let tt = t.transpose();
-    if at_end {
-        [
-            [
-                join(&tt * (6.0 / h2), &tt * (2.0 / h)),
-                join(&i * (-6.0 / h2), &i * (4.0 / h)),
-            ],
-            [
-                join(&tt * (12.0 / h3), &tt * (6.0 / h2)),
-                join(&i * (-12.0 / h3), &i * (6.0 / h2)),
-            ],
-        ]
-    } else {
-        [
-            [
-                join(&i * (-6.0 / h2), &i * (-4.0 / h)),
-                join(t * (6.0 / h2), t * (-2.0 / h)),
-            ],
-            [
-                join(&i * (12.0 / h3), &i * (6.0 / h2)),
-                join(t * (-12.0 / h3), t * (6.0 / h2)),
-            ],
-        ]
+/// Adds `scale * coefficients[i][j]` to quadrant `(i, j)` (`d x d`) of the `2d x 2d` block;
+/// `scale` is `None` for the identity.
+fn add_quadrants(
+    block: &mut DMatrix<f64>,
+    scale: Option<&DMatrix<f64>>,
+    coefficients: [[f64; 2]; 2],
+) {
+    let d = block.nrows() / 2;
+    for (i, row) in coefficients.iter().enumerate() {
+        for (j, &c) in row.iter().enumerate() {
+            let mut quadrant = block.view_mut((i * d, j * d), (d, d));
+            match scale {
+                Some(m) => quadrant.zip_apply(m, |q, m| *q += c * m),
+                None => (0..d).for_each(|r| quadrant[(r, r)] += c),
+            }
+        }
     }
 }
 
-/// Stacks the C2 rows (`sign * accel`) over the jerk rows (`-sign * jerk`) of a block.
-fn rows(accel: &DMatrix<f64>, jerk: &DMatrix<f64>, sign: f64) -> DMatrix<f64> {
-    let d = accel.nrows();
-    let mut m = DMatrix::zeros(2 * d, 2 * d);
-    m.rows_mut(0, d).copy_from(&(accel * sign));
-    m.rows_mut(d, d).copy_from(&(jerk * -sign));
-    m
-}
-
-/// The model Jacobian of the knot conditions: block row `k` in the unknowns `(a, b)` of knots
-/// `k - 1`, `k`, `k + 1`; `coupling[k] = w_k / lam` is the data term's `-d log / d a`.
+/// The model Jacobian of the knot conditions: block row `k` in the unknowns `(a, b)` (point,
+/// velocity) of knots `k - 1`, `k`, `k + 1`, C2 rows (`accel(k^-) - accel(k^+)`) over jerk
+/// rows (`jerk(k^+) - jerk(k^-)`); `coupling[k] = w_k / lam` is the data term's
+/// `-d log / d a`. Each interval is the Euclidean cubic with its ends' derivatives in its own
+/// knots' coordinates, `transports[k]` carrying knot `k + 1`'s to knot `k`'s; its blocks are
+/// filled in place, since it is assembled at every step.
 pub(crate) fn system(
     times: &[f64],
     transports: &[DMatrix<f64>],
@@ -269,16 +242,35 @@ pub(crate) fn system(
     for k in 0..=n {
         let (mut lower, mut diag, mut upper) = (zeros(), zeros(), zeros());
         if k > 0 {
-            let [[a_first, a_second], [j_first, j_second]] =
-                model(times[k] - times[k - 1], &transports[k - 1], true);
-            lower += rows(&a_first, &j_first, 1.0);
-            diag += rows(&a_second, &j_second, 1.0);
+            // The interval before: its end's acceleration and jerk.
+            let h = times[k] - times[k - 1];
+            let (h2, h3) = (h * h, h * h * h);
+            let back = transports[k - 1].transpose();
+            add_quadrants(
+                &mut lower,
+                Some(&back),
+                [[6.0 / h2, 2.0 / h], [-12.0 / h3, -6.0 / h2]],
+            );
+            add_quadrants(
+                &mut diag,
+                None,
+                [[-6.0 / h2, 4.0 / h], [12.0 / h3, -6.0 / h2]],
+            );
         }
         if k < n {
-            let [[a_first, a_second], [j_first, j_second]] =
-                model(times[k + 1] - times[k], &transports[k], false);
-            diag += rows(&a_first, &j_first, -1.0);
-            upper += rows(&a_second, &j_second, -1.0);
+            // The interval after: its start's.
+            let h = times[k + 1] - times[k];
+            let (h2, h3) = (h * h, h * h * h);
+            add_quadrants(
+                &mut diag,
+                None,
+                [[6.0 / h2, 4.0 / h], [12.0 / h3, 6.0 / h2]],
+            );
+            add_quadrants(
+                &mut upper,
+                Some(&transports[k]),
+                [[-6.0 / h2, 2.0 / h], [-12.0 / h3, 6.0 / h2]],
+            );
         }
         for r in 0..d {
             diag[(d + r, r)] += coupling[k];
