@@ -36,7 +36,7 @@ def best(build) -> float:
 
 def main() -> None:
     print(f"{'N':>7} {'interpolate (s)':>16} {'smoothing (s)':>14} {'ratio':>6}")
-    for n in (1000, 10000):
+    for n in (1000, 10000, 100000):
         t, q = keyframes(n)
         interpolate = best(lambda: RotationSpline(t, q))
         smooth = best(lambda: RotationSpline(t, q, smoothing=LAM))

@@ -249,3 +249,55 @@ def test_gcv_on_so3_beats_interpolation_on_a_smooth_noisy_motion():
     assert spline.kind == "smoothing" and np.allclose(
         spline.residuals(), RotationSpline(t, q, smoothing=spline.smoothing).residuals(), atol=1e-12
     )
+
+
+def test_gcv_finds_a_lam_that_solves_on_a_far_turning_motion():
+    # A tumbling body sampled once a second for 20 s: at scipy's first trial lam, 0.38 N, the
+    # spline does not solve (its curve would be near one geodesic through the tumbling), which
+    # made smoothing="gcv" raise; the search now climbs from small lam and stays where it solves.
+    from riemcubic.rigid_body_demo import GroundTruth
+
+    t = np.arange(0.0, 20.5, 1.0)
+    rng = np.random.default_rng(0)
+    q = GroundTruth()(t) * Rotation.from_rotvec(0.01 * rng.normal(size=(t.size, 3)))
+    spline = RotationSpline(t, q, smoothing="gcv")
+    assert 0 < spline.smoothing < t.size and spline.kind == "smoothing"
+    again = RotationSpline(t, q, smoothing=spline.smoothing)
+    assert np.allclose(again.residuals(), spline.residuals(), rtol=0, atol=1e-12)
+
+
+def test_gcv_names_the_situation_when_no_lam_solves():
+    from riemcubic._core import SolverError
+    from riemcubic._smoothing import fit
+
+    tried = []
+
+    def never(lam):
+        tried.append(lam)
+        raise SolverError("did not converge at knot 3")
+
+    with pytest.raises(SolverError, match="solves at none of the lam it tries.*knot 3"):
+        fit(never, "gcv", 10, 3)
+    assert tried == [pytest.approx(10 * 1e-9)]  # the smallest first, and nothing after it
+
+
+def test_pose_gcv_positions_are_scipys_smoothing_spline_at_the_lam_chosen():
+    rng = np.random.default_rng(RNG_SEED)
+    n = 30
+    t = np.linspace(0.0, 3.0, n)
+    p = np.stack([np.sin(t), np.cos(2 * t), t], axis=1) + 0.05 * rng.normal(size=(n, 3))
+    still = Rotation.from_rotvec(np.tile([0.3, -0.2, 0.1], (n, 1)))
+    pose = PoseSpline(t, p, still, smoothing="gcv")
+    lam = pose.smoothing
+    assert 0 < lam < n and pose.kind == "smoothing"
+    s = np.linspace(t[0], t[-1], 201)
+    theirs = [make_smoothing_spline(t, p[:, j], lam=lam) for j in range(3)]
+    assert np.max(np.abs(pose.position_spline(s) - np.stack([f(s) for f in theirs], axis=1))) < 1e-9
+    distances, angles = pose.residuals()
+    fitted = np.stack([f(t) for f in theirs], axis=1)
+    assert np.allclose(distances, np.linalg.norm(fitted - p, axis=1), rtol=1e-8, atol=1e-12)
+    assert np.max(angles) < 1e-12
+    assert np.max((pose.orientation_spline(s).inv() * still[0]).magnitude()) < 1e-12
+    # The lam is chosen from the data: noisier positions choose a larger one.
+    noisier = PoseSpline(t, p + 0.2 * rng.normal(size=(n, 3)), still, smoothing="gcv")
+    assert noisier.smoothing > 2 * lam
