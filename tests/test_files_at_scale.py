@@ -343,3 +343,33 @@ def test_an_empty_angular_velocity_stays_an_error_at_its_cell(tmp_path):
     keys = read_keyframes(str(tmp_path / "k.json"))
     assert np.isnan(keys.angular_velocities[3, 2])
     assert keys.first_missing(keys.angular_velocities, ("wx", "wy", "wz"), range(5)).startswith(f"{tmp_path / 'k.json'}:1:")
+
+
+class _Hangup(BaseException):
+    pass
+
+
+def test_a_stop_as_the_temporary_file_is_made_leaves_nothing_behind(tmp_path, monkeypatch):
+    """A stop signal arriving just after the temporary file exists, before the block that removes
+    it on unwinding is entered (a worker stopped as it starts writing), still unwinds through
+    that block."""
+    made = os.open
+
+    def made_then_stopped(*args, **kwargs):
+        result = made(*args, **kwargs)
+        os.kill(os.getpid(), signal.SIGHUP)
+        return result
+
+    def hang_up(signum, frame):
+        raise _Hangup()
+
+    previous = signal.signal(signal.SIGHUP, hang_up)
+    monkeypatch.setattr(output_files.os, "open", made_then_stopped)
+    try:
+        with pytest.raises(_Hangup):
+            with output_files.atomic_output(str(tmp_path / "out.csv")) as temporary:
+                with open(temporary, "w") as stream:
+                    stream.write("t\n")
+    finally:
+        signal.signal(signal.SIGHUP, previous)
+    assert os.listdir(tmp_path) == []

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Iterable, Iterator, Sequence, Union
 
 from riemcubic._core import SolverError
+from riemcubic.output_files import STOP_SIGNALS
 
 PathLike = Union[str, "os.PathLike[str]"]
 KEYFRAME_EXTENSIONS = (".csv", ".json")
@@ -177,9 +178,6 @@ def _run(job: _Job) -> FileResult:
     return FileResult(job.input, job.output, None, report)
 
 
-STOPPING = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
-"""Signals that stop a worker process: Ctrl-C reaches it with the command, SIGTERM and SIGHUP
-from a service manager or the command itself."""
 _writing = False
 """In a worker process: whether a file is being interpolated."""
 _stopping = False
@@ -207,7 +205,9 @@ def _stop_worker(signum, frame):
 
 
 def _start_worker() -> None:
-    for number in STOPPING:
+    # Ctrl-C reaches a worker with the command; SIGTERM and SIGHUP come from a service manager
+    # or from the command itself.
+    for number in STOP_SIGNALS:
         signal.signal(number, _stop_worker)
 
 

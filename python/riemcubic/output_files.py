@@ -10,7 +10,8 @@ from __future__ import annotations
 import contextlib
 import io
 import os
-import tempfile
+import secrets
+import signal
 from typing import IO, Iterator
 
 import numpy as np
@@ -31,6 +32,10 @@ def _in_place(path: str) -> bool:
     return os.path.exists(path) and not os.path.isfile(path)
 
 
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+"""Signals that stop the command or a worker by unwinding, which removes the temporary file."""
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
@@ -49,12 +54,17 @@ def atomic_output(path: str) -> Iterator[str]:
         return
     folder = os.path.dirname(os.path.abspath(path))
     base, ext = os.path.splitext(os.path.basename(path))
+    temporary = ""
     try:
-        fd, temporary = tempfile.mkstemp(dir=folder, prefix=f".{base}.", suffix=f".part{ext}")
-    except OSError as error:
-        raise OutputError(f"cannot write {path}: {error.strerror}") from None
-    os.close(fd)
-    try:
+        # The name is known before the file exists, so a stop signal that unwinds from the
+        # moment it is made (a worker stopped as it starts writing) still removes it.
+        while True:
+            temporary = os.path.join(folder, f".{base}.{secrets.token_hex(4)}.part{ext}")
+            try:
+                os.close(os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+                break
+            except FileExistsError:
+                continue
         yield temporary
         os.chmod(temporary, 0o666 & ~_umask())
         os.replace(temporary, path)
