@@ -128,14 +128,17 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000])
+def run(argv: list[str] | None, measure, table, description: str, sizes: list[int], json_path: Path) -> int:
+    """The command line shared by the benchmarks over these kinds: ``measure(kind, n, timing,
+    seed)`` for every kind and size, the ``table`` of the rows printed, errors to stderr and
+    everything to JSON."""
+    parser = argparse.ArgumentParser(description=description.splitlines()[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=sizes)
     parser.add_argument("--kinds", nargs="+", choices=list(KINDS), default=list(KINDS))
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--clock", choices=("cpu", "wall"), default="cpu")
     parser.add_argument("--seed", type=int, default=20261225)
-    parser.add_argument("--json", type=Path, default=HERE / "keyframe_kinds.json", help="where to write the results")
+    parser.add_argument("--json", type=Path, default=json_path, help="where to write the results")
     args = parser.parse_args(argv)
     timing = compare_scipy.Timing(repeats=args.repeats, warmup=1, clock=args.clock)
     rows = [measure(kind, n, timing, args.seed) for kind in args.kinds for n in args.sizes]
@@ -146,6 +149,9 @@ def main(argv: list[str] | None = None) -> int:
     args.json.write_text(json.dumps({"environment": compare_scipy.environment(), "rows": rows}, indent=1))
     return 0
 
+
+def main(argv: list[str] | None = None) -> int:
+    return run(argv, measure, table, __doc__, [1000, 10000], HERE / "keyframe_kinds.json")
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -100,8 +100,11 @@ def _within(what: str, error: np.ndarray, bound: np.ndarray) -> None:
     assert bad.size == 0, f"{what}: at index {bad[0]} error {error[bad[0]]!r} > bound {bound[bad[0]]!r}"
 
 
-def check_spline(spline, times, rotations: Rotation, angular_velocities=None, bc="natural", end_velocities=None) -> None:
-    """Assert every interpolation and continuity condition, and finite values inside every interval."""
+def check_spline(
+    spline, times, rotations: Rotation, angular_velocities=None, bc="natural", end_velocities=None, tolerance=TOLERANCE
+) -> None:
+    """Assert every interpolation and continuity condition to ``tolerance`` (relative, as above), and
+    finite values inside every interval."""
     t = np.asarray(times, dtype=float)
     h = np.diff(t)
     w_knots = spline.knot_angular_velocities()
@@ -115,10 +118,10 @@ def check_spline(spline, times, rotations: Rotation, angular_velocities=None, bc
 
     rot_right, w_right, a_right = right_values(spline, t)
     rot_left, w_left, a_left = left_limits(spline, t)
-    _within("rotation at knot (right side)", _angles(rot_right, rotations[:-1]), np.full(h.size, TOLERANCE))
-    _within("rotation at knot (left side)", _angles(rot_left, rotations[1:]), np.full(h.size, TOLERANCE))
-    _within("velocity at knot (right side)", np.linalg.norm(w_right - w_knots[:-1], axis=1), TOLERANCE * velocity_scale)
-    _within("velocity at knot (left side)", np.linalg.norm(w_left - w_knots[1:], axis=1), TOLERANCE * velocity_scale)
+    _within("rotation at knot (right side)", _angles(rot_right, rotations[:-1]), np.full(h.size, tolerance))
+    _within("rotation at knot (left side)", _angles(rot_left, rotations[1:]), np.full(h.size, tolerance))
+    _within("velocity at knot (right side)", np.linalg.norm(w_right - w_knots[:-1], axis=1), tolerance * velocity_scale)
+    _within("velocity at knot (left side)", np.linalg.norm(w_left - w_knots[1:], axis=1), tolerance * velocity_scale)
 
     if bc != "hermite":
         # C2: the covariant acceleration is continuous at the interior knots (and across the wrap).
@@ -127,14 +130,14 @@ def check_spline(spline, times, rotations: Rotation, angular_velocities=None, bc
         if bc == "periodic":
             left, right = a_left, np.vstack([a_right[1:], a_right[:1]])
             scale_left, scale_right = acceleration_scale, np.roll(acceleration_scale, -1)
-            _within("periodic velocity across the wrap", np.linalg.norm(w_knots[-1] - w_knots[0])[None], TOLERANCE * velocity_scale[[0]])
+            _within("periodic velocity across the wrap", np.linalg.norm(w_knots[-1] - w_knots[0])[None], tolerance * velocity_scale[[0]])
         scale = np.maximum.reduce([np.abs(left).max(axis=1, initial=0), np.abs(right).max(axis=1, initial=0), scale_left, scale_right])
-        _within("C2 jump of the covariant acceleration", np.abs(left - right).max(axis=1, initial=0), TOLERANCE * scale)
+        _within("C2 jump of the covariant acceleration", np.abs(left - right).max(axis=1, initial=0), tolerance * scale)
         if bc == "natural":
             ends = np.vstack([a_right[0], a_left[-1]])
-            _within("natural end acceleration", np.linalg.norm(ends, axis=1), TOLERANCE * acceleration_scale[[0, -1]])
+            _within("natural end acceleration", np.linalg.norm(ends, axis=1), tolerance * acceleration_scale[[0, -1]])
         if bc == "clamped":
-            _within("clamped end velocities", np.linalg.norm(w_knots[[0, -1]] - end_velocities, axis=1), TOLERANCE * velocity_scale[[0, -1]])
+            _within("clamped end velocities", np.linalg.norm(w_knots[[0, -1]] - end_velocities, axis=1), tolerance * velocity_scale[[0, -1]])
 
     inside = (t[:-1, None] + INTERIOR[None, :] * h[:, None]).ravel()
     inside = np.clip(inside, t[0], t[-1])

@@ -13,6 +13,7 @@ class RotationSplineCore:
         quaternions: NDArray[np.float64],
         angular_velocities: NDArray[np.float64],
         workers: int = 1,
+        tol: float | None = None,
     ) -> RotationSplineCore: ...
     @staticmethod
     def interpolate(
@@ -22,6 +23,7 @@ class RotationSplineCore:
         start: list[float] | None = None,
         end: list[float] | None = None,
         workers: int = 1,
+        tol: float | None = None,
     ) -> RotationSplineCore: ...
     @staticmethod
     def smooth(
@@ -56,6 +58,7 @@ class ManifoldSplineCore:
         points: NDArray[np.float64],
         velocities: NDArray[np.float64],
         project: bool,
+        tol: float | None = None,
     ) -> ManifoldSplineCore: ...
     @staticmethod
     def interpolate(
@@ -67,6 +70,7 @@ class ManifoldSplineCore:
         project: bool,
         start: list[float] | None = None,
         end: list[float] | None = None,
+        tol: float | None = None,
     ) -> ManifoldSplineCore: ...
     @staticmethod
     def smooth(
@@ -99,6 +103,7 @@ class PoseSplineCore:
         linear_velocities: NDArray[np.float64],
         angular_velocities: NDArray[np.float64],
         length_scale: float,
+        tol: float | None = None,
     ) -> PoseSplineCore: ...
     @staticmethod
     def interpolate(
@@ -108,6 +113,7 @@ class PoseSplineCore:
         bc: str,
         length_scale: float,
         ends: list[list[float]] | None = None,
+        tol: float | None = None,
     ) -> PoseSplineCore: ...
     @staticmethod
     def smooth(

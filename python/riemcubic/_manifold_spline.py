@@ -183,6 +183,10 @@ class ManifoldSpline(Smoothable):
     weights : array_like, shape (N,), optional
         The weights ``w_i >= 0`` of the points, with ``smoothing`` (default all ones; at least
         two positive).
+    tol : float, optional
+        As for `RotationSpline`: checked the same way (in ``[1e-9, 1e-2]``, not with
+        ``smoothing``), but the manifold solver always runs at its default accuracy, which meets
+        any ``tol``; it is there so that code can pass one ``tol`` to every spline.
 
     Raises
     ------
@@ -230,6 +234,7 @@ class ManifoldSpline(Smoothable):
         extrapolate=None,
         smoothing=None,
         weights=None,
+        tol=None,
     ):
         if not isinstance(manifold, _ModelSpace):
             raise ValueError(
@@ -241,12 +246,14 @@ class ManifoldSpline(Smoothable):
         space = (manifold._kind, manifold.dimension)
         self._manifold = manifold
         self._extrapolate = check.extrapolation(extrapolate, bc)
+        tol = check.tolerance(tol)
         self._smoothing = check.smoothing(
             smoothing,
             weights,
             velocities=velocities is not None,
             bc=bc != "natural",
             end_velocities=end_velocities is not None,
+            tol=tol is not None,
         )
         self._residuals = None
         if self._smoothing is not None:
@@ -265,18 +272,20 @@ class ManifoldSpline(Smoothable):
             if bc != "natural" or end_velocities is not None:
                 raise ValueError("`bc` and `end_velocities` do not apply when `velocities` are given")
             v = _rows(velocities, t.size, m, "velocities")
-            self._core = ManifoldSplineCore.hermite(*space, t, x, v, bool(project))
+            self._core = ManifoldSplineCore.hermite(*space, t, x, v, bool(project), tol=tol)
             self._kind = "hermite"
             return
         if bc == "clamped":
             if end_velocities is None:
                 raise ValueError("bc='clamped' needs `end_velocities=(v_start, v_end)`")
             ends = _rows(end_velocities, 2, m, "end_velocities")
-            self._core = ManifoldSplineCore.interpolate(*space, t, x, bc, bool(project), list(ends[0]), list(ends[1]))
+            self._core = ManifoldSplineCore.interpolate(
+                *space, t, x, bc, bool(project), list(ends[0]), list(ends[1]), tol=tol
+            )
         else:
             if end_velocities is not None:
                 raise ValueError(f"`end_velocities` apply only to bc='clamped', not {bc!r}")
-            self._core = ManifoldSplineCore.interpolate(*space, t, x, bc, bool(project))
+            self._core = ManifoldSplineCore.interpolate(*space, t, x, bc, bool(project), tol=tol)
         self._kind = bc
 
     @classmethod

@@ -66,6 +66,9 @@ class PoseSpline:
         orientations' (linearised at the solution); ``smoothing`` is then the ``lam`` chosen.
     weights : array_like, shape (N,), optional
         The weights ``w_i >= 0`` of the poses, with ``smoothing``.
+    tol : float, optional
+        As for `RotationSpline`: the orientation's knot conditions met to ``tol``; the
+        position's (Euclidean cubics, cheap) at the default accuracy. Not with ``smoothing``.
     extrapolate : bool or {"periodic", "raise"}, optional
         What times outside the span give, as for `RotationSpline`: True (default unless
         ``bc="periodic"``) continues the end intervals' cubics, False gives NaN positions,
@@ -112,6 +115,7 @@ class PoseSpline:
         extrapolate=None,
         smoothing=None,
         weights=None,
+        tol=None,
     ):
         t = check.knot_times(times)
         self._extrapolate = check.extrapolation(extrapolate, bc)
@@ -129,6 +133,7 @@ class PoseSpline:
         if not (np.isfinite(scale) and scale > 0):
             raise ValueError(f"`length_scale` must be positive and finite, got {length_scale!r}")
         quats = np.ascontiguousarray(rots.as_quat())
+        tol = check.tolerance(tol)
         self._smoothing = check.smoothing(
             smoothing,
             weights,
@@ -137,6 +142,7 @@ class PoseSpline:
             bc=bc != "natural",
             end_linear_velocities=end_linear_velocities is not None,
             end_angular_velocities=end_angular_velocities is not None,
+            tol=tol is not None,
         )
         self._residuals = None
         if self._smoothing is not None:
@@ -165,7 +171,7 @@ class PoseSpline:
             w = check.vectors(angular_velocities, t.size, "angular_velocities")
             if frame == "spatial":
                 w = rots.inv().apply(w)
-            self._core = PoseSplineCore.hermite(t, p, quats, v, np.ascontiguousarray(w), scale)
+            self._core = PoseSplineCore.hermite(t, p, quats, v, np.ascontiguousarray(w), scale, tol=tol)
             self._kind = "hermite"
             return
         if bc == "clamped":
@@ -176,11 +182,11 @@ class PoseSpline:
             if frame == "spatial":
                 w = rots[[0, -1]].inv().apply(w)
             ends = [list(v[0]), list(v[1]), list(w[0]), list(w[1])]
-            self._core = PoseSplineCore.interpolate(t, p, quats, bc, scale, ends)
+            self._core = PoseSplineCore.interpolate(t, p, quats, bc, scale, ends, tol=tol)
         else:
             if any(given_ends):
                 raise ValueError(f"end velocities apply only to bc='clamped', not {bc!r}")
-            self._core = PoseSplineCore.interpolate(t, p, quats, bc, scale)
+            self._core = PoseSplineCore.interpolate(t, p, quats, bc, scale, tol=tol)
         self._kind = bc
 
     @property

@@ -71,6 +71,13 @@ class RotationSpline(Smoothable):
         Threads for construction and for evaluating long inputs (as in scipy: default 1, -1
         for one per CPU). The result is the same for every number of threads. The GIL is
         released throughout.
+    tol : float, optional
+        How accurately the knot conditions are met, in ``[1e-9, 1e-2]``: rotations to ``tol``
+        rad, velocities to ``tol`` times the velocity scale, C2 continuity and natural ends to
+        ``tol`` times the acceleration scale (see ``docs/reliability.md``). Looser is faster
+        (``tol=1e-6`` builds in about a third of the time on smooth keyframes). Default None:
+        the solver's own accuracy (conditions met to 1e-9, residuals near 1e-14). A
+        construction-only option: not stored, so not pickled. Not with ``smoothing``.
 
     Raises
     ------
@@ -127,14 +134,17 @@ class RotationSpline(Smoothable):
         workers: int = 1,
         smoothing=None,
         weights=None,
+        tol=None,
     ):
         workers = check.workers(workers)
+        tol = check.tolerance(tol)
         self._smoothing = check.smoothing(
             smoothing,
             weights,
             angular_velocities=angular_velocities is not None,
             bc=bc is not None,
             end_angular_velocities=end_angular_velocities is not None,
+            tol=tol is not None,
         )
         self._residuals = None
         self._extrapolate = check.extrapolation(extrapolate, bc)
@@ -156,7 +166,7 @@ class RotationSpline(Smoothable):
             w = check.vectors(angular_velocities, t.size, "angular_velocities")
             if frame == "spatial":
                 w = rots.inv().apply(w)
-            self._core = RotationSplineCore.hermite(t, quats, np.ascontiguousarray(w), workers=workers)
+            self._core = RotationSplineCore.hermite(t, quats, np.ascontiguousarray(w), workers=workers, tol=tol)
             self._kind = "hermite"
             return
         bc = "natural" if bc is None else bc
@@ -168,11 +178,13 @@ class RotationSpline(Smoothable):
             ends = check.vectors(end_angular_velocities, 2, "end_angular_velocities")
             if frame == "spatial":
                 ends = rots[[0, -1]].inv().apply(ends)
-            self._core = RotationSplineCore.interpolate(t, quats, bc, list(ends[0]), list(ends[1]), workers=workers)
+            self._core = RotationSplineCore.interpolate(
+                t, quats, bc, list(ends[0]), list(ends[1]), workers=workers, tol=tol
+            )
         else:
             if end_angular_velocities is not None:
                 raise ValueError(f"`end_angular_velocities` apply only to bc='clamped', not {bc!r}")
-            self._core = RotationSplineCore.interpolate(t, quats, bc, workers=workers)
+            self._core = RotationSplineCore.interpolate(t, quats, bc, workers=workers, tol=tol)
         self._kind = bc
 
     @classmethod

@@ -62,6 +62,15 @@ def workers(value) -> int:
     return int(value)
 
 
+def tolerance(value) -> float | None:
+    """A spline's ``tol``: None (the default accuracy) or a real number, whose range the core checks."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"`tol` must be None or a number in [1e-9, 1e-2], got {value!r}")
+    return float(value)
+
+
 def frame(value: str) -> str:
     if value not in FRAMES:
         raise ValueError(f"`frame` must be 'body' or 'spatial', got {value!r}")

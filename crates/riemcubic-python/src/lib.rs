@@ -11,6 +11,7 @@ use pyo3::types::{PyBytes, PyTuple};
 use riemcubic::{
     CurveQuantity, EndConditions, Error, Euclidean, Extrapolate, Frame, Hyperbolic, Manifold,
     ManifoldEnds, ManifoldSpline, PoseEnds, PoseSpline, Quantity, RotationSpline, Sphere,
+    Tolerance,
 };
 
 pyo3::create_exception!(
@@ -58,6 +59,12 @@ fn to_py_err(error: Error) -> PyErr {
         | Error::SmoothingFailed { .. } => SolverError::new_err(error.to_string()),
         _ => PyValueError::new_err(error.to_string()),
     }
+}
+
+/// The tolerance `tol` asks for: the default accuracy for None.
+fn tolerance(tol: Option<f64>) -> PyResult<Tolerance> {
+    tol.map_or(Ok(Tolerance::default()), Tolerance::new)
+        .map_err(to_py_err)
 }
 
 fn rows<const W: usize>(name: &str, array: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<[f64; W]>> {
@@ -159,29 +166,36 @@ impl RotationSplineCore {
     /// Hermite spline from times (N,), quaternions (N, 4) as (x, y, z, w) and body angular
     /// velocities (N, 3).
     #[staticmethod]
-    #[pyo3(signature = (times, quaternions, angular_velocities, workers=1))]
+    #[pyo3(signature = (times, quaternions, angular_velocities, workers=1, tol=None))]
     fn hermite(
         py: Python<'_>,
         times: PyReadonlyArray1<'_, f64>,
         quaternions: PyReadonlyArray2<'_, f64>,
         angular_velocities: PyReadonlyArray2<'_, f64>,
         workers: isize,
+        tol: Option<f64>,
     ) -> PyResult<Self> {
         let pool = pool(workers)?;
+        let tol = tolerance(tol)?;
         let times = times.as_array().to_vec();
         let rotations =
             riemcubic::so3::unit_quaternions_xyzw(&rows::<4>("rotations", &quaternions)?)
                 .map_err(to_py_err)?;
         let velocities = vectors("angular_velocities", &angular_velocities)?;
         let inner = py
-            .detach(|| pool.install(|| RotationSpline::hermite(&times, &rotations, &velocities)))
+            .detach(|| {
+                pool.install(|| {
+                    RotationSpline::hermite_with_tolerance(&times, &rotations, &velocities, tol)
+                })
+            })
             .map_err(to_py_err)?;
         Ok(Self { inner, pool })
     }
 
     /// C2 spline; `bc` is 'natural', 'clamped' (with body `start`, `end`) or 'periodic'.
     #[staticmethod]
-    #[pyo3(signature = (times, quaternions, bc, start=None, end=None, workers=1))]
+    #[pyo3(signature = (times, quaternions, bc, start=None, end=None, workers=1, tol=None))]
+    #[allow(clippy::too_many_arguments)]
     fn interpolate(
         py: Python<'_>,
         times: PyReadonlyArray1<'_, f64>,
@@ -190,8 +204,10 @@ impl RotationSplineCore {
         start: Option<[f64; 3]>,
         end: Option<[f64; 3]>,
         workers: isize,
+        tol: Option<f64>,
     ) -> PyResult<Self> {
         let pool = pool(workers)?;
+        let tol = tolerance(tol)?;
         let ends = match (bc, start, end) {
             ("natural", _, _) => EndConditions::Natural,
             ("periodic", _, _) => EndConditions::Periodic,
@@ -211,7 +227,11 @@ impl RotationSplineCore {
             riemcubic::so3::unit_quaternions_xyzw(&rows::<4>("rotations", &quaternions)?)
                 .map_err(to_py_err)?;
         let inner = py
-            .detach(|| pool.install(|| RotationSpline::interpolate(&times, &rotations, ends)))
+            .detach(|| {
+                pool.install(|| {
+                    RotationSpline::interpolate_with_tolerance(&times, &rotations, ends, tol)
+                })
+            })
             .map_err(to_py_err)?;
         Ok(Self { inner, pool })
     }
@@ -425,8 +445,11 @@ struct ManifoldSplineCore {
 #[pymethods]
 impl ManifoldSplineCore {
     /// Hermite spline on the space `kind` ('euclidean', 'sphere', 'hyperbolic') of dimension
-    /// `n`, from times (N,), points (N, m) and velocities (N, m).
+    /// `n`, from times (N,), points (N, m) and velocities (N, m). `tol` is checked as for the
+    /// other splines; the manifold solver runs at its default accuracy, which meets any `tol`.
     #[staticmethod]
+    #[pyo3(signature = (kind, n, times, points, velocities, project, tol=None))]
+    #[allow(clippy::too_many_arguments)]
     fn hermite(
         py: Python<'_>,
         kind: &str,
@@ -435,7 +458,9 @@ impl ManifoldSplineCore {
         points: PyReadonlyArray2<'_, f64>,
         velocities: PyReadonlyArray2<'_, f64>,
         project: bool,
+        tol: Option<f64>,
     ) -> PyResult<Self> {
+        tolerance(tol)?;
         let space = parse_space(kind, n)?;
         let times = times.as_array().to_vec();
         let (points, velocities) = (dynamic_rows(&points), dynamic_rows(&velocities));
@@ -447,9 +472,10 @@ impl ManifoldSplineCore {
         Ok(Self { inner })
     }
 
-    /// C2 spline; `bc` is 'natural', 'clamped' (with `start`, `end`) or 'periodic'.
+    /// C2 spline; `bc` is 'natural', 'clamped' (with `start`, `end`) or 'periodic'; `tol` as
+    /// for [`Self::hermite`].
     #[staticmethod]
-    #[pyo3(signature = (kind, n, times, points, bc, project, start=None, end=None))]
+    #[pyo3(signature = (kind, n, times, points, bc, project, start=None, end=None, tol=None))]
     #[allow(clippy::too_many_arguments)]
     fn interpolate(
         py: Python<'_>,
@@ -461,7 +487,9 @@ impl ManifoldSplineCore {
         project: bool,
         start: Option<Vec<f64>>,
         end: Option<Vec<f64>>,
+        tol: Option<f64>,
     ) -> PyResult<Self> {
+        tolerance(tol)?;
         let ends = match (bc, start, end) {
             ("natural", _, _) => ManifoldEnds::Natural,
             ("periodic", _, _) => ManifoldEnds::Periodic,
@@ -601,6 +629,8 @@ impl PoseSplineCore {
     /// Hermite pose spline from times (N,), positions (N, 3), quaternions (N, 4) as
     /// (x, y, z, w), linear velocities (N, 3) and body angular velocities (N, 3).
     #[staticmethod]
+    #[pyo3(signature = (times, positions, quaternions, linear_velocities, angular_velocities, length_scale, tol=None))]
+    #[allow(clippy::too_many_arguments)]
     fn hermite(
         py: Python<'_>,
         times: PyReadonlyArray1<'_, f64>,
@@ -609,7 +639,9 @@ impl PoseSplineCore {
         linear_velocities: PyReadonlyArray2<'_, f64>,
         angular_velocities: PyReadonlyArray2<'_, f64>,
         length_scale: f64,
+        tol: Option<f64>,
     ) -> PyResult<Self> {
+        let tol = tolerance(tol)?;
         let times = times.as_array().to_vec();
         let positions = vectors("positions", &positions)?;
         let rotations =
@@ -619,13 +651,14 @@ impl PoseSplineCore {
         let angular = vectors("angular_velocities", &angular_velocities)?;
         let inner = py
             .detach(|| {
-                PoseSpline::hermite(
+                PoseSpline::hermite_with_tolerance(
                     &times,
                     &positions,
                     &rotations,
                     &linear,
                     &angular,
                     length_scale,
+                    tol,
                 )
             })
             .map_err(to_py_err)?;
@@ -635,7 +668,8 @@ impl PoseSplineCore {
     /// C2 pose spline; `bc` is 'natural', 'clamped' (with `ends` = (linear start, linear end,
     /// angular start, angular end)) or 'periodic'.
     #[staticmethod]
-    #[pyo3(signature = (times, positions, quaternions, bc, length_scale, ends=None))]
+    #[pyo3(signature = (times, positions, quaternions, bc, length_scale, ends=None, tol=None))]
+    #[allow(clippy::too_many_arguments)]
     fn interpolate(
         py: Python<'_>,
         times: PyReadonlyArray1<'_, f64>,
@@ -644,7 +678,9 @@ impl PoseSplineCore {
         bc: &str,
         length_scale: f64,
         ends: Option<[[f64; 3]; 4]>,
+        tol: Option<f64>,
     ) -> PyResult<Self> {
+        let tol = tolerance(tol)?;
         let ends = match (bc, ends) {
             ("natural", _) => PoseEnds::Natural,
             ("periodic", _) => PoseEnds::Periodic,
@@ -667,7 +703,16 @@ impl PoseSplineCore {
             riemcubic::so3::unit_quaternions_xyzw(&rows::<4>("rotations", &quaternions)?)
                 .map_err(to_py_err)?;
         let inner = py
-            .detach(|| PoseSpline::interpolate(&times, &positions, &rotations, ends, length_scale))
+            .detach(|| {
+                PoseSpline::interpolate_with_tolerance(
+                    &times,
+                    &positions,
+                    &rotations,
+                    ends,
+                    length_scale,
+                    tol,
+                )
+            })
             .map_err(to_py_err)?;
         Ok(Self { inner })
     }

@@ -94,6 +94,11 @@ pub enum Error {
         /// What is wrong with them.
         reason: String,
     },
+    /// A `tol` outside [`crate::MIN_TOLERANCE`] to [`crate::MAX_TOLERANCE`] (or not a number).
+    Tolerance {
+        /// The value given.
+        value: f64,
+    },
     /// A periodic spline whose first and last keyframes differ.
     NotPeriodic {
         /// The angle between the first and last keyframes, in radians.
@@ -224,6 +229,12 @@ impl fmt::Display for Error {
             Error::InvalidBytes { reason } => {
                 write!(f, "not a riemcubic spline: {reason}")
             }
+            Error::Tolerance { value } => write!(
+                f,
+                "`tol` = {value:e}: must lie in [{:e}, {:e}]",
+                crate::MIN_TOLERANCE,
+                crate::MAX_TOLERANCE
+            ),
             Error::NotPeriodic { angle } => write!(
                 f,
                 "periodic ends need rotations[0] == rotations[-1]; they differ by {angle:e} rad"

@@ -53,6 +53,7 @@ mod pose;
 mod serial;
 mod smoothing;
 pub mod so3;
+mod tolerance;
 mod validate;
 
 pub use ambient::manifold;
@@ -65,4 +66,5 @@ pub use smoothing::Smoothed;
 pub use so3::hermite::MAX_TURN;
 pub use so3::reduced::{integrate_reduced, ReducedSample};
 pub use so3::spline::{EndConditions, Frame, Quantity, RotationSpline};
+pub use tolerance::{Tolerance, MAX_TOLERANCE, MIN_TOLERANCE};
 pub use validate::INTERVAL_LENGTHS;

@@ -21,6 +21,7 @@ use crate::ambient::spline::{CurveQuantity, ManifoldEnds, ManifoldSpline};
 use crate::error::{Error, Result};
 use crate::serial::{self, Kind, Reader, Writer};
 use crate::so3::spline::{EndConditions, RotationSpline};
+use crate::tolerance::Tolerance;
 use crate::validate;
 
 /// End conditions of a C2 pose spline.
@@ -78,10 +79,33 @@ impl PoseSpline {
         angular_velocities: &[Vector3<f64>],
         length_scale: f64,
     ) -> Result<Self> {
+        Self::hermite_with_tolerance(
+            times,
+            positions,
+            rotations,
+            linear_velocities,
+            angular_velocities,
+            length_scale,
+            Tolerance::default(),
+        )
+    }
+
+    /// [`Self::hermite`], the orientation's conditions met to `tol` (the position's, whose
+    /// Euclidean cubics cost little, at the default accuracy).
+    pub fn hermite_with_tolerance(
+        times: &[f64],
+        positions: &[Vector3<f64>],
+        rotations: &[UnitQuaternion<f64>],
+        linear_velocities: &[Vector3<f64>],
+        angular_velocities: &[Vector3<f64>],
+        length_scale: f64,
+        tol: Tolerance,
+    ) -> Result<Self> {
         check_length_scale(length_scale)?;
         validate::vectors("positions", positions, times.len())?;
         validate::vectors("linear_velocities", linear_velocities, times.len())?;
-        let orientation = RotationSpline::hermite(times, rotations, angular_velocities)?;
+        let orientation =
+            RotationSpline::hermite_with_tolerance(times, rotations, angular_velocities, tol)?;
         let position = ManifoldSpline::hermite(
             Euclidean::new(3),
             times,
@@ -118,6 +142,26 @@ impl PoseSpline {
         ends: PoseEnds,
         length_scale: f64,
     ) -> Result<Self> {
+        Self::interpolate_with_tolerance(
+            times,
+            positions,
+            rotations,
+            ends,
+            length_scale,
+            Tolerance::default(),
+        )
+    }
+
+    /// [`Self::interpolate`], the orientation's conditions met to `tol` (the position's, whose
+    /// Euclidean cubics cost little, at the default accuracy).
+    pub fn interpolate_with_tolerance(
+        times: &[f64],
+        positions: &[Vector3<f64>],
+        rotations: &[UnitQuaternion<f64>],
+        ends: PoseEnds,
+        length_scale: f64,
+        tol: Tolerance,
+    ) -> Result<Self> {
         check_length_scale(length_scale)?;
         validate::vectors("positions", positions, times.len())?;
         let (linear, angular) = match ends {
@@ -143,7 +187,8 @@ impl PoseSpline {
                 )
             }
         };
-        let orientation = RotationSpline::interpolate(times, rotations, angular)?;
+        let orientation =
+            RotationSpline::interpolate_with_tolerance(times, rotations, angular, tol)?;
         let position = ManifoldSpline::interpolate(
             Euclidean::new(3),
             times,

@@ -20,15 +20,16 @@ use nalgebra::{Quaternion, SMatrix, SVector, UnitQuaternion, Vector3};
 use crate::numerics::continuation;
 use crate::numerics::entries::{finite, largest};
 use crate::so3;
-use crate::so3::hermite::{self, HermiteData, ACCEPT, TARGET};
+use crate::so3::hermite::{self, HermiteData, TARGET};
 use crate::so3::newton;
 use crate::so3::piece::{Piece, Solved};
 use crate::so3::right_division::right_divide;
 use crate::so3::symmetries::{self, stack, EndResponses};
 use crate::so3::taylor::{
-    self, batch::BATCH, Accuracy, MidpointSeries, SecondOrder, Segment, State, ACCURATE, COARSE,
-    FINE, ROUGH, ROUGH_HERMITE,
+    self, batch::BATCH, Accuracy, MidpointSeries, SecondOrder, Segment, State, COARSE, FINE, ROUGH,
+    ROUGH_HERMITE,
 };
+use crate::tolerance::Tolerance;
 
 /// `(W, W', C)` at `s = 1/2`.
 pub(crate) type Unknowns = SVector<f64, 9>;
@@ -40,12 +41,13 @@ type Residual = SVector<f64, 9>;
 const ROUGH_TARGET: f64 = 1e-3;
 /// Newton corrections added to an accurate series before it counts as not converging.
 const CORRECTIONS: usize = 4;
-/// Residuals below this (times the velocity scale) end [`defect_corrected`]: its steps converge
-/// linearly and would stop just inside [`TARGET`], where Newton's last, quadratic, step usually
-/// lands well inside it. A quarter of it meets the data as closely as Newton did (measured on
-/// the benchmark's 1e4 intervals: knot velocities within 6.1e-15 rad/s, 6.7e-15 by Newton,
-/// 1.9e-14 stopping at the target) for 2.3 % more instructions.
-const DEFECT_TARGET: f64 = TARGET / 4.0;
+/// Residuals below this (times the velocity scale) end [`defect_corrected`] at the default
+/// tolerance: its steps converge linearly and would stop just inside [`TARGET`], where
+/// Newton's last, quadratic, step usually lands well inside it. A quarter of it meets the data
+/// as closely as Newton did (measured on the benchmark's 1e4 intervals: knot velocities within
+/// 6.1e-15 rad/s, 6.7e-15 by Newton, 1.9e-14 stopping at the target) for 2.3 % more
+/// instructions. See [`Tolerance::defect_target`].
+pub(crate) const DEFECT_TARGET: f64 = TARGET / 4.0;
 /// Accurate expansions in [`defect_corrected`]: a second where a step is too large to add to
 /// the first as its first variation (on the benchmark's intervals, one in 170).
 const DEFECT_EXPANSIONS: usize = 2;
@@ -199,13 +201,15 @@ pub(crate) fn accurate(
     data: &HermiteData,
     p: &Unknowns,
     record: bool,
+    tol: Tolerance,
 ) -> Option<(Residual, [Vector3<f64>; 2], Vec<Segment>)> {
     let (mid, c) = midpoint(p);
+    let accuracy = tol.accurate();
     let (back, forward, segments) = if record {
         let onto = Solved::onto(&data.x0);
-        taylor::record_both_ways(&mid, &c, ACCURATE, |start| onto(&start.q))?
+        taylor::record_both_ways(&mid, &c, accuracy, |start| onto(&start.q))?
     } else {
-        let (back, forward) = taylor::flow_both_ways(&mid, &c, 0.5, ACCURATE, |_, _, _, _| {})?;
+        let (back, forward) = taylor::flow_both_ways(&mid, &c, 0.5, accuracy, |_, _, _, _| {})?;
         (back, forward, Vec::new())
     };
     let (residual, _, _) = self::residual(data, &back, &forward);
@@ -217,9 +221,13 @@ pub(crate) type AccurateSeries = (Residual, [Vector3<f64>; 2], Box<MidpointSerie
 
 /// The accurate expansion at `p`, with its residual and `W'(0)`, `W'(1)`; `None` if one step
 /// does not cover the interval (or the flow fails).
-pub(crate) fn accurate_series(data: &HermiteData, p: &Unknowns) -> Option<AccurateSeries> {
+pub(crate) fn accurate_series(
+    data: &HermiteData,
+    p: &Unknowns,
+    tol: Tolerance,
+) -> Option<AccurateSeries> {
     let (mid, c) = midpoint(p);
-    with_residual(data, MidpointSeries::expanded(&mid, &c, ACCURATE)?)
+    with_residual(data, MidpointSeries::expanded(&mid, &c, tol.accurate())?)
 }
 
 /// The series with its residual and `W'(0)`, `W'(1)`; `None` if not finite.
@@ -233,12 +241,14 @@ fn with_residual(data: &HermiteData, series: Box<MidpointSeries>) -> Option<Accu
 pub(crate) fn accurate_series_batch<'a>(
     data: &'a [HermiteData],
     p: &[Unknowns],
+    tol: Tolerance,
 ) -> impl Iterator<Item = Option<AccurateSeries>> + 'a {
     let live: [bool; BATCH] = std::array::from_fn(|l| l < p.len());
     // Lanes past the intervals repeat the first, and are never read.
     let mids: [(State, Vector3<f64>); BATCH] =
         std::array::from_fn(|l| midpoint(&p[if live[l] { l } else { 0 }]));
-    let series = taylor::batch::series(&mids.map(|m| m.0), &mids.map(|m| m.1), live, ACCURATE);
+    let series =
+        taylor::batch::series(&mids.map(|m| m.0), &mids.map(|m| m.1), live, tol.accurate());
     data.iter()
         .zip(series)
         .map(|(data, series)| with_residual(data, series?))
@@ -311,38 +321,39 @@ fn damped_newton(
 /// accurate expansion corrected in its series, or else accurate residuals with the rough
 /// Jacobian; if that stalls, accurate Newton. Returns the unknowns and the dense output; `Err`
 /// carries the smallest residual reached.
-fn newton(data: &HermiteData, guess: Unknowns) -> Result<(Unknowns, Solved), f64> {
+fn newton(data: &HermiteData, guess: Unknowns, tol: Tolerance) -> Result<(Unknowns, Solved), f64> {
     let scale = data.velocity_scale();
+    let (target, accept) = (tol.hermite_target() * scale, tol.hermite_accept() * scale);
     let (p, rough, reached) = damped_newton(data, guess, ROUGH_HERMITE, ROUGH_TARGET * scale)?;
     // The Newton step from the last rough shot lands within about 1e-9 of the solution.
     let inverse = inverse_jacobian(&rough);
     let step = |r: &Residual| inverse.map(|inverse| -(inverse * r));
     let blind = step(&rough.residual).filter(|_| reached);
-    if let Some(solved) = blind.and_then(|blind| corrected_in_series(data, p, &blind, step)) {
+    if let Some(solved) = blind.and_then(|blind| corrected_in_series(data, p, &blind, step, tol)) {
         return Ok(solved);
     }
     let (p, (residual, _, segments)) = newton::polish(
         p,
         blind,
-        TARGET * scale,
-        |p, last| accurate(data, p, last),
+        target,
+        |p, last| accurate(data, p, last, tol),
         |flow| largest(&flow.0),
         |flow| step(&flow.0),
     )?;
-    let (p, segments) = if largest(&residual) <= ACCEPT * scale {
+    let (p, segments) = if largest(&residual) <= accept {
         (p, segments)
     } else {
         // The rough phase did not get close enough: accurate Newton from here.
-        let (p, _, _) = damped_newton(data, p, ACCURATE, TARGET * scale)?;
-        let (residual, _, segments) = accurate(data, &p, true).ok_or(f64::INFINITY)?;
-        if largest(&residual) > ACCEPT * scale {
+        let (p, _, _) = damped_newton(data, p, tol.accurate(), target)?;
+        let (residual, _, segments) = accurate(data, &p, true, tol).ok_or(f64::INFINITY)?;
+        if largest(&residual) > accept {
             return Err(largest(&residual));
         }
         (p, segments)
     };
     // The dense output of the flow at the solution, recorded again if that flow was not.
     let segments = if segments.is_empty() {
-        accurate(data, &p, true).ok_or(f64::INFINITY)?.2
+        accurate(data, &p, true, tol).ok_or(f64::INFINITY)?.2
     } else {
         segments
     };
@@ -352,7 +363,7 @@ fn newton(data: &HermiteData, guess: Unknowns) -> Result<(Unknowns, Solved), f64
 /// The solution one accurate expansion after the rough phase, which ended at `p` with the
 /// Newton step `blind`: the expansion at `p + blind` (if one step covers the interval), its
 /// residual's Newton corrections (`step`, with the rough Jacobian) added to the series instead
-/// of integrated again. `None` where that does not reach [`TARGET`] within the bound below.
+/// of integrated again. `None` where that does not reach the target within the bound below.
 ///
 /// The landing of the blind step, `F(p + blind)`, is Newton's quadratic term (or more), so
 /// `kappa = |F(p + blind)| / |blind|^2` bounds the curvature of `F`, and the flow from the
@@ -363,10 +374,11 @@ fn corrected_in_series(
     p: Unknowns,
     blind: &Unknowns,
     step: impl Fn(&Residual) -> Option<Unknowns>,
+    tol: Tolerance,
 ) -> Option<(Unknowns, Solved)> {
-    let target = TARGET * data.velocity_scale();
+    let target = tol.hermite_target() * data.velocity_scale();
     let p = p + blind;
-    let (mut r, _, mut series) = accurate_series(data, &p)?;
+    let (mut r, _, mut series) = accurate_series(data, &p, tol)?;
     let kappa = largest(&r) / largest(blind).powi(2);
     let mut total = Unknowns::zeros();
     for corrections in 0..=CORRECTIONS {
@@ -419,14 +431,21 @@ fn reached(back: &State, forward: &State) -> HermiteData {
 /// take 57 M instructions instead of 84 M, and the spline 16 % less time.
 ///
 /// `None` for an interval where one expansion does not cover it or the steps do not reach
-/// [`DEFECT_TARGET`] this way; Newton with the variational equations then takes over.
-fn defect_corrected(data: &[HermiteData]) -> [Option<Solved>; BATCH] {
+/// [`Tolerance::defect_target`] this way; Newton with the variational equations then
+/// takes over. At a loose `tol` the rough flow's step alone leads to the expansion
+/// ([`Tolerance::fine_flows`]).
+fn defect_corrected(data: &[HermiteData], tol: Tolerance) -> [Option<Solved>; BATCH] {
     let live: [bool; BATCH] = std::array::from_fn(|l| l < data.len());
     // Lanes past the data repeat the first interval, and are never read.
     let mut defects: [Defect; BATCH] =
         std::array::from_fn(|l| Defect::new(&data[if live[l] { l } else { 0 }]));
     let mut alive = live;
-    for accuracy in [ROUGH, FINE] {
+    let flows: &[Accuracy] = if tol.fine_flows() {
+        &[ROUGH, FINE]
+    } else {
+        &[ROUGH]
+    };
+    for &accuracy in flows {
         let (mids, c) = midpoints(&defects);
         let ends = taylor::batch::flows_both_ways(&mids, &c, alive, accuracy);
         for (l, ends) in ends.into_iter().enumerate() {
@@ -441,11 +460,11 @@ fn defect_corrected(data: &[HermiteData]) -> [Option<Solved>; BATCH] {
         }
     }
     let (mids, c) = midpoints(&defects);
-    let series = taylor::batch::series(&mids, &c, alive, ACCURATE);
+    let series = taylor::batch::series(&mids, &c, alive, tol.accurate());
     let mut defects = defects.into_iter();
     series.map(|series| {
         let defect = defects.next().expect("one defect a lane");
-        defect.corrected(series?)
+        defect.corrected(series?, tol)
     })
 }
 
@@ -490,17 +509,17 @@ impl<'a> Defect<'a> {
 
     /// The steps from the accurate `series` at the current unknowns, added to it as its first
     /// variation, or expanded again; the series once it meets the data.
-    fn corrected(mut self, mut series: Box<MidpointSeries>) -> Option<Solved> {
+    fn corrected(mut self, mut series: Box<MidpointSeries>, tol: Tolerance) -> Option<Solved> {
         let data = self.data;
         let scale = data.velocity_scale();
-        let target = TARGET * scale;
+        let target = tol.hermite_target() * scale;
         // The series' own coupling to the second-order term, of relative order its velocities
         // (see `SecondOrder`), allowed for by `1 + scale`.
         let limit = LINEARISATION * target / (1.0 + scale);
         'expansions: for expansion in 0..DEFECT_EXPANSIONS {
             if expansion > 0 {
                 let (mid, c) = midpoint(&self.p);
-                series = MidpointSeries::expanded(&mid, &c, ACCURATE)?;
+                series = MidpointSeries::expanded(&mid, &c, tol.accurate())?;
             }
             let mut quadratic = 0.0;
             for corrections in 0..=CORRECTIONS {
@@ -509,7 +528,7 @@ impl<'a> Defect<'a> {
                 if !finite(&r) {
                     return None;
                 }
-                if largest(&r) <= DEFECT_TARGET * scale {
+                if largest(&r) <= tol.defect_target() * scale {
                     return Some(Solved::Series(series, data.x0));
                 }
                 if corrections == CORRECTIONS {
@@ -533,13 +552,17 @@ impl<'a> Defect<'a> {
 }
 
 /// Newton from the guess `p` of [`crate::so3::hermite`]'s unknowns, moved to the midpoint.
-fn newton_from(data: &HermiteData, p: &hermite::Unknowns) -> Result<(Unknowns, Solved), f64> {
-    newton(data, moved_to_midpoint(data, p).ok_or(f64::INFINITY)?)
+fn newton_from(
+    data: &HermiteData,
+    p: &hermite::Unknowns,
+    tol: Tolerance,
+) -> Result<(Unknowns, Solved), f64> {
+    newton(data, moved_to_midpoint(data, p).ok_or(f64::INFINITY)?, tol)
 }
 
 /// Continuation in the data from the trivial problem (rest at `x0`), each solve from the
 /// extrapolated previous solutions, the first from the second-order guess.
-fn continued(data: &HermiteData) -> Result<Solved, f64> {
+fn continued(data: &HermiteData, tol: Tolerance) -> Result<Solved, f64> {
     let chord = data.chord();
     continuation::from_rest(
         Unknowns::zeros(),
@@ -547,8 +570,8 @@ fn continued(data: &HermiteData) -> Result<Solved, f64> {
         |lambda, guess| {
             let scaled = data.scaled(&chord, lambda);
             match guess {
-                Some(guess) => newton(&scaled, guess),
-                None => newton_from(&scaled, &scaled.second_order_guess()),
+                Some(guess) => newton(&scaled, guess, tol),
+                None => newton_from(&scaled, &scaled.second_order_guess(), tol),
             }
         },
     )
@@ -560,21 +583,24 @@ fn continued(data: &HermiteData) -> Result<Solved, f64> {
 /// guess, or where Newton fails from it (large data, beyond the reach of the series), from the
 /// second-order cubic, or else by continuation. Returns each problem's dense output over `s`
 /// in `[0, 1]`, in order; `Err` carries the smallest residual reached.
-pub(crate) fn solve(data: &[HermiteData]) -> impl Iterator<Item = Result<Solved, f64>> + '_ {
+pub(crate) fn solve(
+    data: &[HermiteData],
+    tol: Tolerance,
+) -> impl Iterator<Item = Result<Solved, f64>> + '_ {
     data.iter()
-        .zip(defect_corrected(data))
-        .map(|(data, solved)| match solved {
+        .zip(defect_corrected(data, tol))
+        .map(move |(data, solved)| match solved {
             Some(solved) => Ok(solved),
-            None => newton(data, guess_with_chord(data, data.chord()))
+            None => newton(data, guess_with_chord(data, data.chord()), tol)
                 .or_else(|first| {
-                    newton_from(data, &data.second_order_guess())
+                    newton_from(data, &data.second_order_guess(), tol)
                         .map_err(|second| first.min(second))
                 })
                 .map(|(_, solved)| solved)
-                .or_else(|first| continued(data).map_err(|second| first.min(second)))
+                .or_else(|first| continued(data, tol).map_err(|second| first.min(second)))
                 .or_else(|first| {
                     hermite::along_cubic::<6>(data)
-                        .and_then(|solved| newton_from(data, &solved.unknowns))
+                        .and_then(|solved| newton_from(data, &solved.unknowns, tol))
                         .map(|(_, solved)| solved)
                         .map_err(|second| first.min(second))
                 }),
@@ -615,7 +641,7 @@ mod tests {
 
     /// [`solve`] of one interval alone.
     fn solve_one(data: &HermiteData) -> Result<Solved, f64> {
-        solve(std::slice::from_ref(data))
+        solve(std::slice::from_ref(data), Tolerance::default())
             .next()
             .expect("one result")
     }
@@ -627,7 +653,10 @@ mod tests {
         let data: Vec<HermiteData> = (0..200)
             .map(|seed| random_data(seed, 3.1, 2.0 * std::f64::consts::PI * 0.999))
             .collect();
-        let solved: Vec<_> = data.chunks(BATCH).flat_map(solve).collect();
+        let solved: Vec<_> = data
+            .chunks(BATCH)
+            .flat_map(|data| solve(data, Tolerance::default()))
+            .collect();
         for (seed, (data, solved)) in data.iter().zip(solved).enumerate() {
             let segments =
                 solved.unwrap_or_else(|r| panic!("seed {seed}: residual {r:e}, {data:?}"));
@@ -713,14 +742,16 @@ mod tests {
                             0.0
                         }
                     });
-                    let Some((_, _, mut series)) = accurate_series(&data, &p) else {
+                    let Some((_, _, mut series)) = accurate_series(&data, &p, Tolerance::default())
+                    else {
                         continue;
                     };
                     let (back, forward) = series.ends();
                     let (_, _, relative) = residual(&data, &back, &forward);
                     let second = correct(&mut series, &d);
                     let (corrected, _) = series_residual(&data, &series).unwrap();
-                    let (flown, _, _) = accurate(&data, &(p + d), false).unwrap();
+                    let (flown, _, _) =
+                        accurate(&data, &(p + d), false, Tolerance::default()).unwrap();
                     // Small changes, so that the third-order term is a few per cent of this
                     // one; the rounding of the residuals is allowed for.
                     let term = largest(&(flown - corrected));
@@ -754,11 +785,12 @@ mod tests {
             for speed in [0.9, 1.1] {
                 let data = smooth_data(seed, speed);
                 let guess = first_guess(&data);
-                if accurate_series(&data, &guess).is_none() {
+                if accurate_series(&data, &guess, Tolerance::default()).is_none() {
                     continue;
                 }
                 checked += 1;
-                let [solved, ..] = defect_corrected(std::slice::from_ref(&data));
+                let [solved, ..] =
+                    defect_corrected(std::slice::from_ref(&data), Tolerance::default());
                 let piece = solved
                     .unwrap_or_else(|| panic!("seed {seed}: not defect-corrected"))
                     .into_piece();
@@ -769,7 +801,10 @@ mod tests {
                     "seed {seed}: error at the ends {ends:e}"
                 );
                 assert!(drift < 1e-10, "seed {seed}: C drifts by {drift:e}");
-                let newton = newton(&data, guess).unwrap().1.into_piece();
+                let newton = newton(&data, guess, Tolerance::default())
+                    .unwrap()
+                    .1
+                    .into_piece();
                 for s in [0.0, 0.3, 0.5, 0.8, 1.0] {
                     let angle = piece.rotation(s).angle_to(&newton.rotation(s));
                     let w =
@@ -807,9 +842,11 @@ mod tests {
             let inverse = inverse_jacobian(&rough).unwrap();
             let step = |r: &Residual| Some(-(inverse * r));
             let blind = step(&rough.residual).unwrap();
-            let (solution, segments) = corrected_in_series(&data, p, &blind, step)
-                .unwrap_or_else(|| panic!("seed {seed}: not corrected in the series"));
-            let (residual, _, flown) = accurate(&data, &solution, true).unwrap();
+            let (solution, segments) =
+                corrected_in_series(&data, p, &blind, step, Tolerance::default())
+                    .unwrap_or_else(|| panic!("seed {seed}: not corrected in the series"));
+            let (residual, _, flown) =
+                accurate(&data, &solution, true, Tolerance::default()).unwrap();
             assert!(
                 residual.amax() <= TARGET * scale,
                 "seed {seed}: {residual:e}"

@@ -21,6 +21,7 @@ use crate::so3::right_division::right_divide_into;
 use crate::so3::rotation_vector_spline::{self, RotationVectorCubic};
 use crate::so3::taylor::polynomials::Polynomials;
 use crate::so3::taylor::{batch::BATCH, Accuracy, MidpointSeries, Segment, ROUGH};
+use crate::tolerance::Tolerance;
 use crate::validate;
 use rayon::prelude::*;
 use std::sync::OnceLock;
@@ -188,6 +189,16 @@ impl RotationSpline {
         rotations: &[UnitQuaternion<f64>],
         angular_velocities: &[Vector3<f64>],
     ) -> Result<Self> {
+        Self::hermite_with_tolerance(times, rotations, angular_velocities, Tolerance::default())
+    }
+
+    /// [`Self::hermite`], its conditions met to `tol` rather than to the default accuracy.
+    pub fn hermite_with_tolerance(
+        times: &[f64],
+        rotations: &[UnitQuaternion<f64>],
+        angular_velocities: &[Vector3<f64>],
+        tol: Tolerance,
+    ) -> Result<Self> {
         validate::keyframes(times, rotations.len())?;
         validate::vectors("angular_velocities", angular_velocities, times.len())?;
         for k in 0..times.len() - 1 {
@@ -198,7 +209,9 @@ impl RotationSpline {
                 .clone()
                 .map(|k| interval_data(times, rotations, angular_velocities, k))
                 .collect();
-            let solved = data.chunks(BATCH).flat_map(midpoint::solve);
+            let solved = data
+                .chunks(BATCH)
+                .flat_map(|data| midpoint::solve(data, tol));
             intervals
                 .zip(solved)
                 .map(|(k, solved)| solved.map_err(hermite_failure(k)))
@@ -214,6 +227,18 @@ impl RotationSpline {
         times: &[f64],
         rotations: &[UnitQuaternion<f64>],
         ends: EndConditions,
+    ) -> Result<Self> {
+        Self::interpolate_with_tolerance(times, rotations, ends, Tolerance::default())
+    }
+
+    /// [`Self::interpolate`], its conditions met to `tol` rather than to the default accuracy.
+    /// Hard keyframes (see [`Self::is_hard`]) are descended at the default accuracy, which
+    /// meets any `tol`.
+    pub fn interpolate_with_tolerance(
+        times: &[f64],
+        rotations: &[UnitQuaternion<f64>],
+        ends: EndConditions,
+        tol: Tolerance,
     ) -> Result<Self> {
         validate::keyframes(times, rotations.len())?;
         let n = times.len() - 1;
@@ -235,7 +260,7 @@ impl RotationSpline {
         let layout = Layout::new(ends, n);
         let h: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).collect();
         if layout.unknown_knots().is_empty() {
-            return Self::hermite(times, rotations, &velocities);
+            return Self::hermite_with_tolerance(times, rotations, &velocities, tol);
         }
 
         let chords = chords(rotations);
@@ -245,6 +270,7 @@ impl RotationSpline {
             rotations,
             h: &h,
             layout: &layout,
+            tol,
         };
         let fast = if n > WINDOW_THRESHOLD {
             problem

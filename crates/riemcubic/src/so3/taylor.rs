@@ -51,6 +51,22 @@ pub(crate) struct Accuracy {
     max_steps: usize,
 }
 
+impl Accuracy {
+    /// The local truncation tolerance.
+    #[cfg(test)]
+    pub(crate) fn tolerance(&self) -> f64 {
+        self.tolerance
+    }
+
+    /// This accuracy with its truncation tolerance loosened to `tolerance`, where looser.
+    pub(crate) fn loosened(self, tolerance: f64) -> Self {
+        Self {
+            tolerance: self.tolerance.max(tolerance),
+            ..self
+        }
+    }
+}
+
 /// Solver tolerance: the dense output and every accepted residual.
 pub(crate) const ACCURATE: Accuracy = Accuracy {
     tolerance: 1e-16,

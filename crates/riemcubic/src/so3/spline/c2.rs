@@ -4,11 +4,6 @@
 
 use super::*;
 
-/// C2 residuals relative to this (with the intervals' acceleration scales as floor) end the
-/// iteration.
-pub(super) const C2_TARGET: f64 = 1e-13;
-/// C2 residuals relative to this count as converged.
-pub(super) const C2_ACCEPT: f64 = 1e-10;
 /// The rough phase of the joint iteration ends at C2 and Hermite residuals of this relative
 /// size; one more Newton step from there lands within the rough flows' truncation error.
 pub(super) const ROUGH_C2_TARGET: f64 = 1e-5;
@@ -516,6 +511,8 @@ pub(super) struct C2Problem<'a> {
     pub(super) rotations: &'a [UnitQuaternion<f64>],
     pub(super) h: &'a [f64],
     pub(super) layout: &'a Layout,
+    /// How accurately the iteration meets the conditions.
+    pub(super) tol: Tolerance,
 }
 
 impl C2Problem<'_> {
@@ -645,7 +642,7 @@ impl C2Problem<'_> {
             }
             let n = slots.len();
             let data = self.batch_data(v, first, n);
-            let series = midpoint::accurate_series_batch(&data[..n], &unknowns[..n]);
+            let series = midpoint::accurate_series_batch(&data[..n], &unknowns[..n], self.tol);
             for (i, (slot, accurate)) in slots.iter_mut().zip(series).enumerate() {
                 let response = &slot.response;
                 let Some(flown) =
@@ -669,7 +666,7 @@ impl C2Problem<'_> {
         unknowns: &Unknowns,
         response: &Response,
     ) -> Option<Interval> {
-        let accurate = midpoint::accurate_series(data, unknowns);
+        let accurate = midpoint::accurate_series(data, unknowns, self.tol);
         self.flow_from(data, k, unknowns, response, accurate)
     }
 
@@ -687,7 +684,8 @@ impl C2Problem<'_> {
                 (residual, accelerations, Dense::Series(series, *unknowns))
             }
             None => {
-                let (residual, accelerations, segments) = midpoint::accurate(data, unknowns, true)?;
+                let (residual, accelerations, segments) =
+                    midpoint::accurate(data, unknowns, true, self.tol)?;
                 (residual, accelerations, Dense::Segments(segments))
             }
         };
@@ -732,7 +730,7 @@ impl C2Problem<'_> {
                 if let Dense::Series(_, expanded) = &interval.dense {
                     let total = largest(&(unknowns[i] - *expanded)) / data[i].velocity_scale();
                     in_series[i] = interval.curvature * total * total
-                        <= midpoint::LINEARISATION * hermite::TARGET;
+                        <= midpoint::LINEARISATION * self.tol.hermite_target();
                 }
             }
             let mut series =
@@ -848,7 +846,10 @@ impl C2Problem<'_> {
         }
         m = self.measure(&intervals);
         let mut polished = 0;
-        while !(m.hermite <= hermite::TARGET && m.c2 <= C2_TARGET) && polished < POLISH_ITERATIONS {
+        let tol = self.tol;
+        while !(m.hermite <= tol.hermite_target() && m.c2 <= tol.c2_target())
+            && polished < POLISH_ITERATIONS
+        {
             let step = self.layout.step(&system, &m.residuals)?;
             v.iter_mut().zip(&step).for_each(|(v, s)| *v += s);
             if !self.corrected((&v, &step), &mut intervals) {
@@ -857,7 +858,7 @@ impl C2Problem<'_> {
             m = self.measure(&intervals);
             polished += 1;
         }
-        if !(m.hermite <= hermite::ACCEPT && m.c2 <= C2_ACCEPT) {
+        if !(m.hermite <= tol.hermite_accept() && m.c2 <= tol.c2_accept()) {
             return None;
         }
         Some((v, intervals))
@@ -897,7 +898,7 @@ impl C2Problem<'_> {
                 let (times, rotations): (Vec<f64>, Vec<UnitQuaternion<f64>>) =
                     (first..=last).map(knot).unzip();
                 let offset = (core.start as isize - first) as usize;
-                let solved = solve_natural(&times, &rotations).map(|(v, unknowns)| {
+                let solved = solve_natural(&times, &rotations, self.tol).map(|(v, unknowns)| {
                     (
                         v[offset..=offset + core.len()].to_vec(),
                         unknowns[offset..offset + core.len()].to_vec(),
@@ -1025,6 +1026,7 @@ pub(super) fn model_guess(
 pub(super) fn solve_natural(
     times: &[f64],
     rotations: &[UnitQuaternion<f64>],
+    tol: Tolerance,
 ) -> Option<(Vec<Vector3<f64>>, Vec<Unknowns>)> {
     let layout = Layout::new(EndConditions::Natural, times.len() - 1);
     let h: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).collect();
@@ -1043,6 +1045,7 @@ pub(super) fn solve_natural(
         rotations,
         h: &h,
         layout: &layout,
+        tol,
     };
     problem
         .joint((velocities, None), MIN_DAMPING)
