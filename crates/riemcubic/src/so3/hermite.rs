@@ -307,6 +307,16 @@ fn unknowns(a0: &Vector3<f64>, c: &Vector3<f64>) -> Unknowns {
 }
 
 impl HermiteData {
+    /// The same problem in reversed time, `x(1 - s)`.
+    pub fn reversed(&self) -> Self {
+        Self {
+            x0: self.x1,
+            x1: self.x0,
+            w0: -self.w1,
+            w1: -self.w0,
+        }
+    }
+
     pub fn velocity_scale(&self) -> f64 {
         1.0_f64.max(largest(&self.w0)).max(largest(&self.w1))
     }
@@ -631,20 +641,13 @@ const WINDINGS: [f64; 7] = [0.0, -1.0, 1.0, -2.0, 2.0, -3.0, 3.0];
 /// solutions folds before `sigma = 1` (speeds beyond about 2 pi), the same is tried on the
 /// time-reversed problem, then on the cubics of the next windings of the chord.
 pub(crate) fn along_cubic<const D: usize>(data: &HermiteData) -> Result<HermiteSolution<D>, f64> {
-    // Reversed, `x(1 - s)` has velocity `-W(1 - s)`, so `W'(0) = W'_rev(1)` and `C = -C_rev`.
-    let reversed = HermiteData {
-        x0: data.x1,
-        x1: data.x0,
-        w0: -data.w1,
-        w1: -data.w0,
-    };
+    let reversed = data.reversed();
     let mut best = f64::INFINITY;
     for winding in WINDINGS {
         let forwards = along_winding::<D>(data, winding);
         let solved = forwards.or_else(|first| {
             let back = along_winding::<6>(&reversed, winding).map_err(|r| first.min(r))?;
-            let c = -back.unknowns.fixed_rows::<3>(3);
-            newton::<D>(data, unknowns(&back.end_acceleration, &c))
+            from_reversed::<D>(data, &back)
         });
         match solved {
             Ok(solved) => return Ok(solved),
@@ -774,20 +777,23 @@ pub(crate) fn in_class_of<const D: usize>(
     let forwards = following::<D>(data, cubic)
         .or_else(|first| flattening::<D>(data, cubic).map_err(|second| first.min(second)));
     forwards.or_else(|first| {
-        // Reversed, `x(1 - s)` has velocity `-W(1 - s)`, so `W'(0) = W'_rev(1)`, `C = -C_rev`.
-        let reversed = HermiteData {
-            x0: data.x1,
-            x1: data.x0,
-            w0: -data.w1,
-            w1: -data.w0,
-        };
+        let reversed = data.reversed();
         let back_cubic = RotationVectorCubic::new(&-cubic.at(1.0).0, &reversed.w0, &reversed.w1);
         let back = following::<6>(&reversed, &back_cubic)
             .or_else(|_| flattening::<6>(&reversed, &back_cubic))
             .map_err(|second| first.min(second))?;
-        let c = -back.unknowns.fixed_rows::<3>(3);
-        newton::<D>(data, unknowns(&back.end_acceleration, &c)).map_err(|third| first.min(third))
+        from_reversed::<D>(data, &back).map_err(|third| first.min(third))
     })
+}
+
+/// The solution of `data` by Newton from `back`, the solution of `data.reversed()`.
+fn from_reversed<const D: usize>(
+    data: &HermiteData,
+    back: &HermiteSolution<6>,
+) -> Result<HermiteSolution<D>, f64> {
+    // Reversed, `x(1 - s)` has velocity `-W(1 - s)`, so `W'(0) = W'_rev(1)` and `C = -C_rev`.
+    let c = -back.unknowns.fixed_rows::<3>(3);
+    newton::<D>(data, unknowns(&back.end_acceleration, &c))
 }
 
 /// How many of [`WINDINGS`] [`branches`] follows: the lowest-energy pieces wind least, and

@@ -154,9 +154,15 @@ impl RotationVectorCubic {
 
     /// The rotation vector and the body velocity at `s`.
     pub fn at(&self, s: f64) -> (Vector3<f64>, Vector3<f64>) {
+        let (r, r_dot) = self.rotation_vector(s);
+        (r, rate_per_rotvec_dot(&r) * r_dot)
+    }
+
+    /// `r(s)` and `r'(s)`.
+    fn rotation_vector(&self, s: f64) -> (Vector3<f64>, Vector3<f64>) {
         let r = ((self.c0 * s + self.c1) * s + self.w0) * s;
         let r_dot = (self.c0 * (3.0 * s) + self.c1 * 2.0) * s + self.w0;
-        (r, rate_per_rotvec_dot(&r) * r_dot)
+        (r, r_dot)
     }
 
     /// `Phi` of this curve in scaled time, `int_0^1 |W'|^2 ds`: Gauss-Legendre quadrature on
@@ -171,8 +177,7 @@ impl RotationVectorCubic {
                     .iter()
                     .map(|&(node, weight)| {
                         let s = (p as f64 + 0.5 + 0.5 * node) * width;
-                        let r = ((self.c0 * s + self.c1) * s + self.w0) * s;
-                        let r_dot = (self.c0 * (3.0 * s) + self.c1 * 2.0) * s + self.w0;
+                        let (r, r_dot) = self.rotation_vector(s);
                         let r_ddot = self.c0 * (6.0 * s) + self.c1 * 2.0;
                         let w_dot = rate_per_rotvec_dot(&r) * r_ddot + quadratic_term(&r, &r_dot);
                         weight * w_dot.norm_squared()

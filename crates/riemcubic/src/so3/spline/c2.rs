@@ -1088,17 +1088,36 @@ impl So3Intervals<'_> {
         cubic: &RotationVectorCubic,
     ) -> Option<hermite::Unknowns> {
         let limit = cubic.energy() * (1.0 + SCIPY_ENERGY_MARGIN);
-        let in_class = hermite::in_class_of::<6>(data, cubic).ok();
-        let energy = |p: &hermite::Unknowns| self.scaled_energy(data, p).unwrap_or(f64::INFINITY);
+        let in_class = self.lowest(data, hermite::in_class_of::<6>(data, cubic).ok());
         match in_class {
-            Some(piece) if energy(&piece.unknowns) <= limit => Some(piece.unknowns),
-            in_class => in_class
-                .into_iter()
-                .chain(hermite::branches::<6>(data))
-                .map(|piece| (energy(&piece.unknowns), piece.unknowns))
-                .min_by(|a, b| a.0.total_cmp(&b.0))
-                .map(|(_, unknowns)| unknowns),
+            Some((energy, piece)) if energy <= limit => Some(piece.unknowns),
+            in_class => {
+                let others = self.lowest(data, hermite::branches::<6>(data));
+                [in_class, others]
+                    .into_iter()
+                    .flatten()
+                    .min_by(|a, b| a.0.total_cmp(&b.0))
+                    .map(|(_, piece)| piece.unknowns)
+            }
         }
+    }
+
+    /// The piece of lowest `Phi` among `pieces`, solutions of `data`, with that `Phi` in scaled
+    /// time (infinite where it cannot be computed).
+    fn lowest<const D: usize>(
+        &self,
+        data: &HermiteData,
+        pieces: impl IntoIterator<Item = hermite::HermiteSolution<D>>,
+    ) -> Option<(f64, hermite::HermiteSolution<D>)> {
+        pieces
+            .into_iter()
+            .map(|piece| {
+                let energy = self
+                    .scaled_energy(data, &piece.unknowns)
+                    .unwrap_or(f64::INFINITY);
+                (energy, piece)
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0))
     }
 
     /// The assembly's view of interval `k`'s solution of its Hermite problem `data`.
@@ -1183,18 +1202,14 @@ impl Intervals for So3Intervals<'_> {
     fn lowest_branch(&self, k: usize, v: Pair) -> Result<Sensitivity> {
         let data = self.data(k, v);
         within_reach(&data, k)?;
-        let lowest = hermite::branches::<9>(&data)
-            .into_iter()
-            .filter_map(|solution| {
-                let energy = self.scaled_energy(&data, &solution.unknowns).ok()?;
-                Some((energy, solution))
-            })
-            .min_by(|a, b| a.0.total_cmp(&b.0))
+        let (_, lowest) = self
+            .lowest(&data, hermite::branches::<9>(&data))
+            .filter(|(energy, _)| energy.is_finite())
             .ok_or(Error::HermiteFailed {
                 interval: k,
                 residual: f64::NAN,
             })?;
-        self.sensitivity(k, &data, &lowest.1)
+        self.sensitivity(k, &data, &lowest)
     }
 
     fn energy(&self, k: usize, v: Pair, unknowns: &DVector<f64>) -> Result<f64> {
