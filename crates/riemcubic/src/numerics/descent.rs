@@ -20,12 +20,8 @@ use crate::error::{Error, Result};
 use crate::numerics::assembly::{pair, Ends, Intervals, Layout, Linearisation, Pair, Sensitivity};
 use crate::numerics::block_tridiagonal::BlockTridiagonal;
 use crate::numerics::continuation::continuation;
+use crate::tolerance::{C2_ACCEPT, C2_TARGET};
 
-/// C2 residuals relative to this (with the intervals' acceleration scales as floor) end the
-/// iteration.
-const C2_TARGET: f64 = 1e-13;
-/// C2 residuals relative to this count as converged.
-pub(crate) const C2_ACCEPT: f64 = 1e-10;
 /// A piece followed to new knot velocities gives up below this step of its continuation.
 const MIN_FOLLOW_STEP: f64 = 1.0 / 64.0;
 /// Steps tried, accepted or not, from one start.
