@@ -104,6 +104,43 @@ def test_hard_keyframes_stay_below_scipy(keyframes, seed):
     assert_not_above(clamped, times, peer_energy)
 
 
+def turning(seed, n=120):
+    """Turning at 40 to 80 deg/s about a drifting axis, steps of 0.5 to 1.5 s: about one chord
+    in ten beyond pi / 2, the rest mild."""
+    rng = np.random.default_rng(seed)
+    steps = rng.uniform(0.5, 1.5, n - 1)
+    axis, increments = rng.normal(size=3), []
+    for h in steps:
+        axis /= np.linalg.norm(axis)
+        increments.append(axis * np.radians(rng.uniform(40, 80)) * h)
+        axis = axis + 0.3 * rng.normal(size=3)
+    rotations = [Rotation.identity()]
+    for step in Rotation.from_rotvec(increments):
+        rotations.append(rotations[-1] * step)
+    return np.r_[0.0, np.cumsum(steps)], Rotation.concatenate(rotations)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_a_few_hard_chords_end_at_a_local_minimum_below_scipy(seed):
+    """Hard chords among mild ones: the spline is a local minimum of Phi over the knot
+    velocities (Hermite splines through the same keyframes with the knot velocities moved
+    either way along random directions have more energy) and has no more than scipy's."""
+    times, rotations = turning(seed)
+    assert (rotations[:-1].inv() * rotations[1:]).magnitude().max() > np.pi / 2
+    _, peer_energy = scipy_curve(times, rotations)
+    spline = RotationSpline(times, rotations)
+    check_spline(spline, times, rotations)
+    energy = assert_not_above(spline, times, peer_energy)
+    v = spline.knot_angular_velocities()
+    rng = np.random.default_rng(seed)
+    for _ in range(4):
+        direction = rng.normal(size=v.shape) * np.linalg.norm(v, axis=1, keepdims=True)
+        for sign in (1, -1):
+            moved = RotationSpline(times, rotations, v + sign * 1e-3 * direction)
+            raised = phi(moved.angular_acceleration, times) - energy
+            assert raised > 1e-8 * energy, f"Phi changes by {raised:.3g} of {energy:.6g}"
+
+
 def test_keyframes_too_close_for_their_rotation_raise_at_once():
     """A keyframe 1 ms after another and 0.1 rad from it: every C1 curve through them turns at
     about 100 rad/s there, so the neighbouring 1 s intervals turn through some 100 rad (scipy's

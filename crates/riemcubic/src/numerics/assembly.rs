@@ -322,6 +322,17 @@ impl Layout {
         system.factor(self.ends == Ends::Periodic)
     }
 
+    /// Whether the symmetric part of the [`system`](Self::system) is positive definite.
+    pub fn is_positive_definite<D: DimMin<D, Output = D>>(
+        &self,
+        system: &BlockTridiagonal<D>,
+    ) -> bool
+    where
+        DefaultAllocator: Allocator<D, D> + Allocator<D>,
+    {
+        system.is_positive_definite(self.ends == Ends::Periodic)
+    }
+
     /// Adds `step` (one entry per unknown knot) times `scale` to the knot velocities.
     pub fn apply<D: Dim>(
         &self,

@@ -35,8 +35,8 @@ where
     DefaultAllocator: Allocator<D, D> + Allocator<D>,
 {
     /// The elimination of the rows of `system` from `offset` on; `None` if a pivot block is
-    /// singular.
-    fn new(system: &BlockTridiagonal<D>, offset: usize) -> Option<Self> {
+    /// singular, or, if `definite`, not symmetric positive definite.
+    fn new(system: &BlockTridiagonal<D>, offset: usize, definite: bool) -> Option<Self> {
         let n = system.len() - offset;
         let mut inverses: Vec<OMatrix<f64, D, D>> = Vec::with_capacity(n);
         let mut upper: Vec<OMatrix<f64, D, D>> = Vec::with_capacity(n);
@@ -47,6 +47,9 @@ where
             } else {
                 &system.diag[row] - &system.lower[row] * &upper[i - 1]
             };
+            if definite && !is_definite(&pivot) {
+                return None;
+            }
             // The inverse of the pivot block: closed form up to 4 x 4 (nalgebra), which costs a
             // fraction of an LU factorisation and its two solves on SO(3)'s 3 x 3 blocks.
             let inverse = pivot.try_inverse()?;
@@ -185,16 +188,42 @@ where
     /// The plain or `cyclic` system factored for [`Factored::solve`]; `None` if a pivot block
     /// is singular.
     pub fn factor(&self, cyclic: bool) -> Option<Factored<D>> {
+        self.eliminate(cyclic, false)
+    }
+
+    /// Whether the symmetric part of the plain or `cyclic` system is positive definite. By
+    /// Sylvester's law of inertia a symmetric block tridiagonal matrix is, exactly when every
+    /// pivot of its block elimination is; a cyclic one when the rows from the second on are
+    /// and so is their Schur complement, the reduced first row.
+    pub fn is_positive_definite(&self, cyclic: bool) -> bool {
         let n = self.len();
+        let symmetric = |a: &OMatrix<f64, D, D>, b: &OMatrix<f64, D, D>| (a + b.transpose()) * 0.5;
+        let system = Self {
+            lower: (0..n)
+                .map(|i| symmetric(&self.lower[i], &self.upper[(i + n - 1) % n]))
+                .collect(),
+            diag: self.diag.iter().map(|d| symmetric(d, d)).collect(),
+            upper: (0..n)
+                .map(|i| symmetric(&self.upper[i], &self.lower[(i + 1) % n]))
+                .collect(),
+        };
+        system.eliminate(cyclic, true).is_some()
+    }
+
+    /// [`Self::factor`]; if `definite`, `None` also where a pivot block, or a cyclic system's
+    /// reduced first row, is not symmetric positive definite.
+    fn eliminate(&self, cyclic: bool, definite: bool) -> Option<Factored<D>> {
+        let n = self.len();
+        let checked = |m: OMatrix<f64, D, D>| (!definite || is_definite(&m)).then_some(m);
         if !cyclic {
-            return Some(Factored::Plain(Elimination::new(self, 0)?));
+            return Some(Factored::Plain(Elimination::new(self, 0, definite)?));
         }
         if n == 1 {
             return Some(Factored::Single(
-                (&self.lower[0] + &self.diag[0] + &self.upper[0]).lu(),
+                checked(&self.lower[0] + &self.diag[0] + &self.upper[0])?.lu(),
             ));
         }
-        let rows = Elimination::new(self, 1)?;
+        let rows = Elimination::new(self, 1, definite)?;
         let (d, _) = self.diag[0].shape_generic();
         let mut coupling = vec![OMatrix::<f64, D, D>::zeros_generic(d, d); n - 1];
         coupling[0] += &self.lower[1];
@@ -202,7 +231,8 @@ where
         let coupling = rows.solve(&coupling);
         let (first_upper, first_lower) = (self.upper[0].clone(), self.lower[0].clone());
         let reduced =
-            (&self.diag[0] - &first_upper * &coupling[0] - &first_lower * &coupling[n - 2]).lu();
+            checked(&self.diag[0] - &first_upper * &coupling[0] - &first_lower * &coupling[n - 2])?
+                .lu();
         Some(Factored::Bordered {
             rows,
             coupling,
@@ -211,6 +241,14 @@ where
             reduced,
         })
     }
+}
+
+/// Whether the symmetric part of `m` is positive definite (has a Cholesky factor).
+fn is_definite<D: Dim>(m: &OMatrix<f64, D, D>) -> bool
+where
+    DefaultAllocator: Allocator<D, D>,
+{
+    ((m + m.transpose()) * 0.5).cholesky().is_some()
 }
 
 #[cfg(test)]
@@ -328,5 +366,44 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn positive_definiteness_matches_the_dense_eigenvalues() {
+        // Symmetric systems shifted through the point where the smallest eigenvalue crosses
+        // zero, and unsymmetric ones whose symmetric part is what is judged.
+        let mut seen = [0, 0];
+        for d in [1, 2, 3] {
+            for n in 1..7 {
+                for cyclic in [false, true] {
+                    for shift in [-1.0, 0.0, 0.5, 1.0, 1.5, 2.0, 3.0] {
+                        let s = system(n, d);
+                        let m = dense(&s, d, cyclic);
+                        let symmetric = (&m + m.transpose()) * 0.5;
+                        let smallest = symmetric.symmetric_eigenvalues().min() - 4.0 + shift;
+                        if smallest.abs() < 1e-9 {
+                            continue;
+                        }
+                        let shifted = BlockTridiagonal {
+                            lower: s.lower.clone(),
+                            diag: s
+                                .diag
+                                .iter()
+                                .map(|b| b + DMatrix::identity(d, d) * (shift - 4.0))
+                                .collect(),
+                            upper: s.upper.clone(),
+                        };
+                        let expected = smallest > 0.0;
+                        seen[usize::from(expected)] += 1;
+                        assert_eq!(
+                            shifted.is_positive_definite(cyclic),
+                            expected,
+                            "d {d} n {n} cyclic {cyclic} shift {shift}: smallest {smallest}"
+                        );
+                    }
+                }
+            }
+        }
+        assert!(seen[0] > 20 && seen[1] > 20, "{seen:?}");
     }
 }

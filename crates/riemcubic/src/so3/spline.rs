@@ -7,7 +7,7 @@ use nalgebra::{
 use crate::error::{Error, Result};
 use crate::extrapolate::{self, Extrapolate};
 use crate::numerics::assembly::{self, Ends, Intervals, Pair, Sensitivity};
-use crate::numerics::block_tridiagonal::Factored;
+use crate::numerics::block_tridiagonal::{BlockTridiagonal, Factored};
 use crate::numerics::descent;
 use crate::numerics::entries::{finite, largest};
 use crate::serial::{self, Kind, Reader, Writer};
@@ -272,8 +272,12 @@ impl RotationSpline {
             layout: &layout,
             tol,
         };
-        let joint = || {
-            if n > WINDOW_THRESHOLD {
+        // The joint iteration's solution, and whether it is a local minimum of `Phi`; if not
+        // `patient`, from the first attempt only.
+        let joint = |patient: bool| {
+            if !patient {
+                problem.joint((velocities.clone(), None), IMPATIENT_DAMPING)
+            } else if n > WINDOW_THRESHOLD {
                 problem
                     .joint((velocities.clone(), None), IMPATIENT_DAMPING)
                     .or_else(|| {
@@ -284,25 +288,35 @@ impl RotationSpline {
                 problem.joint((velocities.clone(), None), MIN_DAMPING)
             }
             .map(|(velocities, intervals)| {
+                let minimum = problem.is_local_minimum(&intervals);
                 let dense = intervals
                     .into_intervals()
                     .zip(rotations)
                     .map(|(i, x0)| i.dense.into_solved(x0))
                     .collect();
-                Self::assemble(times, velocities, PackedSegments::new(dense))
+                (
+                    Self::assemble(times, velocities, PackedSegments::new(dense)),
+                    minimum,
+                )
             })
         };
         // Chords beyond HARD_ANGLE make the data hard at once: the joint iteration's critical
-        // point need not be the minimum, and it often stalls there, at a cost of several
-        // descents; it is tried only if the descents fail.
+        // point need not be the minimum, and where it stalls it costs several descents, so
+        // it is given only its impatient first attempt, and the rest if the descents fail.
         let hard_chords = chords.iter().any(|c| c.norm() > HARD_ANGLE);
-        let fast = if hard_chords {
-            None
-        } else {
-            match joint() {
-                Some(fast) if !fast.is_hard(&chords) => return Ok(fast),
-                fast => fast,
+        let rates = problem.rotation_vector_rates(&chords);
+        let fast = match joint(!hard_chords) {
+            Some((fast, _)) if !fast.is_hard(&chords) => return Ok(fast),
+            // On hard data a local minimum below scipy's curve is what the descent from
+            // scipy's start would end at, or as good.
+            Some((fast, true))
+                if rates.as_ref().is_some_and(|rates| {
+                    fast.energy() <= problem.rotation_vector_energy(&chords, rates)
+                }) =>
+            {
+                return Ok(fast)
             }
+            fast => fast.map(|(fast, _)| fast),
         };
         // Hard data: descend from scipy's curve, else from the model's guess, and keep the
         // lower of that minimum and the joint iteration's solution. scipy's start comes first:
@@ -310,7 +324,7 @@ impl RotationSpline {
         // pieces start far from any minimum.
         let intervals = So3Intervals { times, rotations };
         let mut starts = Vec::new();
-        if let Some(rates) = problem.rotation_vector_rates(&chords) {
+        if let Some(rates) = rates {
             // Each piece continued from scipy's (from a short head of it, else from its
             // flattened shape), so in its winding.
             let guesses = (0..n)
@@ -354,7 +368,7 @@ impl RotationSpline {
                 let dense = problem.pieces(&velocities, &unknowns)?;
                 Ok(Self::assemble(times, velocities, dense))
             }
-            (None, Err(error)) if hard_chords => joint().ok_or(error),
+            (None, Err(error)) if hard_chords => joint(true).map(|(fast, _)| fast).ok_or(error),
             (None, Err(error)) => Err(error),
         }
     }

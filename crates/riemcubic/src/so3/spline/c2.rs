@@ -584,12 +584,24 @@ impl C2Problem<'_> {
     /// corrected accelerations alike), which only the rough fills change: the accurate sweeps
     /// after the last of them take their steps with the same factors.
     pub(super) fn system(&self, intervals: &Sweep) -> Option<Factored<U3>> {
+        self.layout.shared.factor(&self.jacobian(intervals))
+    }
+
+    /// Whether the knot velocities of the solution `intervals` are a local minimum of `Phi`:
+    /// the C2 residuals' Jacobian there, half `Phi`'s Hessian, is positive definite.
+    pub(super) fn is_local_minimum(&self, intervals: &Sweep) -> bool {
+        self.layout
+            .shared
+            .is_positive_definite(&self.jacobian(intervals))
+    }
+
+    /// The Jacobian of the C2 residuals in the knot velocities, from the intervals' responses.
+    fn jacobian(&self, intervals: &Sweep) -> BlockTridiagonal<U3> {
         let blocks = intervals.blocks();
-        let system = self.layout.shared.system_of(
+        self.layout.shared.system_of(
             |k, end| [0, 1].map(|knot| acceleration_derivative(&blocks[k][end][knot], self.h[k])),
             U3,
-        );
-        self.layout.shared.factor(&system)
+        )
     }
 
     /// Every interval shot roughly (with derivatives) from `unknowns`, into `sweep`; false if
@@ -946,6 +958,23 @@ impl C2Problem<'_> {
             EndConditions::Periodic => return None,
         };
         rotation_vector_spline::knot_rates(self.h, chords, start, end)
+    }
+
+    /// `Phi` of scipy's curve through the keyframes, the rotation-vector spline with knot
+    /// rates `rates` ([`Self::rotation_vector_rates`]); `chords` are the keyframes' ([`chords`]).
+    pub(super) fn rotation_vector_energy(
+        &self,
+        chords: &[Vector3<f64>],
+        rates: &[Vector3<f64>],
+    ) -> f64 {
+        (0..self.h.len())
+            .into_par_iter()
+            .map(|k| {
+                let data = self.data(rates, k);
+                RotationVectorCubic::new(&chords[k], &data.w0, &data.w1).energy()
+                    / self.h[k].powi(3)
+            })
+            .sum()
     }
 
     /// The dense output of every interval of a solution.
