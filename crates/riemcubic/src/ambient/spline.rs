@@ -228,23 +228,18 @@ impl<M: Manifold> Intervals for ManifoldIntervals<'_, M> {
         }
         .map_err(failed)?;
         let shot = &solution.shot;
+        let energy = data
+            .trajectory(&solution.unknowns)
+            .acceleration_energy(self.manifold);
         Sensitivity::new(
             solution.unknowns.clone(),
             &shot.jacobian,
-            &shot.end_acceleration,
-            &shot.end_acceleration_jacobian,
+            (&shot.end_acceleration, &shot.end_acceleration_jacobian),
             self.length(k),
             data.velocity_scale(),
+            energy,
         )
         .ok_or(failed(f64::NAN))
-    }
-
-    fn energy(&self, k: usize, v: Pair, unknowns: &DVector<f64>) -> Result<f64> {
-        let scaled = self
-            .data(k, v)
-            .trajectory(unknowns)
-            .acceleration_energy(self.manifold);
-        Ok(scaled / self.length(k).powi(3))
     }
 }
 

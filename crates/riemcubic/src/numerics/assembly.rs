@@ -88,6 +88,8 @@ pub(crate) struct Sensitivity {
     first: DMatrix<f64>,
     second: DMatrix<f64>,
     pub linearisation: Linearisation,
+    /// `Phi` on the interval (unscaled time).
+    pub energy: f64,
 }
 
 impl Sensitivity {
@@ -95,14 +97,15 @@ impl Sensitivity {
     /// length `2d`, the velocity part `V1(1) - W1` in the second knot's basis; `jacobian` is its
     /// derivative with respect to the scaled first-knot velocity (`d` columns) and then the `2d`
     /// unknowns; `end` is the scaled covariant acceleration at the end, `end_jacobian` its
-    /// derivative with respect to the same `3d` parameters. `h` is the interval length.
+    /// derivative with respect to the same `3d` parameters. `h` is the interval length,
+    /// `scaled_energy` the solution's `Phi` in scaled time.
     pub fn new(
         unknowns: DVector<f64>,
         jacobian: &DMatrix<f64>,
-        end: &DVector<f64>,
-        end_jacobian: &DMatrix<f64>,
+        (end, end_jacobian): (&DVector<f64>, &DMatrix<f64>),
         h: f64,
         velocity_scale: f64,
+        scaled_energy: f64,
     ) -> Option<Self> {
         let d = end.len();
         let lu = jacobian.columns(d, 2 * d).into_owned().lu();
@@ -130,6 +133,7 @@ impl Sensitivity {
             first,
             second,
             linearisation,
+            energy: scaled_energy / (h2 * h),
         })
     }
 
@@ -166,8 +170,6 @@ pub(crate) trait Intervals {
     fn lowest_branch(&self, k: usize, v: Pair) -> Result<Sensitivity> {
         self.solve(k, v, None)
     }
-    /// `Phi` on interval `k` (unscaled time) of the solution `unknowns` at knot velocities `v`.
-    fn energy(&self, k: usize, v: Pair, unknowns: &DVector<f64>) -> Result<f64>;
     /// The length of interval `k`.
     fn length(&self, k: usize) -> f64;
 }

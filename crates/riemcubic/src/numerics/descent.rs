@@ -112,11 +112,11 @@ impl Iterate {
         from: Start<'_>,
     ) -> Result<Self> {
         let n = intervals.count();
-        let solved: Vec<(Sensitivity, f64)> = (0..n)
+        let solved: Vec<Sensitivity> = (0..n)
             .into_par_iter()
             .map(|k| {
                 let v = pair(&velocities, k);
-                let solved = match &from {
+                Ok(match &from {
                     Start::Scratch => intervals.solve(k, v, None)?,
                     Start::Guesses(guesses) => intervals
                         .solve(k, v, Some(guesses[k].clone()))
@@ -124,13 +124,10 @@ impl Iterate {
                     Start::Follow(from) => {
                         follow(intervals, k, from, v).or_else(|_| intervals.lowest_branch(k, v))?
                     }
-                };
-                let energy = intervals.energy(k, v, &solved.unknowns)?;
-                Ok((solved, energy))
+                })
             })
             .collect::<Result<_>>()?;
-        let energy = solved.iter().map(|(_, e)| e).sum();
-        let solved: Vec<Sensitivity> = solved.into_iter().map(|(s, _)| s).collect();
+        let energy = solved.iter().map(|s| s.energy).sum();
         let lin: Vec<&Linearisation> = solved.iter().map(|s| &s.linearisation).collect();
         let d = Dyn(intervals.dimension());
         let (residuals, system, scales) = layout.assemble(&lin, d);
@@ -220,23 +217,35 @@ impl Iterate {
 }
 
 /// The minimum of `Phi` reached from the knot velocities `start` (given ones included), with
-/// the intervals there solved as `from` says. `Err` names the knot of the largest C2
-/// residual where the descent stalls, or the interval whose Hermite problem does not solve at
-/// the start.
+/// the intervals there solved as `from` says, to the relative C2 residual `target` (at least
+/// [`C2_TARGET`]; above it, the iterate where the descent gets that near). `Err` names the
+/// knot of the largest C2 residual where the descent stalls, or the interval whose Hermite
+/// problem does not solve at the start.
 pub(crate) fn descend<I: Intervals + Sync>(
     intervals: &I,
     layout: &Layout,
     start: Vec<DVector<f64>>,
     from: Start<'_>,
+    target: f64,
+) -> Result<Iterate> {
+    let it = Iterate::at(intervals, layout, start, from)?;
+    resume(intervals, layout, it, target)
+}
+
+/// [`descend`] on from the iterate `it`.
+pub(crate) fn resume<I: Intervals + Sync>(
+    intervals: &I,
+    layout: &Layout,
+    mut it: Iterate,
+    target: f64,
 ) -> Result<Iterate> {
     let lengths: Vec<f64> = (0..intervals.count())
         .map(|k| intervals.length(k))
         .collect();
-    let mut it = Iterate::at(intervals, layout, start, from)?;
     // Newton's step first; damping only once a step is rejected.
     let mut damping = 0.0_f64;
     for _ in 0..MAX_TRIALS {
-        if it.relative <= C2_TARGET || damping > MAX_DAMPING {
+        if it.relative <= target || damping > MAX_DAMPING {
             break;
         }
         let raised = (damping * 4.0).max(MIN_DAMPING);
@@ -275,22 +284,23 @@ pub(crate) fn descend<I: Intervals + Sync>(
             damping = raised;
         }
     }
-    if !it.converged() {
+    if !(it.converged() || it.relative <= target) {
         return Err(it.failure(layout));
     }
     Ok(it)
 }
 
-/// The minimum reached from the first of `starts` whose descent converges; `Err` is the first
-/// start's error if none does.
+/// The minimum reached from the first of `starts` whose descent converges (to `target`, as
+/// [`descend`]); `Err` is the first start's error if none does.
 pub(crate) fn first_minimum<I: Intervals + Sync>(
     intervals: &I,
     layout: &Layout,
     starts: impl IntoIterator<Item = (Vec<DVector<f64>>, Start<'static>)>,
+    target: f64,
 ) -> Result<Iterate> {
     let mut first_error = None;
     for (start, from) in starts {
-        match descend(intervals, layout, start, from) {
+        match descend(intervals, layout, start, from, target) {
             Ok(it) => return Ok(it),
             Err(e) => {
                 first_error.get_or_insert(e);
@@ -334,6 +344,6 @@ pub(crate) fn knot_velocities<I: Intervals + Sync>(
             residual: f64::NAN,
         })?;
     let start = layout.apply(&velocities, &step, 1.0);
-    let it = descend(intervals, &layout, start, Start::Scratch)?;
+    let it = descend(intervals, &layout, start, Start::Scratch, C2_TARGET)?;
     Ok((it.velocities, it.solved))
 }

@@ -528,26 +528,37 @@ fn shoot<const D: usize>(data: &HermiteData, p: &Unknowns, accuracy: Accuracy) -
 pub(crate) struct HermiteSolution<const D: usize> {
     pub unknowns: Unknowns,
     pub end_acceleration: Vector3<f64>,
+    /// `Phi` in scaled time, `int_0^1 |W'|^2 ds`.
+    pub energy: f64,
     pub derivatives: Derivatives<D>,
 }
 
-/// The accurate flow from `p`: residual, end state and, with `record`, the dense output (else
-/// an empty list of segments, for a flow that will probably not be the last: recording its
-/// segments costs about a sixth of the flow, measured).
+/// The accurate flow from `p`: residual, end state and, if `with_energy` (for a flow that
+/// will probably be the last: the energy costs about a third of the flow, measured), `Phi`
+/// in scaled time, `int |W'|^2 ds`.
 pub(crate) fn accurate(
     data: &HermiteData,
     p: &Unknowns,
-    record: bool,
+    with_energy: bool,
+) -> Option<(SVector<f64, 6>, State, Option<f64>)> {
+    let (start, c) = data.start(p);
+    let (end, energy) = if with_energy {
+        let (end, energy) = taylor::flow_with_energy(&start, &c, 1.0, ACCURATE)?;
+        (end, Some(energy))
+    } else {
+        (taylor::flow(&start, &c, 1.0, ACCURATE, |_, _, _| {})?, None)
+    };
+    let (residual, _) = data.residual(&end);
+    finite(&residual).then_some((residual, end, energy))
+}
+
+/// [`accurate`] with the dense output instead of the energy.
+pub(crate) fn recorded(
+    data: &HermiteData,
+    p: &Unknowns,
 ) -> Option<(SVector<f64, 6>, State, Vec<Segment>)> {
     let (start, c) = data.start(p);
-    let (end, segments) = if record {
-        taylor::record(&start, &c, 1.0, ACCURATE)?
-    } else {
-        (
-            taylor::flow(&start, &c, 1.0, ACCURATE, |_, _, _| {})?,
-            Vec::new(),
-        )
-    };
+    let (end, segments) = taylor::record(&start, &c, 1.0, ACCURATE)?;
     let (residual, _) = data.residual(&end);
     finite(&residual).then_some((residual, end, segments))
 }
@@ -582,28 +593,35 @@ pub(crate) fn newton<const D: usize>(
     // the rough flow's truncation error (about 1e-8) of the solution.
     let lu = rough.derivatives.unknowns().lu();
     let blind = lu.solve(&-rough.residual).filter(|_| reached);
-    let (p, (residual, end, _)) = newton::polish(
+    let (p, (residual, end, energy)) = newton::polish(
         p,
         blind,
         TARGET * scale,
-        |p, _| accurate(data, p, false),
+        |p, last| accurate(data, p, last),
         |flow| largest(&flow.0),
         |flow| lu.solve(&-flow.0),
     )?;
-    let (p, end, derivatives) = if largest(&residual) <= ACCEPT * scale {
-        (p, end, rough.derivatives)
+    let (p, end, energy, derivatives) = if largest(&residual) <= ACCEPT * scale {
+        (p, end, energy, rough.derivatives)
     } else {
         // The rough phase did not get close enough: accurate Newton from here.
         let (p, shot, _) = damped_newton::<D>(data, p, ACCURATE, TARGET * scale)?;
-        let (residual, end, _) = accurate(data, &p, false).ok_or(f64::INFINITY)?;
+        let (residual, end, energy) = accurate(data, &p, true).ok_or(f64::INFINITY)?;
         if largest(&residual) > ACCEPT * scale {
             return Err(largest(&residual));
         }
-        (p, end, shot.derivatives)
+        (p, end, energy, shot.derivatives)
+    };
+    let energy = match energy {
+        Some(energy) => energy,
+        None => accurate(data, &p, true)
+            .and_then(|(.., e)| e)
+            .ok_or(f64::INFINITY)?,
     };
     Ok(HermiteSolution {
         unknowns: p,
         end_acceleration: end.a,
+        energy,
         derivatives,
     })
 }

@@ -21,14 +21,14 @@ use crate::so3::right_division::right_divide_into;
 use crate::so3::rotation_vector_spline::{self, RotationVectorCubic};
 use crate::so3::taylor::polynomials::Polynomials;
 use crate::so3::taylor::{batch::BATCH, Accuracy, MidpointSeries, Segment, ROUGH};
-use crate::tolerance::Tolerance;
+use crate::tolerance::{Tolerance, C2_TARGET};
 use crate::validate;
 use rayon::prelude::*;
 use std::sync::OnceLock;
 
 mod c2;
 use c2::{
-    chords, model_guess, C2Problem, Layout, So3Intervals, IMPATIENT_DAMPING, MIN_DAMPING,
+    chords, model_guess, C2Problem, Layout, So3Intervals, HANDOVER, IMPATIENT_DAMPING, MIN_DAMPING,
     WINDOW_THRESHOLD,
 };
 
@@ -85,6 +85,11 @@ impl Quantity {
 /// at their knot velocities over their length, are taken as the joint iteration solves them;
 /// harder ones are also descended from other starts (see [`RotationSpline::interpolate`]).
 const HARD_ANGLE: f64 = std::f64::consts::FRAC_PI_2;
+/// Where more than this share of the chords are beyond [`HARD_ANGLE`], the joint iteration's
+/// first attempt is not made: in surveys it converged on none of 20 sets of steps of 120 to
+/// 179 degrees and on none of 7 sets of 30 uniformly random rotations with more than this
+/// share (on 5 of 53 with less), and on 1e4 large steps it cost a sixth of the construction.
+const HARD_MAJORITY: f64 = 0.9;
 /// A Riemannian cubic spline on SO(3) with the bi-invariant metric `<A, B> = tr(A^T B) / 2`.
 ///
 /// On each knot interval the curve is a Riemannian cubic: a critical point of
@@ -272,6 +277,14 @@ impl RotationSpline {
             layout: &layout,
             tol,
         };
+        let of_sweep = |velocities, intervals: c2::Sweep| {
+            let dense = intervals
+                .into_intervals()
+                .zip(rotations)
+                .map(|(i, x0)| i.dense.into_solved(x0))
+                .collect();
+            Self::assemble(times, velocities, PackedSegments::new(dense))
+        };
         // The joint iteration's solution, and whether it is a local minimum of `Phi`; if not
         // `patient`, from the first attempt only.
         let joint = |patient: bool| {
@@ -289,23 +302,22 @@ impl RotationSpline {
             }
             .map(|(velocities, intervals)| {
                 let minimum = problem.is_local_minimum(&intervals);
-                let dense = intervals
-                    .into_intervals()
-                    .zip(rotations)
-                    .map(|(i, x0)| i.dense.into_solved(x0))
-                    .collect();
-                (
-                    Self::assemble(times, velocities, PackedSegments::new(dense)),
-                    minimum,
-                )
+                (of_sweep(velocities, intervals), minimum)
             })
         };
         // Chords beyond HARD_ANGLE make the data hard at once: the joint iteration's critical
         // point need not be the minimum, and where it stalls it costs several descents, so
-        // it is given only its impatient first attempt, and the rest if the descents fail.
-        let hard_chords = chords.iter().any(|c| c.norm() > HARD_ANGLE);
+        // it is given only its impatient first attempt, and the rest if the descents fail;
+        // where nearly every chord is hard, not even that (see HARD_MAJORITY).
+        let hard = chords.iter().filter(|c| c.norm() > HARD_ANGLE).count();
+        let hard_chords = hard > 0;
         let rates = problem.rotation_vector_rates(&chords);
-        let fast = match joint(!hard_chords) {
+        let attempt = if hard as f64 > HARD_MAJORITY * n as f64 {
+            None
+        } else {
+            joint(!hard_chords)
+        };
+        let fast = match attempt {
             Some((fast, _)) if !fast.is_hard(&chords) => return Ok(fast),
             // On hard data a local minimum below scipy's curve is what the descent from
             // scipy's start would end at, or as good.
@@ -348,17 +360,16 @@ impl RotationSpline {
             velocities.iter().map(dynamic).collect(),
             descent::Start::Scratch,
         ));
-        let descended = descent::first_minimum(&intervals, &layout.shared, starts);
-        match (fast, descended) {
-            // Within `tol` of the descent's energy (default: not above it), the fast
-            // iteration's solution is the same minimum to the accuracy asked for.
-            (Some(fast), Ok(lowest))
-                if fast.energy() <= lowest.energy * (1.0 + tol.tol().unwrap_or(0.0)) =>
-            {
-                Ok(fast)
-            }
-            (Some(fast), Err(_)) => Ok(fast),
-            (_, Ok(lowest)) => {
+        // The descent's minimum, finished by the joint iteration where that stays at it.
+        let descended = descent::first_minimum(&intervals, &layout.shared, starts, HANDOVER)
+            .and_then(|near| {
+                if let Some((velocities, sweep)) = problem.finish(&near) {
+                    let finished = of_sweep(velocities, sweep);
+                    if finished.energy() <= near.energy {
+                        return Ok(finished);
+                    }
+                }
+                let lowest = descent::resume(&intervals, &layout.shared, near, C2_TARGET)?;
                 let velocities: Vec<Vector3<f64>> = lowest.velocities.iter().map(fixed).collect();
                 let unknowns: Vec<hermite::Unknowns> = lowest
                     .solved
@@ -367,7 +378,17 @@ impl RotationSpline {
                     .collect();
                 let dense = problem.pieces(&velocities, &unknowns)?;
                 Ok(Self::assemble(times, velocities, dense))
+            });
+        match (fast, descended) {
+            // Within `tol` of the descent's energy (default: not above it), the fast
+            // iteration's solution is the same minimum to the accuracy asked for.
+            (Some(fast), Ok(lowest))
+                if fast.energy() <= lowest.energy() * (1.0 + tol.tol().unwrap_or(0.0)) =>
+            {
+                Ok(fast)
             }
+            (Some(fast), Err(_)) => Ok(fast),
+            (_, Ok(lowest)) => Ok(lowest),
             (None, Err(error)) if hard_chords => joint(true).map(|(fast, _)| fast).ok_or(error),
             (None, Err(error)) => Err(error),
         }

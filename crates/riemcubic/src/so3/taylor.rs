@@ -896,6 +896,23 @@ pub(crate) fn record_both_ways(
     Some((rotated(start), rotated(end), segments))
 }
 
+/// The flow from `start` over `span` with `integral |W'(s)|^2 ds` over it, from the segments
+/// [`record`] would keep, without keeping them.
+pub(crate) fn flow_with_energy(
+    start: &State,
+    c: &Vector3<f64>,
+    span: f64,
+    accuracy: Accuracy,
+) -> Option<(State, f64)> {
+    let mut energy = 0.0;
+    let end = flow(start, c, span, accuracy, |e, s, h| {
+        energy += Segment::of(e, s, h, false)
+            .polynomials()
+            .acceleration_energy();
+    })?;
+    Some((end, energy))
+}
+
 /// The flow from `start` over `span` with its dense output.
 pub(crate) fn record(
     start: &State,

@@ -34,6 +34,10 @@ pub(super) const WINDOW_MARGIN: usize = 16;
 /// The joint iteration on a spline longer than [`WINDOW_THRESHOLD`] hands over to the windows
 /// once its damping falls below this.
 pub(super) const IMPATIENT_DAMPING: f64 = 1.0 / 8.0;
+/// The descent of `Phi` on hard data hands over to the joint iteration once its relative C2
+/// residual is below this: Newton's steps on `Phi` take the same course from there, at the
+/// price of full Hermite solves on every interval, which the joint iteration spares.
+pub(super) const HANDOVER: f64 = 1e-2;
 /// A piece in the winding class of scipy's may exceed scipy's piece's energy by this much
 /// (relative) before other branches are sought: the quadrature of scipy's is good to about
 /// 1e-9.
@@ -880,6 +884,21 @@ impl C2Problem<'_> {
         Some((v, intervals))
     }
 
+    /// The joint iteration from the descent's iterate `near`, where the descent hands over
+    /// ([`HANDOVER`]): `None` unless it converges to a local minimum of `Phi`, which from that
+    /// near is the minimum the descent was reaching.
+    pub(super) fn finish(&self, near: &descent::Iterate) -> Option<(Vec<Vector3<f64>>, Sweep)> {
+        let v: Vec<Vector3<f64>> = near.velocities.iter().map(fixed).collect();
+        let unknowns = (0..self.h.len())
+            .map(|k| {
+                let p = hermite::Unknowns::from_column_slice(near.solved[k].unknowns.as_slice());
+                midpoint::moved_to_midpoint(&self.data(&v, k), &p)
+            })
+            .collect::<Option<Vec<Unknowns>>>()?;
+        let (v, sweep) = self.joint((v, Some(unknowns)), MIN_DAMPING)?;
+        self.is_local_minimum(&sweep).then_some((v, sweep))
+    }
+
     /// Knot velocities and interval unknowns from overlapping windows of the spline, each
     /// solved on its own as a natural spline (in parallel): a first guess for the joint
     /// iteration on the whole when that fails from the model's guess. A periodic spline's
@@ -986,7 +1005,7 @@ impl C2Problem<'_> {
         solve_packed(unknowns.len(), |intervals| {
             intervals
                 .map(|k| {
-                    let (_, _, segments) = hermite::accurate(&self.data(v, k), &unknowns[k], true)
+                    let (_, _, segments) = hermite::recorded(&self.data(v, k), &unknowns[k])
                         .ok_or(Error::HermiteFailed {
                             interval: k,
                             residual: f64::NAN,
@@ -1093,19 +1112,6 @@ pub(super) struct So3Intervals<'a> {
 }
 
 impl So3Intervals<'_> {
-    /// `Phi` in scaled time of the solution `p` of the Hermite problem `data`.
-    pub(super) fn scaled_energy(
-        &self,
-        data: &HermiteData,
-        p: &hermite::Unknowns,
-    ) -> std::result::Result<f64, ()> {
-        let (_, _, segments) = hermite::accurate(data, p, true).ok_or(())?;
-        Ok(segments
-            .iter()
-            .map(|s| s.polynomials().acceleration_energy())
-            .sum())
-    }
-
     /// The unknowns of a piece with the Hermite data `data` of scipy's rates, `cubic` scipy's
     /// piece: in its winding class ([`hermite::in_class_of`]) if that piece has at most
     /// scipy's energy, else the lowest-energy piece found, that one included. So the Hermite
@@ -1117,11 +1123,11 @@ impl So3Intervals<'_> {
         cubic: &RotationVectorCubic,
     ) -> Option<hermite::Unknowns> {
         let limit = cubic.energy() * (1.0 + SCIPY_ENERGY_MARGIN);
-        let in_class = self.lowest(data, hermite::in_class_of::<6>(data, cubic).ok());
+        let in_class = Self::lowest(hermite::in_class_of::<6>(data, cubic).ok());
         match in_class {
             Some((energy, piece)) if energy <= limit => Some(piece.unknowns),
             in_class => {
-                let others = self.lowest(data, hermite::branches::<6>(data));
+                let others = Self::lowest(hermite::branches::<6>(data));
                 [in_class, others]
                     .into_iter()
                     .flatten()
@@ -1131,21 +1137,13 @@ impl So3Intervals<'_> {
         }
     }
 
-    /// The piece of lowest `Phi` among `pieces`, solutions of `data`, with that `Phi` in scaled
-    /// time (infinite where it cannot be computed).
+    /// The piece of lowest `Phi` among `pieces`, with that `Phi` in scaled time.
     fn lowest<const D: usize>(
-        &self,
-        data: &HermiteData,
         pieces: impl IntoIterator<Item = hermite::HermiteSolution<D>>,
     ) -> Option<(f64, hermite::HermiteSolution<D>)> {
         pieces
             .into_iter()
-            .map(|piece| {
-                let energy = self
-                    .scaled_energy(data, &piece.unknowns)
-                    .unwrap_or(f64::INFINITY);
-                (energy, piece)
-            })
+            .map(|piece| (piece.energy, piece))
             .min_by(|a, b| a.0.total_cmp(&b.0))
     }
 
@@ -1160,10 +1158,13 @@ impl So3Intervals<'_> {
         Sensitivity::new(
             DVector::from_column_slice(solution.unknowns.as_slice()),
             &DMatrix::from_column_slice(6, 9, derivatives.residual.as_slice()),
-            &dynamic(&solution.end_acceleration),
-            &DMatrix::from_column_slice(3, 9, derivatives.end_acceleration.as_slice()),
+            (
+                &dynamic(&solution.end_acceleration),
+                &DMatrix::from_column_slice(3, 9, derivatives.end_acceleration.as_slice()),
+            ),
             self.length(k),
             data.velocity_scale(),
+            solution.energy,
         )
         .ok_or(Error::HermiteFailed {
             interval: k,
@@ -1231,24 +1232,12 @@ impl Intervals for So3Intervals<'_> {
     fn lowest_branch(&self, k: usize, v: Pair) -> Result<Sensitivity> {
         let data = self.data(k, v);
         within_reach(&data, k)?;
-        let (_, lowest) = self
-            .lowest(&data, hermite::branches::<9>(&data))
+        let (_, lowest) = Self::lowest(hermite::branches::<9>(&data))
             .filter(|(energy, _)| energy.is_finite())
             .ok_or(Error::HermiteFailed {
                 interval: k,
                 residual: f64::NAN,
             })?;
         self.sensitivity(k, &data, &lowest)
-    }
-
-    fn energy(&self, k: usize, v: Pair, unknowns: &DVector<f64>) -> Result<f64> {
-        let p = hermite::Unknowns::from_column_slice(unknowns.as_slice());
-        let scaled =
-            self.scaled_energy(&self.data(k, v), &p)
-                .map_err(|()| Error::HermiteFailed {
-                    interval: k,
-                    residual: f64::NAN,
-                })?;
-        Ok(scaled / self.length(k).powi(3))
     }
 }
