@@ -27,12 +27,20 @@ use crate::numerics::entries::largest;
 use crate::numerics::lanes::{avx_and_fma, F64x4};
 use crate::numerics::lanes::{splat_vector, F64x2, F64x2x2, Lanes};
 
-/// Highest order of the Taylor series of a step. Above the 18 that minimises the work per unit
-/// time (see [`Accuracy::max_order`]) so that one accurate expansion covers more intervals
-/// whole: at 20, 2.4 % of the benchmark's 1e4 Hermite intervals needed more than one, and the
-/// Newton iteration on their segments took 6 % of the spline's instructions; at 22 none do
-/// (Hermite 214 -> 204 M instructions, natural 394 -> 383 M; 21 to 24 within 1.5 % of that).
-pub(crate) const ORDER: usize = 22;
+/// Highest order of the Taylor series of a step of a flow. Above the 18 that minimises the
+/// work per unit time (see [`Accuracy::max_order`]) so that one accurate step covers more
+/// intervals whole: at 20, 2.4 % of the benchmark's 1e4 Hermite intervals needed more than
+/// one, and the Newton iteration on their segments took 6 % of the spline's instructions; at
+/// 22 none do (Hermite 214 -> 204 M instructions, natural 394 -> 383 M; 21 to 24 within 1.5 %
+/// of that).
+const STEP_ORDER: usize = 22;
+/// Highest order of a series: one expansion that is to cover an interval whole
+/// ([`MidpointSeries`], [`Accuracy::whole`]) goes on to it. On rough keyframes it then
+/// covers what at [`STEP_ORDER`] took several steps, re-integrated at every Newton step: on
+/// random walks of steps up to 1 rad at N = 1e4, 87 % of the intervals, at 30 none (Hermite
+/// 138 -> 60 ms, natural 236 -> 160 ms). A series stops at the lowest order that covers its
+/// span, so smooth intervals cost the same.
+pub(crate) const ORDER: usize = 30;
 /// Lowest order used: below it the coefficient-decay estimate of the error is not trusted.
 const MIN_ORDER: usize = 6;
 
@@ -58,6 +66,14 @@ impl Accuracy {
         self.tolerance
     }
 
+    /// This accuracy for one expansion that is to cover its span whole: up to [`ORDER`].
+    fn whole(self) -> Self {
+        Self {
+            max_order: ORDER,
+            ..self
+        }
+    }
+
     /// This accuracy with its truncation tolerance loosened to `tolerance`, where looser.
     pub(crate) fn loosened(self, tolerance: f64) -> Self {
         Self {
@@ -71,7 +87,7 @@ impl Accuracy {
 pub(crate) const ACCURATE: Accuracy = Accuracy {
     tolerance: 1e-16,
     variation_tolerance: 1e-10,
-    max_order: ORDER,
+    max_order: STEP_ORDER,
     max_steps: 5_000,
 };
 /// [`ACCURATE`] over long spans: the reduced equation integrated on its own.

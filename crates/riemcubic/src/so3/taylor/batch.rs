@@ -292,7 +292,7 @@ pub(crate) fn flows_both_ways(
 ) -> [Option<(State, State)>; BATCH] {
     let ends: [Option<Option<(State, State)>>; BATCH] =
         with_scratch(&COEFFICIENTS, Coefficients::zeros, |e| {
-            let stops = expand_here(e, mids, c, live, 0.5, accuracy);
+            let stops = expand_here(e, mids, c, live, 0.5, accuracy.whole());
             let covered: [bool; BATCH] = std::array::from_fn(|l| {
                 let step = stops.step[l];
                 live[l] && step.is_finite() && step >= 0.5
@@ -433,7 +433,7 @@ pub(crate) fn series(
     accuracy: Accuracy,
 ) -> [Option<Box<MidpointSeries>>; BATCH] {
     with_scratch(&COEFFICIENTS, Coefficients::zeros, |e| {
-        let stops = expand_here(e, mids, c, live, 0.5, accuracy);
+        let stops = expand_here(e, mids, c, live, 0.5, accuracy.whole());
         std::array::from_fn(|l| {
             (live[l] && stops.step[l] >= 0.5).then(|| {
                 // Zeros past the lane's order (never read).

@@ -147,7 +147,7 @@ impl MidpointSeries {
     pub fn expanded(mid: &State, c: &Vector3<f64>, accuracy: Accuracy) -> Option<Box<Self>> {
         let velocity_scale = velocity_scale(mid, c);
         with_expansion(|e| {
-            let step = e.expand(mid, c, 0.5, velocity_scale, accuracy);
+            let step = e.expand(mid, c, 0.5, velocity_scale, accuracy.whole());
             (step >= 0.5).then(|| {
                 Box::new(Self {
                     order: e.order,
