@@ -4,23 +4,26 @@
 
 use super::*;
 
-/// The rough phase of the joint iteration ends at C2 and Hermite residuals of this relative
-/// size; one more Newton step from there lands within the rough flows' truncation error.
-pub(super) const ROUGH_C2_TARGET: f64 = 1e-5;
-/// ... or at the first shot, from the fourth-order model's guess, if its residuals are below
-/// this: Newton's step then lands at about `e^2 / 100` and each accurate sweep with the
-/// shot's derivatives gains a factor of about `e / 50`, so the polish converges in three
-/// sweeps (four from 1e-2). Measured on the benchmark's splines, whose first C2 residual is
-/// 2.2e-3, 3.2e-3 and 5.2e-3 at N = 1e2, 1e4 and 1e5: at 1e4, 1.3e-7, 2.2e-11 and 2.0e-15.
+/// The rough phase of the joint iteration ends at the first shot whose C2 and Hermite
+/// residuals `e` are below this (relative): Newton's step then lands at about `e^2 / 100` and
+/// each accurate sweep with the shot's derivatives gains a factor of about `e / 50`, so the
+/// polish converges in three sweeps (four from 1e-2). Measured on the benchmark's splines,
+/// whose first C2 residual is 2.2e-3, 3.2e-3 and 5.2e-3 at N = 1e2, 1e4 and 1e5: at 1e4,
+/// 1.3e-7, 2.2e-11 and 2.0e-15. Rough shots on to 1e-5 before the accurate sweep cost more
+/// than the sweeps they save (random walk of steps up to 1 rad at N = 1e4: residuals 0.11,
+/// 2.6e-4, then 1e-9; natural spline 130 -> 101 ms without that last shot), and its tiny last
+/// step overstates each interval's curvature (see [`C2Problem::accurate`]), so that most
+/// polish steps integrated afresh instead of correcting the series.
 pub(super) const DIRECT_C2_TARGET: f64 = 1e-2;
 /// Newton steps after the accurate sweep of the joint iteration, with the last rough derivatives.
 pub(super) const POLISH_ITERATIONS: usize = 4;
 /// Iterations on the model for the first guess of the knot velocities: the first from rest
 /// (the Euclidean spline of the chords; at rest the fourth-order model is the second-order
-/// one, every term along the chord), then one on the fourth-order model. On the benchmark's
-/// splines at N = 1e4 that leaves a first C2 residual of 3.2e-3 (1.7e-2 with the second-order
-/// model); a third iteration 1.7e-3, which changed no iteration count after it (measured).
-pub(super) const MODEL_ITERATIONS: usize = 2;
+/// one, every term along the chord), then two on the fourth-order model. On the benchmark's
+/// splines at N = 1e4 that leaves a first C2 residual of 1.7e-3 (3.2e-3 after one, 1.7e-2
+/// with the second-order model). On rougher keyframes the third saves a rough sweep: random
+/// walk of steps up to 0.5 rad, 1.6e-2 -> 9.5e-3 and natural spline 104 -> 81 ms (measured).
+pub(super) const MODEL_ITERATIONS: usize = 3;
 pub(super) const MAX_ITERATIONS: usize = 50;
 pub(super) const MIN_DAMPING: f64 = 1.0 / 1024.0;
 /// Splines with more intervals than this are solved in windows when the joint iteration on the
@@ -816,8 +819,7 @@ impl C2Problem<'_> {
         }
         let mut m = self.measure(&intervals);
         let mut iterations = 0;
-        let direct = m.hermite <= DIRECT_C2_TARGET && m.c2 <= DIRECT_C2_TARGET;
-        while !direct && (m.hermite > ROUGH_C2_TARGET || m.c2 > ROUGH_C2_TARGET) {
+        while m.hermite > DIRECT_C2_TARGET || m.c2 > DIRECT_C2_TARGET {
             iterations += 1;
             if iterations > MAX_ITERATIONS {
                 return None;
@@ -848,9 +850,8 @@ impl C2Problem<'_> {
                 }
             }
         }
-        // The Newton step from the last rough shots, before any accurate flow: it lands within
-        // the rough flows' truncation error (about 1e-9) of the solution, or straight from the
-        // first shot at about the square of its residuals over 100. Each interval's step,
+        // The Newton step from the last rough shots, before any accurate flow: it lands at
+        // about the square of their residuals over 100. Each interval's step,
         // relative to its velocity scale, bounds the quadratic error of the corrections below.
         let system = self.system(&intervals)?;
         let step = self.layout.step(&system, &m.residuals)?;
