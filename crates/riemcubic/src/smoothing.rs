@@ -15,7 +15,10 @@
 mod krylov;
 pub(crate) mod spaces;
 
-use nalgebra::{DMatrix, DVector, Dyn, UnitQuaternion, Vector3};
+use nalgebra::allocator::Allocator;
+use nalgebra::{
+    Const, DMatrix, DVector, DefaultAllocator, DimMin, OMatrix, OVector, UnitQuaternion, Vector3,
+};
 
 use crate::ambient::manifold::{Euclidean, Manifold};
 use crate::ambient::spline::ManifoldSpline;
@@ -57,8 +60,13 @@ pub(crate) trait Space {
     type Point: Clone;
     /// The space's spline type.
     type Spline;
+    /// The size `2d` of a knot's unknowns (and of its conditions): fixed where `d` is, so
+    /// that the Newton system's blocks live on the stack.
+    type Knot: DimMin<Self::Knot, Output = Self::Knot>;
     /// Tangent dimension `d`.
     fn dimension(&self) -> usize;
+    /// [`Self::Knot`] as a value.
+    fn knot(&self) -> Self::Knot;
     /// The Hermite spline through `points` with the velocities `velocities` (tangent
     /// coordinates), and each interval's ends.
     fn hermite(
@@ -134,13 +142,19 @@ pub(crate) fn check_weights(weights: Option<&[f64]>, n: usize) -> Result<Vec<f64
 }
 
 /// The knot conditions at one iterate, each scaled by its own magnitude.
-struct Conditions {
+struct Conditions<K: DimMin<K, Output = K>>
+where
+    DefaultAllocator: Allocator<K>,
+{
     /// Per knot: the C2 residual (`d`) over the jerk residual (`d`).
-    residuals: Vec<DVector<f64>>,
+    residuals: Vec<OVector<f64, K>>,
     relative: Vec<f64>,
 }
 
-impl Conditions {
+impl<K: DimMin<K, Output = K>> Conditions<K>
+where
+    DefaultAllocator: Allocator<K>,
+{
     fn worst(&self) -> (usize, f64) {
         self.relative
             .iter()
@@ -158,14 +172,18 @@ impl Conditions {
 }
 
 /// The knot conditions of the Hermite spline with ends `ends`: `data[i] = (w_i / lam) log q_i`.
-fn conditions(
+fn conditions<K: DimMin<K, Output = K>>(
     times: &[f64],
     ends: &[IntervalEnds],
     velocities: &[DVector<f64>],
     data: &[DVector<f64>],
     coupling: &[f64],
-    d: usize,
-) -> Conditions {
+    knot: K,
+) -> Conditions<K>
+where
+    DefaultAllocator: Allocator<K>,
+{
+    let d = knot.value() / 2;
     let n = ends.len();
     let mut residuals = Vec::with_capacity(n + 1);
     let mut relative = Vec::with_capacity(n + 1);
@@ -194,7 +212,7 @@ fn conditions(
             jerk_scale = jerk_scale.max(speed / (h * h * h)).max(j.amax());
         }
         relative.push((c2.amax() / accel_scale).max(jerk.amax() / jerk_scale));
-        let mut r = DVector::zeros(2 * d);
+        let mut r = OVector::<f64, K>::zeros_generic(knot, Const::<1>);
         r.rows_mut(0, d).copy_from(&c2);
         r.rows_mut(d, d).copy_from(&jerk);
         residuals.push(r);
@@ -207,11 +225,13 @@ fn conditions(
 
 /// Adds `scale * coefficients[i][j]` to quadrant `(i, j)` (`d x d`) of the `2d x 2d` block;
 /// `scale` is `None` for the identity.
-fn add_quadrants(
-    block: &mut DMatrix<f64>,
+fn add_quadrants<K: DimMin<K, Output = K>>(
+    block: &mut OMatrix<f64, K, K>,
     scale: Option<&DMatrix<f64>>,
     coefficients: [[f64; 2]; 2],
-) {
+) where
+    DefaultAllocator: Allocator<K, K>,
+{
     let d = block.nrows() / 2;
     for (i, row) in coefficients.iter().enumerate() {
         for (j, &c) in row.iter().enumerate() {
@@ -230,14 +250,18 @@ fn add_quadrants(
 /// `-d log / d a`. Each interval is the Euclidean cubic with its ends' derivatives in its own
 /// knots' coordinates, `transports[k]` carrying knot `k + 1`'s to knot `k`'s; its blocks are
 /// filled in place, since it is assembled at every step.
-pub(crate) fn system(
+pub(crate) fn system<K: DimMin<K, Output = K>>(
     times: &[f64],
     transports: &[DMatrix<f64>],
     coupling: &[f64],
-    d: usize,
-) -> BlockTridiagonal<Dyn> {
+    knot: K,
+) -> BlockTridiagonal<K>
+where
+    DefaultAllocator: Allocator<K, K> + Allocator<K>,
+{
     let n = transports.len();
-    let zeros = || DMatrix::<f64>::zeros(2 * d, 2 * d);
+    let d = knot.value() / 2;
+    let zeros = || OMatrix::<f64, K, K>::zeros_generic(knot, knot);
     let mut system = BlockTridiagonal::with_capacity(n + 1);
     for k in 0..=n {
         let (mut lower, mut diag, mut upper) = (zeros(), zeros(), zeros());
@@ -283,12 +307,15 @@ pub(crate) fn system(
 }
 
 /// One iterate: the Hermite spline through `points` with `velocities`, and its conditions.
-struct Iterate<S: Space> {
+struct Iterate<S: Space>
+where
+    DefaultAllocator: Allocator<S::Knot>,
+{
     points: Vec<S::Point>,
     velocities: Vec<DVector<f64>>,
     spline: S::Spline,
     misfits: Vec<DVector<f64>>,
-    conditions: Conditions,
+    conditions: Conditions<S::Knot>,
 }
 
 fn iterate<S: Space>(
@@ -298,8 +325,10 @@ fn iterate<S: Space>(
     coupling: &[f64],
     points: Vec<S::Point>,
     velocities: Vec<DVector<f64>>,
-) -> Result<Iterate<S>> {
-    let d = space.dimension();
+) -> Result<Iterate<S>>
+where
+    DefaultAllocator: Allocator<S::Knot>,
+{
     let (spline, ends) = space.hermite(times, &points, &velocities)?;
     let misfits = points
         .iter()
@@ -313,7 +342,7 @@ fn iterate<S: Space>(
         })
         .collect::<Result<Vec<_>>>()?;
     let forcing: Vec<DVector<f64>> = misfits.iter().zip(coupling).map(|(l, c)| l * *c).collect();
-    let conditions = conditions(times, &ends, &velocities, &forcing, coupling, d);
+    let conditions = conditions(times, &ends, &velocities, &forcing, coupling, space.knot());
     Ok(Iterate {
         points,
         velocities,
@@ -323,24 +352,37 @@ fn iterate<S: Space>(
     })
 }
 
-fn flatten(parts: &[DVector<f64>]) -> DVector<f64> {
+fn flatten<K: DimMin<K, Output = K>>(parts: &[OVector<f64, K>]) -> DVector<f64>
+where
+    DefaultAllocator: Allocator<K>,
+{
     DVector::from_iterator(
         parts.iter().map(|p| p.len()).sum(),
         parts.iter().flat_map(|p| p.iter().copied()),
     )
 }
 
-fn split(whole: &DVector<f64>, width: usize) -> Vec<DVector<f64>> {
+fn split<K: DimMin<K, Output = K>>(whole: &DVector<f64>, knot: K) -> Vec<OVector<f64, K>>
+where
+    DefaultAllocator: Allocator<K>,
+{
     whole
         .as_slice()
-        .chunks(width)
-        .map(DVector::from_column_slice)
+        .chunks(knot.value())
+        .map(|part| OVector::<f64, K>::from_column_slice_generic(knot, Const::<1>, part))
         .collect()
 }
 
-impl<S: Space> Iterate<S> {
+impl<S: Space> Iterate<S>
+where
+    DefaultAllocator: Allocator<S::Knot, S::Knot> + Allocator<S::Knot>,
+{
     /// The knots moved by `step` (per knot, the point's then the velocity's coordinates).
-    fn moved(&self, space: &S, step: &[DVector<f64>]) -> (Vec<S::Point>, Vec<DVector<f64>>) {
+    fn moved(
+        &self,
+        space: &S,
+        step: &[OVector<f64, S::Knot>],
+    ) -> (Vec<S::Point>, Vec<DVector<f64>>) {
         let d = space.dimension();
         self.points
             .iter()
@@ -363,7 +405,7 @@ impl<S: Space> Iterate<S> {
             .windows(2)
             .map(|pair| space.transport(&pair[0], &pair[1]))
             .collect();
-        let blocks = system(times, &transports, coupling, d)
+        let blocks = system(times, &transports, coupling, space.knot())
             .inverse_diagonal()
             .ok_or(Error::SmoothingFailed {
                 knot: 0,
@@ -403,7 +445,10 @@ pub(crate) fn fit<S: Space>(
     data: &[S::Point],
     weights: &[f64],
     lam: f64,
-) -> Result<Fit<S>> {
+) -> Result<Fit<S>>
+where
+    DefaultAllocator: Allocator<S::Knot, S::Knot> + Allocator<S::Knot>,
+{
     let d = space.dimension();
     let coupling: Vec<f64> = weights.iter().map(|w| w / lam).collect();
     let from_data = || (data.to_vec(), vec![DVector::zeros(d); times.len()]);
@@ -455,8 +500,12 @@ fn solve<S: Space>(
     weights: &[f64],
     lam: f64,
     start: (Vec<S::Point>, Vec<DVector<f64>>),
-) -> Result<Iterate<S>> {
+) -> Result<Iterate<S>>
+where
+    DefaultAllocator: Allocator<S::Knot, S::Knot> + Allocator<S::Knot>,
+{
     let d = space.dimension();
+    let knot = space.knot();
     let n = times.len() - 1;
     let coupling: Vec<f64> = weights.iter().map(|w| w / lam).collect();
     let evaluate =
@@ -506,17 +555,17 @@ fn solve<S: Space>(
         let transports: Vec<DMatrix<f64>> = (0..n)
             .map(|k| space.transport(&it.points[k], &it.points[k + 1]))
             .collect();
-        let model = system(times, &transports, &coupling, d)
+        let model = system(times, &transports, &coupling, knot)
             .factor(false)
             .ok_or(failed.clone())?;
-        let precondition = |u: &DVector<f64>| model.solve(&split(u, 2 * d)).map(|s| flatten(&s));
+        let precondition = |u: &DVector<f64>| model.solve(&split(u, knot)).map(|s| flatten(&s));
         let r = flatten(&it.conditions.residuals);
         let step = if krylov {
             let product = |u: &DVector<f64>| {
                 let p = precondition(u)?;
                 let eps = DIFFERENCE_STEP / p.amax().max(1e-300);
-                let ahead = evaluate(it.moved(space, &split(&(&p * eps), 2 * d))).ok()?;
-                let behind = evaluate(it.moved(space, &split(&(&p * -eps), 2 * d))).ok()?;
+                let ahead = evaluate(it.moved(space, &split(&(&p * eps), knot))).ok()?;
+                let behind = evaluate(it.moved(space, &split(&(&p * -eps), knot))).ok()?;
                 Some(
                     (flatten(&ahead.conditions.residuals) - flatten(&behind.conditions.residuals))
                         / (2.0 * eps),
@@ -528,7 +577,7 @@ fn solve<S: Space>(
         }
         .filter(|s| s.iter().all(|x| x.is_finite()))
         .ok_or(failed.clone())?;
-        let step = split(&step, 2 * d);
+        let step = split(&step, knot);
         let merit = it.conditions.merit();
         let mut fraction = step
             .iter()
@@ -541,7 +590,7 @@ fn solve<S: Space>(
             .fold(1.0, f64::min);
         let mut next = None;
         for _ in 0..MAX_HALVINGS {
-            let scaled: Vec<DVector<f64>> = step.iter().map(|s| s * fraction).collect();
+            let scaled: Vec<OVector<f64, S::Knot>> = step.iter().map(|s| s * fraction).collect();
             if let Ok(trial) = evaluate(it.moved(space, &scaled)) {
                 if trial.conditions.merit() < merit {
                     next = Some(trial);

@@ -1,7 +1,7 @@
 //! The spaces of the smoothing iteration: SO(3) (body-frame coordinates, the Taylor stack) and
 //! every [`Manifold`] (coordinates in each point's tangent basis, the ambient stack).
 
-use nalgebra::{DMatrix, DVector, UnitQuaternion, Vector3};
+use nalgebra::{Const, DMatrix, DVector, Dyn, UnitQuaternion, Vector3};
 
 use super::{IntervalEnds, Space};
 use crate::ambient::hermite::Knot;
@@ -21,9 +21,14 @@ fn dynamic(v: &Vector3<f64>) -> DVector<f64> {
 impl Space for Rotations {
     type Point = UnitQuaternion<f64>;
     type Spline = RotationSpline;
+    type Knot = Const<6>;
 
     fn dimension(&self) -> usize {
         3
+    }
+
+    fn knot(&self) -> Const<6> {
+        Const
     }
 
     fn hermite(
@@ -76,9 +81,14 @@ pub(crate) struct Embedded<'a, M: Manifold>(pub &'a M);
 impl<M: Manifold> Space for Embedded<'_, M> {
     type Point = DVector<f64>;
     type Spline = ManifoldSpline<M>;
+    type Knot = Dyn;
 
     fn dimension(&self) -> usize {
         self.0.dimension()
+    }
+
+    fn knot(&self) -> Dyn {
+        Dyn(2 * self.0.dimension())
     }
 
     fn hermite(
