@@ -424,6 +424,8 @@ where
     }
 }
 
+/// The model steps that factor the model at their own iterate before it is kept.
+const FRESH_STEPS: usize = 2;
 /// A model step that lowers the largest relative residual by less than this hands over to
 /// Newton-Krylov steps.
 const MODEL_CONTRACTION: f64 = 0.1;
@@ -536,6 +538,12 @@ where
         .map(|l| l.amax())
         .fold(f64::MIN_POSITIVE, f64::max);
     let mut krylov = false;
+    // From the second step's iterate on the knots move little (the first step takes them from
+    // the data, about one noise away), so the model factored there serves the model steps that
+    // follow while they contract well, as they did at the benchmark's N = 1e4 (the same
+    // residuals to three digits). A slow step from it, or none found, refactors at the current
+    // iterate.
+    let mut kept = None;
     let mut history = Vec::with_capacity(MAX_ITERATIONS);
     for _ in 0..MAX_ITERATIONS {
         let (worst, relative) = it.conditions.worst();
@@ -552,12 +560,18 @@ where
             return Err(failed);
         }
         history.push(relative);
-        let transports: Vec<DMatrix<f64>> = (0..n)
-            .map(|k| space.transport(&it.points[k], &it.points[k + 1]))
-            .collect();
-        let model = system(times, &transports, &coupling, knot)
-            .factor(false)
-            .ok_or(failed.clone())?;
+        let fresh = krylov || kept.is_none() || history.len() <= FRESH_STEPS;
+        if fresh {
+            let transports: Vec<DMatrix<f64>> = (0..n)
+                .map(|k| space.transport(&it.points[k], &it.points[k + 1]))
+                .collect();
+            kept = Some(
+                system(times, &transports, &coupling, knot)
+                    .factor(false)
+                    .ok_or(failed.clone())?,
+            );
+        }
+        let model = kept.as_ref().expect("factored above");
         let precondition = |u: &DVector<f64>| model.solve(&split(u, knot)).map(|s| flatten(&s));
         let r = flatten(&it.conditions.residuals);
         let step = if krylov {
@@ -604,10 +618,16 @@ where
         }
         match next {
             Some(next) => {
-                krylov |= next.conditions.worst().1 > MODEL_CONTRACTION * relative;
+                let slow = next.conditions.worst().1 > MODEL_CONTRACTION * relative;
+                if slow && !fresh {
+                    kept = None;
+                } else {
+                    krylov |= slow;
+                }
                 it = next;
             }
             None if relative <= FLOOR => return Ok(it),
+            None if !fresh => kept = None,
             None if !krylov => krylov = true,
             None => return Err(failed),
         }
