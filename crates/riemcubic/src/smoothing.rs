@@ -75,6 +75,16 @@ pub(crate) trait Space {
         points: &[Self::Point],
         velocities: &[DVector<f64>],
     ) -> Result<(Self::Spline, Vec<IntervalEnds>)>;
+    /// [`Self::hermite`] only as accurate as the first iterations need, whose residuals are
+    /// far above the exact solves' error; by default the exact solves.
+    fn rough_hermite(
+        &self,
+        times: &[f64],
+        points: &[Self::Point],
+        velocities: &[DVector<f64>],
+    ) -> Result<(Self::Spline, Vec<IntervalEnds>)> {
+        self.hermite(times, points, velocities)
+    }
     /// `log_x q` in the tangent coordinates at `x`; `None` where it is not unique.
     fn log(&self, x: &Self::Point, q: &Self::Point) -> Option<DVector<f64>>;
     /// The coordinates at `x` of the basis vectors at `y` (a first-order transport).
@@ -316,6 +326,8 @@ where
     spline: S::Spline,
     misfits: Vec<DVector<f64>>,
     conditions: Conditions<S::Knot>,
+    /// Whether the Hermite pieces are [`Space::rough_hermite`]'s.
+    rough: bool,
 }
 
 fn iterate<S: Space>(
@@ -325,11 +337,16 @@ fn iterate<S: Space>(
     coupling: &[f64],
     points: Vec<S::Point>,
     velocities: Vec<DVector<f64>>,
+    rough: bool,
 ) -> Result<Iterate<S>>
 where
     DefaultAllocator: Allocator<S::Knot>,
 {
-    let (spline, ends) = space.hermite(times, &points, &velocities)?;
+    let (spline, ends) = if rough {
+        space.rough_hermite(times, &points, &velocities)?
+    } else {
+        space.hermite(times, &points, &velocities)?
+    };
     let misfits = points
         .iter()
         .zip(data)
@@ -349,6 +366,7 @@ where
         spline,
         misfits,
         conditions,
+        rough,
     })
 }
 
@@ -424,6 +442,10 @@ where
     }
 }
 
+/// Trials from an iterate whose largest relative residual is above this are evaluated with
+/// [`Space::rough_hermite`] (the iterate at the start always): at the benchmark's N = 1e4 the
+/// first three of six.
+const ROUGH: f64 = 1e-5;
 /// The model steps that factor the model at their own iterate before it is kept.
 const FRESH_STEPS: usize = 2;
 /// A model step that lowers the largest relative residual by less than this hands over to
@@ -510,9 +532,10 @@ where
     let knot = space.knot();
     let n = times.len() - 1;
     let coupling: Vec<f64> = weights.iter().map(|w| w / lam).collect();
-    let evaluate =
-        |(points, velocities)| iterate(space, times, data, &coupling, points, velocities);
-    let mut it = evaluate(start)?;
+    let evaluate = |(points, velocities), rough| {
+        iterate(space, times, data, &coupling, points, velocities, rough)
+    };
+    let mut it = evaluate(start, true)?;
     // The shortest interval at each knot, and the longest chord of the data: no step moves a
     // knot by more than `REACH` chords (nor its velocity by more than that over its interval),
     // which keeps the Hermite solves of a far-off model step (a large `lam` leaves the model
@@ -547,6 +570,11 @@ where
     let mut history = Vec::with_capacity(MAX_ITERATIONS);
     for _ in 0..MAX_ITERATIONS {
         let (worst, relative) = it.conditions.worst();
+        // Only exact pieces are accepted (nor does a rough iterate stop on the floor).
+        if it.rough && relative <= FLOOR {
+            it = evaluate((it.points, it.velocities), false)?;
+            continue;
+        }
         if relative <= ACCEPT {
             return Ok(it);
         }
@@ -578,8 +606,8 @@ where
             let product = |u: &DVector<f64>| {
                 let p = precondition(u)?;
                 let eps = DIFFERENCE_STEP / p.amax().max(1e-300);
-                let ahead = evaluate(it.moved(space, &split(&(&p * eps), knot))).ok()?;
-                let behind = evaluate(it.moved(space, &split(&(&p * -eps), knot))).ok()?;
+                let ahead = evaluate(it.moved(space, &split(&(&p * eps), knot)), false).ok()?;
+                let behind = evaluate(it.moved(space, &split(&(&p * -eps), knot)), false).ok()?;
                 Some(
                     (flatten(&ahead.conditions.residuals) - flatten(&behind.conditions.residuals))
                         / (2.0 * eps),
@@ -605,7 +633,7 @@ where
         let mut next = None;
         for _ in 0..MAX_HALVINGS {
             let scaled: Vec<OVector<f64, S::Knot>> = step.iter().map(|s| s * fraction).collect();
-            if let Ok(trial) = evaluate(it.moved(space, &scaled)) {
+            if let Ok(trial) = evaluate(it.moved(space, &scaled), relative > ROUGH) {
                 if trial.conditions.merit() < merit {
                     next = Some(trial);
                     break;

@@ -10,6 +10,7 @@ use crate::ambient::spline::ManifoldSpline;
 use crate::error::Result;
 use crate::so3;
 use crate::so3::spline::RotationSpline;
+use crate::tolerance::{Tolerance, MIN_TOLERANCE};
 
 /// SO(3) with body-frame tangent coordinates: `x exp(hat(a))` moves `x` by `a`.
 pub(crate) struct Rotations;
@@ -37,21 +38,18 @@ impl Space for Rotations {
         points: &[Self::Point],
         velocities: &[DVector<f64>],
     ) -> Result<(RotationSpline, Vec<IntervalEnds>)> {
-        let v: Vec<Vector3<f64>> = velocities
-            .iter()
-            .map(|v| Vector3::from_column_slice(v.as_slice()))
-            .collect();
-        let spline = RotationSpline::hermite(times, points, &v)?;
-        let ends = (0..times.len() - 1)
-            .map(|k| {
-                let [start, end] = spline.interval_ends(k);
-                IntervalEnds {
-                    start: start.map(|v| dynamic(&v)),
-                    end: end.map(|v| dynamic(&v)),
-                }
-            })
-            .collect();
-        Ok((spline, ends))
+        rotation_hermite(times, points, velocities, Tolerance::default())
+    }
+
+    /// The Hermite solves at the smallest tolerance, a third cheaper than the default
+    /// accuracy's (measured at N = 1e4).
+    fn rough_hermite(
+        &self,
+        times: &[f64],
+        points: &[Self::Point],
+        velocities: &[DVector<f64>],
+    ) -> Result<(RotationSpline, Vec<IntervalEnds>)> {
+        rotation_hermite(times, points, velocities, Tolerance::new(MIN_TOLERANCE)?)
     }
 
     fn log(&self, x: &Self::Point, q: &Self::Point) -> Option<DVector<f64>> {
@@ -73,6 +71,29 @@ impl Space for Rotations {
         let a = Vector3::from_column_slice(dx.as_slice());
         (x * so3::exp(&a), v + dv)
     }
+}
+
+fn rotation_hermite(
+    times: &[f64],
+    points: &[UnitQuaternion<f64>],
+    velocities: &[DVector<f64>],
+    tol: Tolerance,
+) -> Result<(RotationSpline, Vec<IntervalEnds>)> {
+    let v: Vec<Vector3<f64>> = velocities
+        .iter()
+        .map(|v| Vector3::from_column_slice(v.as_slice()))
+        .collect();
+    let spline = RotationSpline::hermite_with_tolerance(times, points, &v, tol)?;
+    let ends = (0..times.len() - 1)
+        .map(|k| {
+            let [start, end] = spline.interval_ends(k);
+            IntervalEnds {
+                start: start.map(|v| dynamic(&v)),
+                end: end.map(|v| dynamic(&v)),
+            }
+        })
+        .collect();
+    Ok((spline, ends))
 }
 
 /// A [`Manifold`] with coordinates in the orthonormal tangent basis of each point.
