@@ -153,34 +153,20 @@ where
         self.diag.len()
     }
 
-    /// The diagonal blocks of the plain system's inverse, in O(n): with the Schur complements
-    /// `F_i = D_i - L_i F_{i-1}^-1 U_{i-1}` from above and `G_i = D_i - U_i G_{i+1}^-1 L_{i+1}`
-    /// from below, block `i` of the inverse is `(F_i + G_i - D_i)^-1`. `None` if one of these
-    /// is singular.
+    /// The diagonal blocks of the plain system's inverse, in O(n) with one inversion per
+    /// block: with the pivots `F_i` of the elimination from above, block `n - 1` is
+    /// `F_{n-1}^-1` and block `i` is `F_i^-1 + F_i^-1 U_i X_{i+1} L_{i+1} F_i^-1` (the inverse
+    /// of the Schur complement of the rows before `i`, whose first row is `F_i`). `None` if a
+    /// pivot is singular.
     pub fn inverse_diagonal(&self) -> Option<Vec<OMatrix<f64, D, D>>> {
-        let n = self.len();
-        let mut above: Vec<OMatrix<f64, D, D>> = Vec::with_capacity(n);
-        for i in 0..n {
-            let mut f = self.diag[i].clone();
-            if i > 0 {
-                f -= &self.lower[i] * above[i - 1].clone().try_inverse()? * &self.upper[i - 1];
-            }
-            above.push(f);
-        }
-        let mut below = self.diag[n - 1].clone();
-        let mut blocks = vec![
-            OMatrix::<f64, D, D>::zeros_generic(
-                below.shape_generic().0,
-                below.shape_generic().1
-            );
-            n
-        ];
-        for i in (0..n).rev() {
-            if i + 1 < n {
-                below = &self.diag[i]
-                    - &self.upper[i] * below.clone().try_inverse()? * &self.lower[i + 1];
-            }
-            blocks[i] = (&above[i] + &below - &self.diag[i]).try_inverse()?;
+        let Elimination {
+            lower,
+            inverses: mut blocks,
+            upper,
+        } = Elimination::new(self, 0, false)?;
+        for i in (0..blocks.len().saturating_sub(1)).rev() {
+            let correction = &upper[i] * &blocks[i + 1] * (&lower[i + 1] * &blocks[i]);
+            blocks[i] += correction;
         }
         Some(blocks)
     }
