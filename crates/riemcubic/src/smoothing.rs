@@ -181,12 +181,14 @@ where
     }
 }
 
-/// The knot conditions of the Hermite spline with ends `ends`: `data[i] = (w_i / lam) log q_i`.
+/// The knot conditions of the Hermite spline with ends `ends`, with the forcing
+/// `coupling[i] misfits[i] = (w_i / lam) log q_i`; each knot's written in place, as they are
+/// measured at every trial.
 fn conditions<K: DimMin<K, Output = K>>(
     times: &[f64],
     ends: &[IntervalEnds],
     velocities: &[DVector<f64>],
-    data: &[DVector<f64>],
+    misfits: &[DVector<f64>],
     coupling: &[f64],
     knot: K,
 ) -> Conditions<K>
@@ -198,12 +200,14 @@ where
     let mut residuals = Vec::with_capacity(n + 1);
     let mut relative = Vec::with_capacity(n + 1);
     for k in 0..=n {
-        let mut c2 = DVector::zeros(d);
-        let mut jerk = -&data[k];
+        let mut r = OVector::<f64, K>::zeros_generic(knot, Const::<1>);
+        let (mut c2, mut jerk) = r.rows_range_pair_mut(0..d, d..2 * d);
+        jerk.axpy(-coupling[k], &misfits[k], 0.0);
         // The forcing is known only to the rounding of `log` (unit-size points): `coupling *
         // eps`, which a tiny `lam` makes the floor of the jerk residual.
         let rounding = coupling[k] * f64::EPSILON / ACCEPT;
-        let (mut accel_scale, mut jerk_scale) = (0.0_f64, data[k].amax().max(rounding));
+        let forcing = coupling[k] * misfits[k].amax();
+        let (mut accel_scale, mut jerk_scale) = (0.0_f64, forcing.max(rounding));
         for (interval, side) in [(k.checked_sub(1), 1), ((k < n).then_some(k), 0)] {
             let Some(i) = interval else { continue };
             let h = times[i + 1] - times[i];
@@ -216,15 +220,12 @@ where
                 &ends[i].start
             };
             let sign = if side == 1 { 1.0 } else { -1.0 };
-            c2 += a * sign;
-            jerk -= j * sign;
+            c2.axpy(sign, a, 1.0);
+            jerk.axpy(-sign, j, 1.0);
             accel_scale = accel_scale.max(speed / (h * h)).max(a.amax());
             jerk_scale = jerk_scale.max(speed / (h * h * h)).max(j.amax());
         }
         relative.push((c2.amax() / accel_scale).max(jerk.amax() / jerk_scale));
-        let mut r = OVector::<f64, K>::zeros_generic(knot, Const::<1>);
-        r.rows_mut(0, d).copy_from(&c2);
-        r.rows_mut(d, d).copy_from(&jerk);
         residuals.push(r);
     }
     Conditions {
@@ -358,8 +359,7 @@ where
             })
         })
         .collect::<Result<Vec<_>>>()?;
-    let forcing: Vec<DVector<f64>> = misfits.iter().zip(coupling).map(|(l, c)| l * *c).collect();
-    let conditions = conditions(times, &ends, &velocities, &forcing, coupling, space.knot());
+    let conditions = conditions(times, &ends, &velocities, &misfits, coupling, space.knot());
     Ok(Iterate {
         points,
         velocities,
