@@ -272,13 +272,34 @@ def test_gcv_names_the_situation_when_no_lam_solves():
 
     tried = []
 
-    def never(lam):
+    def never(lam, influence):
         tried.append(lam)
         raise SolverError("did not converge at knot 3")
 
     with pytest.raises(SolverError, match="solves at none of the lam it tries.*knot 3"):
         fit(never, "gcv", 10, 3)
     assert tried == [pytest.approx(10 * 1e-9)]  # the smallest first, and nothing after it
+
+
+def test_only_gcv_asks_for_the_influence_trace():
+    from riemcubic._core import RotationSplineCore
+    from riemcubic._smoothing import fit
+
+    t, q = noisy_rotations(12, 0.05)
+    quats = np.ascontiguousarray(q.as_quat())
+    assert RotationSplineCore.smooth(t, quats, 1e-3, influence=False)[2] is None
+    assert RotationSplineCore.smooth(t, quats, 1e-3)[2] > 0
+    asked = []
+
+    def build(lam, influence):
+        asked.append(influence)
+        return RotationSplineCore.smooth(t, quats, lam, influence=influence)
+
+    fit(build, 1e-3, t.size, 3)
+    assert asked == [False]
+    fit(build, "gcv", t.size, 3)
+    # Every lam the search scores asks for it; only a rebuild at the chosen lam does not.
+    assert asked[1] and False not in asked[1:-1]
 
 
 def test_pose_gcv_positions_are_scipys_smoothing_spline_at_the_lam_chosen():

@@ -259,7 +259,7 @@ class ManifoldSpline(Smoothable):
         if self._smoothing is not None:
             w = check.weights(weights, t.size)
             self._core, self._residuals, self._smoothing = fit(
-                lambda lam: ManifoldSplineCore.smooth(*space, t, x, lam, bool(project), w),
+                lambda lam, influence: ManifoldSplineCore.smooth(*space, t, x, lam, bool(project), w, influence),
                 self._smoothing,
                 t.size,
                 manifold.dimension,

@@ -151,7 +151,7 @@ class PoseSpline:
             n = t.size
             metric = np.concatenate([np.full(n, scale**-2), np.ones(n)])
             self._core, self._residuals, self._smoothing = fit(
-                lambda lam: PoseSplineCore.smooth(t, p, quats, lam, scale, w),
+                lambda lam, influence: PoseSplineCore.smooth(t, p, quats, lam, scale, w, influence),
                 self._smoothing,
                 n,
                 6,

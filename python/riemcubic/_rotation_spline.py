@@ -156,7 +156,7 @@ class RotationSpline(Smoothable):
         if self._smoothing is not None:
             w = check.weights(weights, t.size)
             self._core, self._residuals, self._smoothing = fit(
-                lambda lam: RotationSplineCore.smooth(t, quats, lam, w, workers=workers), self._smoothing, t.size, 3
+                lambda lam, influence: RotationSplineCore.smooth(t, quats, lam, w, workers, influence), self._smoothing, t.size, 3
             )
             self._kind = "smoothing"
             return

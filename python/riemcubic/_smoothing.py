@@ -17,9 +17,10 @@ FEASIBILITY_GRID = 10.0 ** np.arange(-9, 0)
 
 
 def fit(build: Callable, smoothing, n: int, dimension: int, misfit: Callable = np.square):
-    """The smoothing spline ``build(lam) -> (core, residuals, trace of the influence matrix)`` at
-    ``smoothing``, or at the ``lam`` that generalised cross-validation chooses if it is
-    ``"gcv"``; returns the core, its residuals and ``lam``.
+    """The smoothing spline ``build(lam, influence) -> (core, residuals, trace of the influence
+    matrix or None)`` at ``smoothing``, or at the ``lam`` that generalised cross-validation
+    chooses if it is ``"gcv"``; returns the core, its residuals and ``lam``. Only GCV asks for
+    the trace (``influence=True``): it costs about a tenth of the construction.
 
     GCV is scipy's (``make_smoothing_spline`` with ``lam=None``): it minimises
     ``(sum_i misfit(r_i) / n) / (1 - tr(A) / (n d))^2`` (unweighted, as scipy's numerator) over
@@ -36,11 +37,11 @@ def fit(build: Callable, smoothing, n: int, dimension: int, misfit: Callable = n
     ``lam`` scoring infinity. Raises `SolverError` if the spline solves at none of the grid.
     """
     if smoothing != "gcv":
-        return (*build(smoothing)[:2], smoothing)
+        return (*build(smoothing, False)[:2], smoothing)
     best = {}
 
     def score(lam: float) -> float:
-        core, residuals, influence = build(lam)
+        core, residuals, influence = build(lam, True)
         value = float(np.sum(misfit(residuals)) / n / (1.0 - influence / (n * dimension)) ** 2)
         if not best or value < best["score"]:
             best.update(score=value, lam=lam, core=core, residuals=residuals)
@@ -65,7 +66,7 @@ def fit(build: Callable, smoothing, n: int, dimension: int, misfit: Callable = n
         raise SolverError(f"generalised cross-validation found no minimum: {result.message}")
     lam = float(result.x)
     if lam != best["lam"]:  # a tie the search broke the other way, or a lower grid point
-        return (*build(lam)[:2], lam)
+        return (*build(lam, False)[:2], lam)
     return best["core"], best["residuals"], lam
 
 

@@ -237,9 +237,10 @@ impl RotationSplineCore {
     }
 
     /// Smoothing spline with parameter `lam` and `weights` (N,) or None; returns the spline,
-    /// the rotation angle to each keyframe (N,) and the trace of the influence matrix.
+    /// the rotation angle to each keyframe (N,) and the trace of the influence matrix (None
+    /// unless `influence`).
     #[staticmethod]
-    #[pyo3(signature = (times, quaternions, lam, weights=None, workers=1))]
+    #[pyo3(signature = (times, quaternions, lam, weights=None, workers=1, influence=true))]
     fn smooth<'py>(
         py: Python<'py>,
         times: PyReadonlyArray1<'_, f64>,
@@ -247,7 +248,8 @@ impl RotationSplineCore {
         lam: f64,
         weights: Option<Vec<f64>>,
         workers: isize,
-    ) -> PyResult<(Self, Bound<'py, PyArray1<f64>>, f64)> {
+        influence: bool,
+    ) -> PyResult<(Self, Bound<'py, PyArray1<f64>>, Option<f64>)> {
         let pool = pool(workers)?;
         let times = times.as_array().to_vec();
         let rotations =
@@ -255,7 +257,9 @@ impl RotationSplineCore {
                 .map_err(to_py_err)?;
         let smoothed = py
             .detach(|| {
-                pool.install(|| RotationSpline::smooth(&times, &rotations, lam, weights.as_deref()))
+                pool.install(|| {
+                    RotationSpline::smooth(&times, &rotations, lam, weights.as_deref(), influence)
+                })
             })
             .map_err(to_py_err)?;
         let residuals = PyArray1::from_vec(py, smoothed.residuals);
@@ -517,9 +521,9 @@ impl ManifoldSplineCore {
 
     /// Smoothing spline on the space `kind` of dimension `n` with parameter `lam` and `weights`
     /// (N,) or None; returns the spline, the geodesic distance to each keyframe (N,) and the
-    /// trace of the influence matrix.
+    /// trace of the influence matrix (None unless `influence`).
     #[staticmethod]
-    #[pyo3(signature = (kind, n, times, points, lam, project, weights=None))]
+    #[pyo3(signature = (kind, n, times, points, lam, project, weights=None, influence=true))]
     #[allow(clippy::too_many_arguments)]
     fn smooth<'py>(
         py: Python<'py>,
@@ -530,21 +534,22 @@ impl ManifoldSplineCore {
         lam: f64,
         project: bool,
         weights: Option<Vec<f64>>,
-    ) -> PyResult<(Self, Bound<'py, PyArray1<f64>>, f64)> {
+        influence: bool,
+    ) -> PyResult<(Self, Bound<'py, PyArray1<f64>>, Option<f64>)> {
         let space = parse_space(kind, n)?;
         let times = times.as_array().to_vec();
         let points = dynamic_rows(&points);
-        let (mut residuals, mut influence) = (Vec::new(), 0.0);
+        let (mut residuals, mut trace) = (Vec::new(), None);
         let inner = py
             .detach(|| {
-                on_space!(space, m => ManifoldSpline::smooth(m, &times, &points, lam, weights.as_deref(), project)
+                on_space!(space, m => ManifoldSpline::smooth(m, &times, &points, lam, weights.as_deref(), project, influence)
                     .map(|s| {
-                        (residuals, influence) = (s.residuals, s.influence);
+                        (residuals, trace) = (s.residuals, s.influence);
                         s.spline
                     }))
             })
             .map_err(to_py_err)?;
-        Ok((Self { inner }, PyArray1::from_vec(py, residuals), influence))
+        Ok((Self { inner }, PyArray1::from_vec(py, residuals), trace))
     }
 
     /// Samples `quantity` ('point', 'velocity', 'acceleration', 'jerk') at `times`: (M, m);
@@ -719,9 +724,10 @@ impl PoseSplineCore {
 
     /// Smoothing pose spline with parameter `lam` and `weights` (N,) or None; returns the
     /// spline, the position distances then rotation angles to the keyframes (2N,) and the
-    /// trace of the influence matrix.
+    /// trace of the influence matrix (None unless `influence`).
     #[staticmethod]
-    #[pyo3(signature = (times, positions, quaternions, lam, length_scale, weights=None))]
+    #[pyo3(signature = (times, positions, quaternions, lam, length_scale, weights=None, influence=true))]
+    #[allow(clippy::too_many_arguments)]
     fn smooth<'py>(
         py: Python<'py>,
         times: PyReadonlyArray1<'_, f64>,
@@ -730,7 +736,8 @@ impl PoseSplineCore {
         lam: f64,
         length_scale: f64,
         weights: Option<Vec<f64>>,
-    ) -> PyResult<(Self, Bound<'py, PyArray1<f64>>, f64)> {
+        influence: bool,
+    ) -> PyResult<(Self, Bound<'py, PyArray1<f64>>, Option<f64>)> {
         let times = times.as_array().to_vec();
         let positions = vectors("positions", &positions)?;
         let rotations =
@@ -745,6 +752,7 @@ impl PoseSplineCore {
                     lam,
                     weights.as_deref(),
                     length_scale,
+                    influence,
                 )
             })
             .map_err(to_py_err)?;

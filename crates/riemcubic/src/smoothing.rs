@@ -105,8 +105,8 @@ pub(crate) struct Fit<S: Space> {
     pub spline: S::Spline,
     /// `log_{x_i} q_i` at every knot.
     pub misfits: Vec<DVector<f64>>,
-    /// The trace of the influence matrix (see [`Smoothed::influence`]).
-    pub influence: f64,
+    /// The trace of the influence matrix (see [`Smoothed::influence`]), if asked for.
+    pub influence: Option<f64>,
 }
 
 /// Checks the smoothing parameter and the weights (all ones if `None`), returning the weights.
@@ -415,8 +415,25 @@ where
     /// The fit, with the trace of `d x_i / d q_j` for the linearised conditions at this
     /// iterate: `dz = J^-1 diag(c_k) dq` enters through the jerk rows (`-c_k log_{x_k} q_k`),
     /// so block `k` contributes `c_k tr([J^-1]_kk)` of its point rows and jerk columns. `J` is
-    /// the model system, exact on `R^n`.
-    fn into_fit(self, space: &S, times: &[f64], coupling: &[f64]) -> Result<Fit<S>> {
+    /// the model system, exact on `R^n`. Only with `influence`: it costs a factoring.
+    fn into_fit(
+        self,
+        space: &S,
+        times: &[f64],
+        coupling: &[f64],
+        influence: bool,
+    ) -> Result<Fit<S>> {
+        let influence = influence
+            .then(|| self.influence(space, times, coupling))
+            .transpose()?;
+        Ok(Fit {
+            spline: self.spline,
+            misfits: self.misfits,
+            influence,
+        })
+    }
+
+    fn influence(&self, space: &S, times: &[f64], coupling: &[f64]) -> Result<f64> {
         let d = space.dimension();
         let transports: Vec<DMatrix<f64>> = self
             .points
@@ -429,16 +446,11 @@ where
                 knot: 0,
                 residual: f64::NAN,
             })?;
-        let influence = blocks
+        Ok(blocks
             .iter()
             .zip(coupling)
             .map(|(b, c)| c * b.view((0, d), (d, d)).trace())
-            .sum();
-        Ok(Fit {
-            spline: self.spline,
-            misfits: self.misfits,
-            influence,
-        })
+            .sum())
     }
 }
 
@@ -462,13 +474,15 @@ const DIFFERENCE_STEP: f64 = 1e-5;
 /// The smoothing spline of `data` at the (checked) `times`, with `lam > 0` and the (checked)
 /// `weights`: [`solve`] from the data; where that fails (a large `lam`, whose model is nearly
 /// singular), continuation in `lam` from a smaller one that the data start solves, each solution
-/// the start of the next, in geometric steps that shrink after a failure.
+/// the start of the next, in geometric steps that shrink after a failure. The influence
+/// trace only with `influence`.
 pub(crate) fn fit<S: Space>(
     space: &S,
     times: &[f64],
     data: &[S::Point],
     weights: &[f64],
     lam: f64,
+    influence: bool,
 ) -> Result<Fit<S>>
 where
     DefaultAllocator: Allocator<S::Knot, S::Knot> + Allocator<S::Knot>,
@@ -477,7 +491,7 @@ where
     let coupling: Vec<f64> = weights.iter().map(|w| w / lam).collect();
     let from_data = || (data.to_vec(), vec![DVector::zeros(d); times.len()]);
     let direct = match solve(space, times, data, weights, lam, from_data()) {
-        Ok(it) => return it.into_fit(space, times, &coupling),
+        Ok(it) => return it.into_fit(space, times, &coupling, influence),
         Err(error) => error,
     };
     let mut low = lam;
@@ -498,7 +512,7 @@ where
             .is_ok()
     });
     if reached {
-        solved.into_fit(space, times, &coupling)
+        solved.into_fit(space, times, &coupling, influence)
     } else {
         Err(direct)
     }
@@ -680,8 +694,8 @@ pub struct Smoothed<S> {
     /// exactly that of the linear smoother (scipy's `tr(A)` per coordinate, times `n`); on a
     /// curved space that of the conditions linearised at the solution in the knots' tangent
     /// coordinates with the Euclidean cubic's Jacobian. For poses, the positions' plus the
-    /// orientations'.
-    pub influence: f64,
+    /// orientations'. `None` unless asked for (it costs about a tenth of the construction).
+    pub influence: Option<f64>,
 }
 
 fn distances(misfits: &[DVector<f64>]) -> Vec<f64> {
@@ -692,16 +706,18 @@ impl RotationSpline {
     /// The smoothing spline of the rotations: the minimiser of
     /// `J = sum_i w_i angle(x(t_i)^T q_i)^2 + lam integral |w'|^2 dt` over C1 curves, with
     /// `lam > 0` and the weights `w_i` (all ones if `None`; at least two positive). A
-    /// Riemannian cubic on each interval, C2 with natural ends.
+    /// Riemannian cubic on each interval, C2 with natural ends; with `influence`, the trace
+    /// of its influence matrix.
     pub fn smooth(
         times: &[f64],
         rotations: &[UnitQuaternion<f64>],
         lam: f64,
         weights: Option<&[f64]>,
+        influence: bool,
     ) -> Result<Smoothed<Self>> {
         validate::keyframes(times, rotations.len())?;
         let weights = check(lam, weights, times.len())?;
-        let fit = fit(&Rotations, times, rotations, &weights, lam)?;
+        let fit = fit(&Rotations, times, rotations, &weights, lam, influence)?;
         Ok(Smoothed {
             residuals: distances(&fit.misfits),
             spline: fit.spline,
@@ -716,7 +732,8 @@ impl<M: Manifold> ManifoldSpline<M> {
     /// of `J = sum_i w_i d(x(t_i), q_i)^2 + lam Phi` over C1 curves, with `lam > 0` and the
     /// weights `w_i` (all ones if `None`; at least two positive). On `Euclidean(n)` this is
     /// scipy's `make_smoothing_spline(t, q, w, lam)` in every coordinate. With `project`,
-    /// points are projected onto the manifold instead of checked.
+    /// points are projected onto the manifold instead of checked. With `influence`, the trace
+    /// of its influence matrix.
     pub fn smooth(
         manifold: M,
         times: &[f64],
@@ -724,11 +741,19 @@ impl<M: Manifold> ManifoldSpline<M> {
         lam: f64,
         weights: Option<&[f64]>,
         project: bool,
+        influence: bool,
     ) -> Result<Smoothed<Self>> {
         validate::keyframes(times, points.len())?;
         let weights = check(lam, weights, times.len())?;
         let points = crate::ambient::spline::points(&manifold, "points", points, project)?;
-        let fit = fit(&Embedded(&manifold), times, &points, &weights, lam)?;
+        let fit = fit(
+            &Embedded(&manifold),
+            times,
+            &points,
+            &weights,
+            lam,
+            influence,
+        )?;
         Ok(Smoothed {
             residuals: distances(&fit.misfits),
             spline: fit.spline,
@@ -743,7 +768,8 @@ impl PoseSpline {
     /// `|dp|^2 / L^2 + |dtheta|^2`: `J = sum_i w_i (|p(t_i) - p_i|^2 / L^2 + angle_i^2) + lam
     /// (Phi_rotation + Phi_position / L^2)`, which decouples into the smoothing splines of the
     /// positions and of the orientations with the same `lam` (the length scale cancels in the
-    /// position's part). Residuals: the position distances, then the rotation angles.
+    /// position's part). Residuals: the position distances, then the rotation angles. With
+    /// `influence`, the trace of its influence matrix.
     pub fn smooth(
         times: &[f64],
         positions: &[Vector3<f64>],
@@ -751,22 +777,33 @@ impl PoseSpline {
         lam: f64,
         weights: Option<&[f64]>,
         length_scale: f64,
+        influence: bool,
     ) -> Result<Smoothed<Self>> {
         validate::vectors("positions", positions, times.len())?;
-        let orientation = RotationSpline::smooth(times, rotations, lam, weights)?;
+        let orientation = RotationSpline::smooth(times, rotations, lam, weights, influence)?;
         let points: Vec<DVector<f64>> = positions
             .iter()
             .map(|p| DVector::from_column_slice(p.as_slice()))
             .collect();
-        let position =
-            ManifoldSpline::smooth(Euclidean::new(3), times, &points, lam, weights, false)?;
+        let position = ManifoldSpline::smooth(
+            Euclidean::new(3),
+            times,
+            &points,
+            lam,
+            weights,
+            false,
+            influence,
+        )?;
         let mut residuals = position.residuals;
         residuals.extend(orientation.residuals);
         Ok(Smoothed {
             spline: PoseSpline::from_parts(position.spline, orientation.spline, length_scale)?,
             lam,
             residuals,
-            influence: position.influence + orientation.influence,
+            influence: position
+                .influence
+                .zip(orientation.influence)
+                .map(|(p, o)| p + o),
         })
     }
 }
@@ -830,7 +867,7 @@ mod tests {
         let (times, vectors) = noisy(40, 0.05);
         let q: Vec<UnitQuaternion<f64>> = vectors.iter().map(so3::exp).collect();
         for lam in [1e-4, 1e-2, 1.0, 1e4] {
-            let s = RotationSpline::smooth(&times, &q, lam, None).unwrap();
+            let s = RotationSpline::smooth(&times, &q, lam, None, false).unwrap();
             let worst = rotation_conditions(&s, &times, &q);
             assert!(worst < 1e-9, "lam {lam}: {worst}");
         }
@@ -846,7 +883,8 @@ mod tests {
             .map(|v| sphere.exp(&north, &DVector::from_column_slice(&[v.x, v.y, 0.0])))
             .collect();
         for lam in [1e-3, 1e-1] {
-            let s = ManifoldSpline::smooth(sphere, &times, &points, lam, None, false).unwrap();
+            let s =
+                ManifoldSpline::smooth(sphere, &times, &points, lam, None, false, false).unwrap();
             let n = times.len() - 1;
             for k in 0..=n {
                 let x = s.spline.evaluate(times[k], CurveQuantity::Point).unwrap();
@@ -883,7 +921,7 @@ mod tests {
         let natural = RotationSpline::interpolate(&times, &q, EndConditions::Natural).unwrap();
         let mut previous = f64::INFINITY;
         for lam in [1e-6, 1e-8, 1e-10] {
-            let s = RotationSpline::smooth(&times, &q, lam, None).unwrap();
+            let s = RotationSpline::smooth(&times, &q, lam, None, false).unwrap();
             let gap = (0..=100)
                 .map(|i| {
                     let t = 2.0 * i as f64 / 100.0;
