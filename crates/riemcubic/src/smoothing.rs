@@ -15,7 +15,10 @@
 mod krylov;
 pub(crate) mod spaces;
 
-use nalgebra::{DMatrix, DVector, Dyn, UnitQuaternion, Vector3};
+use nalgebra::allocator::Allocator;
+use nalgebra::{
+    Const, DMatrix, DVector, DefaultAllocator, DimMin, OMatrix, OVector, UnitQuaternion, Vector3,
+};
 
 use crate::ambient::manifold::{Euclidean, Manifold};
 use crate::ambient::spline::ManifoldSpline;
@@ -57,8 +60,13 @@ pub(crate) trait Space {
     type Point: Clone;
     /// The space's spline type.
     type Spline;
+    /// The size `2d` of a knot's unknowns (and of its conditions): fixed where `d` is, so
+    /// that the Newton system's blocks live on the stack.
+    type Knot: DimMin<Self::Knot, Output = Self::Knot>;
     /// Tangent dimension `d`.
     fn dimension(&self) -> usize;
+    /// [`Self::Knot`] as a value.
+    fn knot(&self) -> Self::Knot;
     /// The Hermite spline through `points` with the velocities `velocities` (tangent
     /// coordinates), and each interval's ends.
     fn hermite(
@@ -67,6 +75,16 @@ pub(crate) trait Space {
         points: &[Self::Point],
         velocities: &[DVector<f64>],
     ) -> Result<(Self::Spline, Vec<IntervalEnds>)>;
+    /// [`Self::hermite`] only as accurate as the first iterations need, whose residuals are
+    /// far above the exact solves' error; by default the exact solves.
+    fn rough_hermite(
+        &self,
+        times: &[f64],
+        points: &[Self::Point],
+        velocities: &[DVector<f64>],
+    ) -> Result<(Self::Spline, Vec<IntervalEnds>)> {
+        self.hermite(times, points, velocities)
+    }
     /// `log_x q` in the tangent coordinates at `x`; `None` where it is not unique.
     fn log(&self, x: &Self::Point, q: &Self::Point) -> Option<DVector<f64>>;
     /// The coordinates at `x` of the basis vectors at `y` (a first-order transport).
@@ -87,8 +105,8 @@ pub(crate) struct Fit<S: Space> {
     pub spline: S::Spline,
     /// `log_{x_i} q_i` at every knot.
     pub misfits: Vec<DVector<f64>>,
-    /// The trace of the influence matrix (see [`Smoothed::influence`]).
-    pub influence: f64,
+    /// The trace of the influence matrix (see [`Smoothed::influence`]), if asked for.
+    pub influence: Option<f64>,
 }
 
 /// Checks the smoothing parameter and the weights (all ones if `None`), returning the weights.
@@ -134,13 +152,19 @@ pub(crate) fn check_weights(weights: Option<&[f64]>, n: usize) -> Result<Vec<f64
 }
 
 /// The knot conditions at one iterate, each scaled by its own magnitude.
-struct Conditions {
+struct Conditions<K: DimMin<K, Output = K>>
+where
+    DefaultAllocator: Allocator<K>,
+{
     /// Per knot: the C2 residual (`d`) over the jerk residual (`d`).
-    residuals: Vec<DVector<f64>>,
+    residuals: Vec<OVector<f64, K>>,
     relative: Vec<f64>,
 }
 
-impl Conditions {
+impl<K: DimMin<K, Output = K>> Conditions<K>
+where
+    DefaultAllocator: Allocator<K>,
+{
     fn worst(&self) -> (usize, f64) {
         self.relative
             .iter()
@@ -157,25 +181,33 @@ impl Conditions {
     }
 }
 
-/// The knot conditions of the Hermite spline with ends `ends`: `data[i] = (w_i / lam) log q_i`.
-fn conditions(
+/// The knot conditions of the Hermite spline with ends `ends`, with the forcing
+/// `coupling[i] misfits[i] = (w_i / lam) log q_i`; each knot's written in place, as they are
+/// measured at every trial.
+fn conditions<K: DimMin<K, Output = K>>(
     times: &[f64],
     ends: &[IntervalEnds],
     velocities: &[DVector<f64>],
-    data: &[DVector<f64>],
+    misfits: &[DVector<f64>],
     coupling: &[f64],
-    d: usize,
-) -> Conditions {
+    knot: K,
+) -> Conditions<K>
+where
+    DefaultAllocator: Allocator<K>,
+{
+    let d = knot.value() / 2;
     let n = ends.len();
     let mut residuals = Vec::with_capacity(n + 1);
     let mut relative = Vec::with_capacity(n + 1);
     for k in 0..=n {
-        let mut c2 = DVector::zeros(d);
-        let mut jerk = -&data[k];
+        let mut r = OVector::<f64, K>::zeros_generic(knot, Const::<1>);
+        let (mut c2, mut jerk) = r.rows_range_pair_mut(0..d, d..2 * d);
+        jerk.axpy(-coupling[k], &misfits[k], 0.0);
         // The forcing is known only to the rounding of `log` (unit-size points): `coupling *
         // eps`, which a tiny `lam` makes the floor of the jerk residual.
         let rounding = coupling[k] * f64::EPSILON / ACCEPT;
-        let (mut accel_scale, mut jerk_scale) = (0.0_f64, data[k].amax().max(rounding));
+        let forcing = coupling[k] * misfits[k].amax();
+        let (mut accel_scale, mut jerk_scale) = (0.0_f64, forcing.max(rounding));
         for (interval, side) in [(k.checked_sub(1), 1), ((k < n).then_some(k), 0)] {
             let Some(i) = interval else { continue };
             let h = times[i + 1] - times[i];
@@ -188,15 +220,12 @@ fn conditions(
                 &ends[i].start
             };
             let sign = if side == 1 { 1.0 } else { -1.0 };
-            c2 += a * sign;
-            jerk -= j * sign;
+            c2.axpy(sign, a, 1.0);
+            jerk.axpy(-sign, j, 1.0);
             accel_scale = accel_scale.max(speed / (h * h)).max(a.amax());
             jerk_scale = jerk_scale.max(speed / (h * h * h)).max(j.amax());
         }
         relative.push((c2.amax() / accel_scale).max(jerk.amax() / jerk_scale));
-        let mut r = DVector::zeros(2 * d);
-        r.rows_mut(0, d).copy_from(&c2);
-        r.rows_mut(d, d).copy_from(&jerk);
         residuals.push(r);
     }
     Conditions {
@@ -207,11 +236,13 @@ fn conditions(
 
 /// Adds `scale * coefficients[i][j]` to quadrant `(i, j)` (`d x d`) of the `2d x 2d` block;
 /// `scale` is `None` for the identity.
-fn add_quadrants(
-    block: &mut DMatrix<f64>,
+fn add_quadrants<K: DimMin<K, Output = K>>(
+    block: &mut OMatrix<f64, K, K>,
     scale: Option<&DMatrix<f64>>,
     coefficients: [[f64; 2]; 2],
-) {
+) where
+    DefaultAllocator: Allocator<K, K>,
+{
     let d = block.nrows() / 2;
     for (i, row) in coefficients.iter().enumerate() {
         for (j, &c) in row.iter().enumerate() {
@@ -230,14 +261,18 @@ fn add_quadrants(
 /// `-d log / d a`. Each interval is the Euclidean cubic with its ends' derivatives in its own
 /// knots' coordinates, `transports[k]` carrying knot `k + 1`'s to knot `k`'s; its blocks are
 /// filled in place, since it is assembled at every step.
-pub(crate) fn system(
+pub(crate) fn system<K: DimMin<K, Output = K>>(
     times: &[f64],
     transports: &[DMatrix<f64>],
     coupling: &[f64],
-    d: usize,
-) -> BlockTridiagonal<Dyn> {
+    knot: K,
+) -> BlockTridiagonal<K>
+where
+    DefaultAllocator: Allocator<K, K> + Allocator<K>,
+{
     let n = transports.len();
-    let zeros = || DMatrix::<f64>::zeros(2 * d, 2 * d);
+    let d = knot.value() / 2;
+    let zeros = || OMatrix::<f64, K, K>::zeros_generic(knot, knot);
     let mut system = BlockTridiagonal::with_capacity(n + 1);
     for k in 0..=n {
         let (mut lower, mut diag, mut upper) = (zeros(), zeros(), zeros());
@@ -283,12 +318,17 @@ pub(crate) fn system(
 }
 
 /// One iterate: the Hermite spline through `points` with `velocities`, and its conditions.
-struct Iterate<S: Space> {
+struct Iterate<S: Space>
+where
+    DefaultAllocator: Allocator<S::Knot>,
+{
     points: Vec<S::Point>,
     velocities: Vec<DVector<f64>>,
     spline: S::Spline,
     misfits: Vec<DVector<f64>>,
-    conditions: Conditions,
+    conditions: Conditions<S::Knot>,
+    /// Whether the Hermite pieces are [`Space::rough_hermite`]'s.
+    rough: bool,
 }
 
 fn iterate<S: Space>(
@@ -298,9 +338,16 @@ fn iterate<S: Space>(
     coupling: &[f64],
     points: Vec<S::Point>,
     velocities: Vec<DVector<f64>>,
-) -> Result<Iterate<S>> {
-    let d = space.dimension();
-    let (spline, ends) = space.hermite(times, &points, &velocities)?;
+    rough: bool,
+) -> Result<Iterate<S>>
+where
+    DefaultAllocator: Allocator<S::Knot>,
+{
+    let (spline, ends) = if rough {
+        space.rough_hermite(times, &points, &velocities)?
+    } else {
+        space.hermite(times, &points, &velocities)?
+    };
     let misfits = points
         .iter()
         .zip(data)
@@ -312,35 +359,48 @@ fn iterate<S: Space>(
             })
         })
         .collect::<Result<Vec<_>>>()?;
-    let forcing: Vec<DVector<f64>> = misfits.iter().zip(coupling).map(|(l, c)| l * *c).collect();
-    let conditions = conditions(times, &ends, &velocities, &forcing, coupling, d);
+    let conditions = conditions(times, &ends, &velocities, &misfits, coupling, space.knot());
     Ok(Iterate {
         points,
         velocities,
         spline,
         misfits,
         conditions,
+        rough,
     })
 }
 
-fn flatten(parts: &[DVector<f64>]) -> DVector<f64> {
+fn flatten<K: DimMin<K, Output = K>>(parts: &[OVector<f64, K>]) -> DVector<f64>
+where
+    DefaultAllocator: Allocator<K>,
+{
     DVector::from_iterator(
         parts.iter().map(|p| p.len()).sum(),
         parts.iter().flat_map(|p| p.iter().copied()),
     )
 }
 
-fn split(whole: &DVector<f64>, width: usize) -> Vec<DVector<f64>> {
+fn split<K: DimMin<K, Output = K>>(whole: &DVector<f64>, knot: K) -> Vec<OVector<f64, K>>
+where
+    DefaultAllocator: Allocator<K>,
+{
     whole
         .as_slice()
-        .chunks(width)
-        .map(DVector::from_column_slice)
+        .chunks(knot.value())
+        .map(|part| OVector::<f64, K>::from_column_slice_generic(knot, Const::<1>, part))
         .collect()
 }
 
-impl<S: Space> Iterate<S> {
+impl<S: Space> Iterate<S>
+where
+    DefaultAllocator: Allocator<S::Knot, S::Knot> + Allocator<S::Knot>,
+{
     /// The knots moved by `step` (per knot, the point's then the velocity's coordinates).
-    fn moved(&self, space: &S, step: &[DVector<f64>]) -> (Vec<S::Point>, Vec<DVector<f64>>) {
+    fn moved(
+        &self,
+        space: &S,
+        step: &[OVector<f64, S::Knot>],
+    ) -> (Vec<S::Point>, Vec<DVector<f64>>) {
         let d = space.dimension();
         self.points
             .iter()
@@ -355,33 +415,51 @@ impl<S: Space> Iterate<S> {
     /// The fit, with the trace of `d x_i / d q_j` for the linearised conditions at this
     /// iterate: `dz = J^-1 diag(c_k) dq` enters through the jerk rows (`-c_k log_{x_k} q_k`),
     /// so block `k` contributes `c_k tr([J^-1]_kk)` of its point rows and jerk columns. `J` is
-    /// the model system, exact on `R^n`.
-    fn into_fit(self, space: &S, times: &[f64], coupling: &[f64]) -> Result<Fit<S>> {
-        let d = space.dimension();
-        let transports: Vec<DMatrix<f64>> = self
-            .points
-            .windows(2)
-            .map(|pair| space.transport(&pair[0], &pair[1]))
-            .collect();
-        let blocks = system(times, &transports, coupling, d)
-            .inverse_diagonal()
-            .ok_or(Error::SmoothingFailed {
-                knot: 0,
-                residual: f64::NAN,
-            })?;
-        let influence = blocks
-            .iter()
-            .zip(coupling)
-            .map(|(b, c)| c * b.view((0, d), (d, d)).trace())
-            .sum();
+    /// the model system, exact on `R^n`. Only with `influence`: it costs a factoring.
+    fn into_fit(
+        self,
+        space: &S,
+        times: &[f64],
+        coupling: &[f64],
+        influence: bool,
+    ) -> Result<Fit<S>> {
+        let influence = influence
+            .then(|| self.influence(space, times, coupling))
+            .transpose()?;
         Ok(Fit {
             spline: self.spline,
             misfits: self.misfits,
             influence,
         })
     }
+
+    fn influence(&self, space: &S, times: &[f64], coupling: &[f64]) -> Result<f64> {
+        let d = space.dimension();
+        let transports: Vec<DMatrix<f64>> = self
+            .points
+            .windows(2)
+            .map(|pair| space.transport(&pair[0], &pair[1]))
+            .collect();
+        let blocks = system(times, &transports, coupling, space.knot())
+            .inverse_diagonal()
+            .ok_or(Error::SmoothingFailed {
+                knot: 0,
+                residual: f64::NAN,
+            })?;
+        Ok(blocks
+            .iter()
+            .zip(coupling)
+            .map(|(b, c)| c * b.view((0, d), (d, d)).trace())
+            .sum())
+    }
 }
 
+/// Trials from an iterate whose largest relative residual is above this are evaluated with
+/// [`Space::rough_hermite`] (the iterate at the start always): at the benchmark's N = 1e4 the
+/// first three of six.
+const ROUGH: f64 = 1e-5;
+/// The model steps that factor the model at their own iterate before it is kept.
+const FRESH_STEPS: usize = 2;
 /// A model step that lowers the largest relative residual by less than this hands over to
 /// Newton-Krylov steps.
 const MODEL_CONTRACTION: f64 = 0.1;
@@ -396,19 +474,24 @@ const DIFFERENCE_STEP: f64 = 1e-5;
 /// The smoothing spline of `data` at the (checked) `times`, with `lam > 0` and the (checked)
 /// `weights`: [`solve`] from the data; where that fails (a large `lam`, whose model is nearly
 /// singular), continuation in `lam` from a smaller one that the data start solves, each solution
-/// the start of the next, in geometric steps that shrink after a failure.
+/// the start of the next, in geometric steps that shrink after a failure. The influence
+/// trace only with `influence`.
 pub(crate) fn fit<S: Space>(
     space: &S,
     times: &[f64],
     data: &[S::Point],
     weights: &[f64],
     lam: f64,
-) -> Result<Fit<S>> {
+    influence: bool,
+) -> Result<Fit<S>>
+where
+    DefaultAllocator: Allocator<S::Knot, S::Knot> + Allocator<S::Knot>,
+{
     let d = space.dimension();
     let coupling: Vec<f64> = weights.iter().map(|w| w / lam).collect();
     let from_data = || (data.to_vec(), vec![DVector::zeros(d); times.len()]);
     let direct = match solve(space, times, data, weights, lam, from_data()) {
-        Ok(it) => return it.into_fit(space, times, &coupling),
+        Ok(it) => return it.into_fit(space, times, &coupling, influence),
         Err(error) => error,
     };
     let mut low = lam;
@@ -429,7 +512,7 @@ pub(crate) fn fit<S: Space>(
             .is_ok()
     });
     if reached {
-        solved.into_fit(space, times, &coupling)
+        solved.into_fit(space, times, &coupling, influence)
     } else {
         Err(direct)
     }
@@ -455,13 +538,18 @@ fn solve<S: Space>(
     weights: &[f64],
     lam: f64,
     start: (Vec<S::Point>, Vec<DVector<f64>>),
-) -> Result<Iterate<S>> {
+) -> Result<Iterate<S>>
+where
+    DefaultAllocator: Allocator<S::Knot, S::Knot> + Allocator<S::Knot>,
+{
     let d = space.dimension();
+    let knot = space.knot();
     let n = times.len() - 1;
     let coupling: Vec<f64> = weights.iter().map(|w| w / lam).collect();
-    let evaluate =
-        |(points, velocities)| iterate(space, times, data, &coupling, points, velocities);
-    let mut it = evaluate(start)?;
+    let evaluate = |(points, velocities), rough| {
+        iterate(space, times, data, &coupling, points, velocities, rough)
+    };
+    let mut it = evaluate(start, true)?;
     // The shortest interval at each knot, and the longest chord of the data: no step moves a
     // knot by more than `REACH` chords (nor its velocity by more than that over its interval),
     // which keeps the Hermite solves of a far-off model step (a large `lam` leaves the model
@@ -487,9 +575,20 @@ fn solve<S: Space>(
         .map(|l| l.amax())
         .fold(f64::MIN_POSITIVE, f64::max);
     let mut krylov = false;
+    // From the second step's iterate on the knots move little (the first step takes them from
+    // the data, about one noise away), so the model factored there serves the model steps that
+    // follow while they contract well, as they did at the benchmark's N = 1e4 (the same
+    // residuals to three digits). A slow step from it, or none found, refactors at the current
+    // iterate.
+    let mut kept = None;
     let mut history = Vec::with_capacity(MAX_ITERATIONS);
     for _ in 0..MAX_ITERATIONS {
         let (worst, relative) = it.conditions.worst();
+        // Only exact pieces are accepted (nor does a rough iterate stop on the floor).
+        if it.rough && relative <= FLOOR {
+            it = evaluate((it.points, it.velocities), false)?;
+            continue;
+        }
         if relative <= ACCEPT {
             return Ok(it);
         }
@@ -503,20 +602,26 @@ fn solve<S: Space>(
             return Err(failed);
         }
         history.push(relative);
-        let transports: Vec<DMatrix<f64>> = (0..n)
-            .map(|k| space.transport(&it.points[k], &it.points[k + 1]))
-            .collect();
-        let model = system(times, &transports, &coupling, d)
-            .factor(false)
-            .ok_or(failed.clone())?;
-        let precondition = |u: &DVector<f64>| model.solve(&split(u, 2 * d)).map(|s| flatten(&s));
+        let fresh = krylov || kept.is_none() || history.len() <= FRESH_STEPS;
+        if fresh {
+            let transports: Vec<DMatrix<f64>> = (0..n)
+                .map(|k| space.transport(&it.points[k], &it.points[k + 1]))
+                .collect();
+            kept = Some(
+                system(times, &transports, &coupling, knot)
+                    .factor(false)
+                    .ok_or(failed.clone())?,
+            );
+        }
+        let model = kept.as_ref().expect("factored above");
+        let precondition = |u: &DVector<f64>| model.solve(&split(u, knot)).map(|s| flatten(&s));
         let r = flatten(&it.conditions.residuals);
         let step = if krylov {
             let product = |u: &DVector<f64>| {
                 let p = precondition(u)?;
                 let eps = DIFFERENCE_STEP / p.amax().max(1e-300);
-                let ahead = evaluate(it.moved(space, &split(&(&p * eps), 2 * d))).ok()?;
-                let behind = evaluate(it.moved(space, &split(&(&p * -eps), 2 * d))).ok()?;
+                let ahead = evaluate(it.moved(space, &split(&(&p * eps), knot)), false).ok()?;
+                let behind = evaluate(it.moved(space, &split(&(&p * -eps), knot)), false).ok()?;
                 Some(
                     (flatten(&ahead.conditions.residuals) - flatten(&behind.conditions.residuals))
                         / (2.0 * eps),
@@ -528,7 +633,7 @@ fn solve<S: Space>(
         }
         .filter(|s| s.iter().all(|x| x.is_finite()))
         .ok_or(failed.clone())?;
-        let step = split(&step, 2 * d);
+        let step = split(&step, knot);
         let merit = it.conditions.merit();
         let mut fraction = step
             .iter()
@@ -541,8 +646,8 @@ fn solve<S: Space>(
             .fold(1.0, f64::min);
         let mut next = None;
         for _ in 0..MAX_HALVINGS {
-            let scaled: Vec<DVector<f64>> = step.iter().map(|s| s * fraction).collect();
-            if let Ok(trial) = evaluate(it.moved(space, &scaled)) {
+            let scaled: Vec<OVector<f64, S::Knot>> = step.iter().map(|s| s * fraction).collect();
+            if let Ok(trial) = evaluate(it.moved(space, &scaled), relative > ROUGH) {
                 if trial.conditions.merit() < merit {
                     next = Some(trial);
                     break;
@@ -555,10 +660,16 @@ fn solve<S: Space>(
         }
         match next {
             Some(next) => {
-                krylov |= next.conditions.worst().1 > MODEL_CONTRACTION * relative;
+                let slow = next.conditions.worst().1 > MODEL_CONTRACTION * relative;
+                if slow && !fresh {
+                    kept = None;
+                } else {
+                    krylov |= slow;
+                }
                 it = next;
             }
             None if relative <= FLOOR => return Ok(it),
+            None if !fresh => kept = None,
             None if !krylov => krylov = true,
             None => return Err(failed),
         }
@@ -583,8 +694,8 @@ pub struct Smoothed<S> {
     /// exactly that of the linear smoother (scipy's `tr(A)` per coordinate, times `n`); on a
     /// curved space that of the conditions linearised at the solution in the knots' tangent
     /// coordinates with the Euclidean cubic's Jacobian. For poses, the positions' plus the
-    /// orientations'.
-    pub influence: f64,
+    /// orientations'. `None` unless asked for (it costs about a tenth of the construction).
+    pub influence: Option<f64>,
 }
 
 fn distances(misfits: &[DVector<f64>]) -> Vec<f64> {
@@ -595,16 +706,18 @@ impl RotationSpline {
     /// The smoothing spline of the rotations: the minimiser of
     /// `J = sum_i w_i angle(x(t_i)^T q_i)^2 + lam integral |w'|^2 dt` over C1 curves, with
     /// `lam > 0` and the weights `w_i` (all ones if `None`; at least two positive). A
-    /// Riemannian cubic on each interval, C2 with natural ends.
+    /// Riemannian cubic on each interval, C2 with natural ends; with `influence`, the trace
+    /// of its influence matrix.
     pub fn smooth(
         times: &[f64],
         rotations: &[UnitQuaternion<f64>],
         lam: f64,
         weights: Option<&[f64]>,
+        influence: bool,
     ) -> Result<Smoothed<Self>> {
         validate::keyframes(times, rotations.len())?;
         let weights = check(lam, weights, times.len())?;
-        let fit = fit(&Rotations, times, rotations, &weights, lam)?;
+        let fit = fit(&Rotations, times, rotations, &weights, lam, influence)?;
         Ok(Smoothed {
             residuals: distances(&fit.misfits),
             spline: fit.spline,
@@ -619,7 +732,8 @@ impl<M: Manifold> ManifoldSpline<M> {
     /// of `J = sum_i w_i d(x(t_i), q_i)^2 + lam Phi` over C1 curves, with `lam > 0` and the
     /// weights `w_i` (all ones if `None`; at least two positive). On `Euclidean(n)` this is
     /// scipy's `make_smoothing_spline(t, q, w, lam)` in every coordinate. With `project`,
-    /// points are projected onto the manifold instead of checked.
+    /// points are projected onto the manifold instead of checked. With `influence`, the trace
+    /// of its influence matrix.
     pub fn smooth(
         manifold: M,
         times: &[f64],
@@ -627,11 +741,19 @@ impl<M: Manifold> ManifoldSpline<M> {
         lam: f64,
         weights: Option<&[f64]>,
         project: bool,
+        influence: bool,
     ) -> Result<Smoothed<Self>> {
         validate::keyframes(times, points.len())?;
         let weights = check(lam, weights, times.len())?;
         let points = crate::ambient::spline::points(&manifold, "points", points, project)?;
-        let fit = fit(&Embedded(&manifold), times, &points, &weights, lam)?;
+        let fit = fit(
+            &Embedded(&manifold),
+            times,
+            &points,
+            &weights,
+            lam,
+            influence,
+        )?;
         Ok(Smoothed {
             residuals: distances(&fit.misfits),
             spline: fit.spline,
@@ -646,7 +768,8 @@ impl PoseSpline {
     /// `|dp|^2 / L^2 + |dtheta|^2`: `J = sum_i w_i (|p(t_i) - p_i|^2 / L^2 + angle_i^2) + lam
     /// (Phi_rotation + Phi_position / L^2)`, which decouples into the smoothing splines of the
     /// positions and of the orientations with the same `lam` (the length scale cancels in the
-    /// position's part). Residuals: the position distances, then the rotation angles.
+    /// position's part). Residuals: the position distances, then the rotation angles. With
+    /// `influence`, the trace of its influence matrix.
     pub fn smooth(
         times: &[f64],
         positions: &[Vector3<f64>],
@@ -654,22 +777,33 @@ impl PoseSpline {
         lam: f64,
         weights: Option<&[f64]>,
         length_scale: f64,
+        influence: bool,
     ) -> Result<Smoothed<Self>> {
         validate::vectors("positions", positions, times.len())?;
-        let orientation = RotationSpline::smooth(times, rotations, lam, weights)?;
+        let orientation = RotationSpline::smooth(times, rotations, lam, weights, influence)?;
         let points: Vec<DVector<f64>> = positions
             .iter()
             .map(|p| DVector::from_column_slice(p.as_slice()))
             .collect();
-        let position =
-            ManifoldSpline::smooth(Euclidean::new(3), times, &points, lam, weights, false)?;
+        let position = ManifoldSpline::smooth(
+            Euclidean::new(3),
+            times,
+            &points,
+            lam,
+            weights,
+            false,
+            influence,
+        )?;
         let mut residuals = position.residuals;
         residuals.extend(orientation.residuals);
         Ok(Smoothed {
             spline: PoseSpline::from_parts(position.spline, orientation.spline, length_scale)?,
             lam,
             residuals,
-            influence: position.influence + orientation.influence,
+            influence: position
+                .influence
+                .zip(orientation.influence)
+                .map(|(p, o)| p + o),
         })
     }
 }
@@ -733,7 +867,7 @@ mod tests {
         let (times, vectors) = noisy(40, 0.05);
         let q: Vec<UnitQuaternion<f64>> = vectors.iter().map(so3::exp).collect();
         for lam in [1e-4, 1e-2, 1.0, 1e4] {
-            let s = RotationSpline::smooth(&times, &q, lam, None).unwrap();
+            let s = RotationSpline::smooth(&times, &q, lam, None, false).unwrap();
             let worst = rotation_conditions(&s, &times, &q);
             assert!(worst < 1e-9, "lam {lam}: {worst}");
         }
@@ -749,7 +883,8 @@ mod tests {
             .map(|v| sphere.exp(&north, &DVector::from_column_slice(&[v.x, v.y, 0.0])))
             .collect();
         for lam in [1e-3, 1e-1] {
-            let s = ManifoldSpline::smooth(sphere, &times, &points, lam, None, false).unwrap();
+            let s =
+                ManifoldSpline::smooth(sphere, &times, &points, lam, None, false, false).unwrap();
             let n = times.len() - 1;
             for k in 0..=n {
                 let x = s.spline.evaluate(times[k], CurveQuantity::Point).unwrap();
@@ -786,7 +921,7 @@ mod tests {
         let natural = RotationSpline::interpolate(&times, &q, EndConditions::Natural).unwrap();
         let mut previous = f64::INFINITY;
         for lam in [1e-6, 1e-8, 1e-10] {
-            let s = RotationSpline::smooth(&times, &q, lam, None).unwrap();
+            let s = RotationSpline::smooth(&times, &q, lam, None, false).unwrap();
             let gap = (0..=100)
                 .map(|i| {
                     let t = 2.0 * i as f64 / 100.0;

@@ -1,7 +1,7 @@
 //! The spaces of the smoothing iteration: SO(3) (body-frame coordinates, the Taylor stack) and
 //! every [`Manifold`] (coordinates in each point's tangent basis, the ambient stack).
 
-use nalgebra::{DMatrix, DVector, UnitQuaternion, Vector3};
+use nalgebra::{Const, DMatrix, DVector, Dyn, UnitQuaternion, Vector3};
 
 use super::{IntervalEnds, Space};
 use crate::ambient::hermite::Knot;
@@ -10,6 +10,7 @@ use crate::ambient::spline::ManifoldSpline;
 use crate::error::Result;
 use crate::so3;
 use crate::so3::spline::RotationSpline;
+use crate::tolerance::{Tolerance, MIN_TOLERANCE};
 
 /// SO(3) with body-frame tangent coordinates: `x exp(hat(a))` moves `x` by `a`.
 pub(crate) struct Rotations;
@@ -21,9 +22,14 @@ fn dynamic(v: &Vector3<f64>) -> DVector<f64> {
 impl Space for Rotations {
     type Point = UnitQuaternion<f64>;
     type Spline = RotationSpline;
+    type Knot = Const<6>;
 
     fn dimension(&self) -> usize {
         3
+    }
+
+    fn knot(&self) -> Const<6> {
+        Const
     }
 
     fn hermite(
@@ -32,21 +38,18 @@ impl Space for Rotations {
         points: &[Self::Point],
         velocities: &[DVector<f64>],
     ) -> Result<(RotationSpline, Vec<IntervalEnds>)> {
-        let v: Vec<Vector3<f64>> = velocities
-            .iter()
-            .map(|v| Vector3::from_column_slice(v.as_slice()))
-            .collect();
-        let spline = RotationSpline::hermite(times, points, &v)?;
-        let ends = (0..times.len() - 1)
-            .map(|k| {
-                let [start, end] = spline.interval_ends(k);
-                IntervalEnds {
-                    start: start.map(|v| dynamic(&v)),
-                    end: end.map(|v| dynamic(&v)),
-                }
-            })
-            .collect();
-        Ok((spline, ends))
+        rotation_hermite(times, points, velocities, Tolerance::default())
+    }
+
+    /// The Hermite solves at the smallest tolerance, a third cheaper than the default
+    /// accuracy's (measured at N = 1e4).
+    fn rough_hermite(
+        &self,
+        times: &[f64],
+        points: &[Self::Point],
+        velocities: &[DVector<f64>],
+    ) -> Result<(RotationSpline, Vec<IntervalEnds>)> {
+        rotation_hermite(times, points, velocities, Tolerance::new(MIN_TOLERANCE)?)
     }
 
     fn log(&self, x: &Self::Point, q: &Self::Point) -> Option<DVector<f64>> {
@@ -70,15 +73,43 @@ impl Space for Rotations {
     }
 }
 
+fn rotation_hermite(
+    times: &[f64],
+    points: &[UnitQuaternion<f64>],
+    velocities: &[DVector<f64>],
+    tol: Tolerance,
+) -> Result<(RotationSpline, Vec<IntervalEnds>)> {
+    let v: Vec<Vector3<f64>> = velocities
+        .iter()
+        .map(|v| Vector3::from_column_slice(v.as_slice()))
+        .collect();
+    let spline = RotationSpline::hermite_with_tolerance(times, points, &v, tol)?;
+    let ends = (0..times.len() - 1)
+        .map(|k| {
+            let [start, end] = spline.interval_ends(k);
+            IntervalEnds {
+                start: start.map(|v| dynamic(&v)),
+                end: end.map(|v| dynamic(&v)),
+            }
+        })
+        .collect();
+    Ok((spline, ends))
+}
+
 /// A [`Manifold`] with coordinates in the orthonormal tangent basis of each point.
 pub(crate) struct Embedded<'a, M: Manifold>(pub &'a M);
 
 impl<M: Manifold> Space for Embedded<'_, M> {
     type Point = DVector<f64>;
     type Spline = ManifoldSpline<M>;
+    type Knot = Dyn;
 
     fn dimension(&self) -> usize {
         self.0.dimension()
+    }
+
+    fn knot(&self) -> Dyn {
+        Dyn(2 * self.0.dimension())
     }
 
     fn hermite(
