@@ -31,6 +31,14 @@ const MAX_TRIALS: usize = 500;
 /// converge on hard data stay below about 30).
 const MIN_DAMPING: f64 = 1e-4;
 const MAX_DAMPING: f64 = 1e6;
+/// A descent that in this many trials neither lowers `Phi` by [`STALL_ENERGY`] (relative)
+/// nor halves its largest relative C2 residual has stalled: typically it creeps along the
+/// edge of the Hermite solver's reach (`MAX_TURN` on SO(3)), where its minimum lies beyond,
+/// by steps of a millionth of `Phi`, which would otherwise run to [`MAX_TRIALS`] (on 1e4
+/// steps of 170 to 179 degrees over a minute; descents that converge progress every few
+/// trials).
+const STALL_TRIALS: usize = 25;
+const STALL_ENERGY: f64 = 1e-4;
 /// An accepted step must lower `Phi` by at least this fraction of the model's prediction.
 const SUFFICIENT_DECREASE: f64 = 1e-4;
 /// `Phi` is summed from interval energies each good to about this, relative: changes below it
@@ -244,8 +252,15 @@ pub(crate) fn resume<I: Intervals + Sync>(
         .collect();
     // Newton's step first; damping only once a step is rejected.
     let mut damping = 0.0_f64;
-    for _ in 0..MAX_TRIALS {
+    // The trial, energy and residual of the last progress (see STALL_TRIALS).
+    let mut progress = (0, it.energy, it.relative);
+    for trial in 0..MAX_TRIALS {
         if it.relative <= target || damping > MAX_DAMPING {
+            break;
+        }
+        if it.energy < progress.1 * (1.0 - STALL_ENERGY) || it.relative < progress.2 / 2.0 {
+            progress = (trial, it.energy, it.relative);
+        } else if trial - progress.0 > STALL_TRIALS {
             break;
         }
         let raised = (damping * 4.0).max(MIN_DAMPING);

@@ -330,10 +330,10 @@ impl RotationSpline {
             }
             fast => fast.map(|(fast, _)| fast),
         };
-        // Hard data: descend from scipy's curve, else from the model's guess, and keep the
-        // lower of that minimum and the joint iteration's solution. scipy's start comes first:
-        // its descent ends below scipy's energy, and costs a fraction of the other's, whose
-        // pieces start far from any minimum.
+        // Hard data: descend from scipy's curve (from the model's guess where scipy has none),
+        // and keep the lower of that minimum and the joint iteration's solution. scipy's start
+        // ends below scipy's energy, and costs a fraction of the model's, whose pieces start
+        // far from any minimum.
         let intervals = So3Intervals { times, rotations };
         let mut starts = Vec::new();
         if let Some(rates) = rates {
@@ -356,10 +356,14 @@ impl RotationSpline {
                 descent::Start::Guesses(guesses),
             ));
         }
-        starts.push((
-            velocities.iter().map(dynamic).collect(),
-            descent::Start::Scratch,
-        ));
+        // The model's guess only without scipy's start (periodic ends): where scipy's start
+        // failed, in the surveys it never succeeded, at several times the cost.
+        if starts.is_empty() {
+            starts.push((
+                velocities.iter().map(dynamic).collect(),
+                descent::Start::Scratch,
+            ));
+        }
         // The descent's minimum, finished by the joint iteration where that stays at it.
         let descended = descent::first_minimum(&intervals, &layout.shared, starts, HANDOVER)
             .and_then(|near| {
@@ -389,7 +393,12 @@ impl RotationSpline {
             }
             (Some(fast), Err(_)) => Ok(fast),
             (_, Ok(lowest)) => Ok(lowest),
-            (None, Err(error)) if hard_chords => joint(true).map(|(fast, _)| fast).ok_or(error),
+            // A critical point, not shown to be the minimum, rather than none; on long splines
+            // its windows cost more than the descents (1e4 steps of 170 to 179 degrees: 15 s,
+            // to fail), so only on short ones.
+            (None, Err(error)) if hard_chords && n <= WINDOW_THRESHOLD => {
+                joint(true).map(|(fast, _)| fast).ok_or(error)
+            }
             (None, Err(error)) => Err(error),
         }
     }
