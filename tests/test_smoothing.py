@@ -12,7 +12,7 @@ from scipy.interpolate import make_smoothing_spline
 from scipy.optimize import minimize
 from scipy.spatial.transform import Rotation
 
-from riemcubic import Euclidean, ManifoldSpline, PoseSpline, RotationSpline, Sphere
+from riemcubic import Euclidean, Hyperbolic, ManifoldSpline, PoseSpline, RotationSpline, Sphere
 from stationarity import phi_from_samples
 
 RNG_SEED = 27
@@ -322,3 +322,39 @@ def test_pose_gcv_positions_are_scipys_smoothing_spline_at_the_lam_chosen():
     # The lam is chosen from the data: noisier positions choose a larger one.
     noisier = PoseSpline(t, p + 0.2 * rng.normal(size=(n, 3)), still, smoothing="gcv")
     assert noisier.smoothing > 2 * lam
+
+
+def _hyperbolic_keyframes(n=9):
+    """Noisy points on the hyperboloid x0^2 - x1^2 - x2^2 = 1 (Hyperbolic(2))."""
+    rng = np.random.default_rng(RNG_SEED)
+    t = np.linspace(0, 1, n)
+    u = np.stack([1.2 * t, 0.4 * np.sin(2 * t)], axis=1) + 0.1 * rng.normal(size=(n, 2))
+    return t, np.column_stack([np.sqrt(1 + np.sum(u**2, axis=1)), u])
+
+
+def test_hyperbolic_small_lam_gives_the_interpolating_natural_spline():
+    t, x = _hyperbolic_keyframes()
+    natural = ManifoldSpline(Hyperbolic(2), t, x)
+    s = np.linspace(t[0], t[-1], 101)
+    gaps = [np.max(np.abs(ManifoldSpline(Hyperbolic(2), t, x, smoothing=lam)(s) - natural(s))) for lam in (1e-6, 1e-8)]
+    # The gap is of order lam: a hundredth for a hundredth of lam.
+    assert 0.005 < gaps[1] / gaps[0] < 0.02, gaps
+
+
+def test_hyperbolic_large_lam_gives_the_least_squares_geodesic():
+    t, x = _hyperbolic_keyframes()
+
+    def minkowski(a, b):
+        return -a[..., 0] * b[..., 0] + np.sum(a[..., 1:] * b[..., 1:], axis=-1)
+
+    def cost(p):
+        x0 = np.r_[np.sqrt(1 + p[:2] @ p[:2]), p[:2]]
+        v = np.r_[0.0, p[2:]]
+        v = v + minkowski(x0, v) * x0  # tangent at x0: <x0, v> = 0
+        speed = np.sqrt(max(minkowski(v, v), 1e-300))
+        line = np.outer(np.cosh(speed * (t - 0.5)), x0) + np.outer(np.sinh(speed * (t - 0.5)) / speed, v)
+        return float(np.sum(np.arccosh(np.maximum(-minkowski(line, x), 1.0)) ** 2))
+
+    best = minimize(cost, [0.6, 0.0, 1.2, 0.0], method="BFGS", options={"gtol": 1e-10})
+    spline = ManifoldSpline(Hyperbolic(2), t, x, smoothing=1e5)
+    assert abs(np.sum(spline.residuals() ** 2) - best.fun) < 1e-4 * best.fun
