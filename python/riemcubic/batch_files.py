@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures
+import contextlib
 import glob
 import multiprocessing
 import operator
 import os
 import signal
+import threading
 from dataclasses import dataclass
 from typing import Iterable, Iterator, Sequence, Union
 
@@ -205,10 +207,34 @@ def _stop_worker(signum, frame):
 
 
 def _start_worker() -> None:
+    # One spline first, so that the core has imported numpy's C API: a stop raised while it
+    # does (in numpy's Python code) would reach the core's import of it, which cannot fail
+    # gracefully. Until the handlers below, SIGINT is ignored (_workers_spawned_deaf_to_ctrl_c).
+    from scipy.spatial.transform import Rotation
+
+    from riemcubic import RotationSpline
+
+    RotationSpline([0.0, 1.0], Rotation.identity(2))
     # Ctrl-C reaches a worker with the command; SIGTERM and SIGHUP come from a service manager
     # or from the command itself.
     for number in STOP_SIGNALS:
         signal.signal(number, _stop_worker)
+
+
+@contextlib.contextmanager
+def _workers_spawned_deaf_to_ctrl_c() -> Iterator[None]:
+    """Worker processes spawned inside start with SIGINT ignored (an ignored signal stays ignored
+    across exec, and Python then installs no KeyboardInterrupt handler) until `_start_worker`
+    installs theirs: Ctrl-C while a worker is still importing would print its traceback. Only
+    the main thread can set handlers; elsewhere the workers start as they are."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _run_in_worker(job: _Job) -> FileResult:
@@ -242,7 +268,9 @@ def _completed_locally(jobs: Sequence[_Job], workers: int) -> Iterator[tuple[int
     context = multiprocessing.get_context("spawn")
     executor = concurrent.futures.ProcessPoolExecutor(min(workers, len(jobs)), mp_context=context, initializer=_start_worker)
     try:
-        futures = {executor.submit(_run_in_worker, job): index for index, job in enumerate(jobs)}
+        # Submitting spawns the workers.
+        with _workers_spawned_deaf_to_ctrl_c():
+            futures = {executor.submit(_run_in_worker, job): index for index, job in enumerate(jobs)}
         for future in concurrent.futures.as_completed(futures):
             index = futures[future]
             try:
