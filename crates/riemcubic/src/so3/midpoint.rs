@@ -51,6 +51,20 @@ pub(crate) const DEFECT_TARGET: f64 = TARGET / 4.0;
 /// Accurate expansions in [`defect_corrected`]: a second where a step is too large to add to
 /// the first as its first variation (on the benchmark's intervals, one in 170).
 const DEFECT_EXPANSIONS: usize = 2;
+/// Fine flow steps of [`defect_corrected`] beyond the planned ones, taken while the next step
+/// is predicted (the residual shrinking by the same factor as the last step) to land above
+/// [`FINE_LANDING`] (relative to the velocity scale), where the series' first corrections
+/// would be too large to add to it. On faster data the steps contract by only about 10 (on
+/// the benchmark's turning at 40-80 deg/s, chords up to 2 rad): there the expansion came too
+/// early: 62 % of the intervals expanded again, and 44 % fell back to Newton.
+const EXTRA_FINE_STEPS: usize = 3;
+const FINE_LANDING: f64 = 1e-7;
+/// Defect corrections added to one series, beyond [`CORRECTIONS`] only while each shrinks the
+/// residual by [`CONTRACTION`] or more. With the extra fine steps, on turning at 40-80 deg/s:
+/// 1.7 % of the intervals fell back to Newton (44 % before), and the Hermite spline took about
+/// 30 % less time; 21 % of the solves needed more than four corrections.
+const DEFECT_CORRECTIONS: usize = 8;
+const CONTRACTION: f64 = 0.25;
 /// The corrections added to a series may leave it this far (relative to [`TARGET`]) from the
 /// flow of the corrected unknowns, by their quadratic term's estimate.
 pub(crate) const LINEARISATION: f64 = 0.1;
@@ -423,7 +437,8 @@ fn reached(back: &State, forward: &State) -> HermiteData {
 /// ([`SecondOrder`]) stay below [`LINEARISATION`] times [`TARGET`], else expanded again. On the
 /// benchmark's intervals, stopping at [`TARGET`], one such step ended 81 % of the solves, two
 /// 15 % and none 4 % (with one rough flow before the expansion instead of two, mostly two
-/// steps: 4.4 % more instructions).
+/// steps: 4.4 % more instructions). Where the steps contract less, further fine flow steps
+/// ([`EXTRA_FINE_STEPS`]) and corrections ([`DEFECT_CORRECTIONS`]).
 ///
 /// Up to [`BATCH`] intervals at once: each step's flows, and the first accurate expansions,
 /// side by side in the lanes of [`taylor::batch`], each lane as on its own (its results do not
@@ -445,17 +460,38 @@ fn defect_corrected(data: &[HermiteData], tol: Tolerance) -> [Option<Solved>; BA
     } else {
         &[ROUGH]
     };
-    for &accuracy in flows {
+    // Lanes still taking flow steps, and the residual of each lane's last flow.
+    let mut stepping = alive;
+    let mut last = [f64::INFINITY; BATCH];
+    let extra = if tol.fine_flows() {
+        EXTRA_FINE_STEPS
+    } else {
+        0
+    };
+    for pass in 0..flows.len() + extra {
+        if !stepping.contains(&true) {
+            break;
+        }
+        let accuracy = flows[pass.min(flows.len() - 1)];
         let (mids, c) = midpoints(&defects);
-        let ends = taylor::batch::flows_both_ways(&mids, &c, alive, accuracy);
+        let ends = taylor::batch::flows_both_ways(&mids, &c, stepping, accuracy);
         for (l, ends) in ends.into_iter().enumerate() {
             match ends {
-                _ if !alive[l] => {}
+                _ if !stepping[l] => {}
                 Some((back, forward)) => {
-                    let d = defects[l].step(&back, &forward, &relative_rotation(&back, &forward));
-                    defects[l].p += d;
+                    let defect = &mut defects[l];
+                    let relative = relative_rotation(&back, &forward);
+                    let scale = defect.data.velocity_scale();
+                    let r = largest(&residual(defect.data, &back, &forward).0) / scale;
+                    defect.p += defect.step(&back, &forward, &relative);
+                    // The steps shrink the residual by about a constant factor: another fine
+                    // flow step where this one lands too far for the series' corrections.
+                    if pass + 1 >= flows.len() && r * r / last[l] <= FINE_LANDING {
+                        stepping[l] = false;
+                    }
+                    last[l] = r;
                 }
-                None => alive[l] = false,
+                None => (alive[l], stepping[l]) = (false, false),
             }
         }
     }
@@ -522,16 +558,20 @@ impl<'a> Defect<'a> {
                 series = MidpointSeries::expanded(&mid, &c, tol.accurate())?;
             }
             let mut quadratic = 0.0;
-            for corrections in 0..=CORRECTIONS {
+            let mut previous = f64::INFINITY;
+            for corrections in 0..=DEFECT_CORRECTIONS {
                 let (back, forward) = series.ends();
                 let (r, _, relative) = residual(data, &back, &forward);
                 if !finite(&r) {
                     return None;
                 }
+                // Past the first corrections, only while they still contract well.
+                let stalled = corrections >= CORRECTIONS && largest(&r) > CONTRACTION * previous;
+                previous = largest(&r);
                 if largest(&r) <= tol.defect_target() * scale {
                     return Some(Solved::Series(series, data.x0));
                 }
-                if corrections == CORRECTIONS {
+                if corrections == DEFECT_CORRECTIONS || stalled {
                     return None;
                 }
                 let d = self.step(&back, &forward, &relative);
