@@ -58,7 +58,11 @@ const DEFECT_EXPANSIONS: usize = 2;
 /// the benchmark's turning at 40-80 deg/s, chords up to 2 rad): there the expansion came too
 /// early: 62 % of the intervals expanded again, and 44 % fell back to Newton.
 const EXTRA_FINE_STEPS: usize = 3;
-const FINE_LANDING: f64 = 1e-7;
+/// Just above the [`FINE`] flows' own error (1e-10), below which their steps would land no
+/// closer: fine flows side by side are cheaper than the corrections they save (measured at
+/// N = 1e4: 10 % less time than with 1e-7 on turning at 40-80 deg/s and on the random walk
+/// of steps up to 1 rad, the same on the other kinds).
+const FINE_LANDING: f64 = 1e-9;
 /// Defect corrections added to one series, beyond [`CORRECTIONS`] only while each shrinks the
 /// residual by [`CONTRACTION`] or more. With the extra fine steps, on turning at 40-80 deg/s:
 /// 1.7 % of the intervals fell back to Newton (44 % before), and the Hermite spline took about
