@@ -130,6 +130,21 @@ fn interval_data(
     }
 }
 
+/// Whether a C2 spline through keyframes with chords `chords` ([`chords`]) and knot velocities
+/// `velocities` is hard enough that the joint iteration may have found a critical point above
+/// the minimum: an interval turns through more than [`HARD_ANGLE`] between its keyframes, or
+/// its knot velocities do over its length.
+fn is_hard(times: &[f64], velocities: &[Vector3<f64>], chords: &[Vector3<f64>]) -> bool {
+    (0..chords.len()).any(|k| {
+        let h = times[k + 1] - times[k];
+        chords[k]
+            .norm()
+            .max(h * velocities[k].norm())
+            .max(h * velocities[k + 1].norm())
+            > HARD_ANGLE
+    })
+}
+
 /// [`hermite::within_reach`], as the error naming interval `k`.
 fn within_reach(data: &HermiteData, k: usize) -> Result<()> {
     hermite::within_reach(data).map_err(|turn| Error::BeyondReach { interval: k, turn })
@@ -237,8 +252,9 @@ impl RotationSpline {
     }
 
     /// [`Self::interpolate`], its conditions met to `tol` rather than to the default accuracy.
-    /// Hard keyframes (see [`Self::is_hard`]) are descended at the default accuracy, which
-    /// meets any `tol`.
+    /// Hard keyframes (an interval turning through more than pi/2 between its keyframes or at
+    /// its knot velocities) are descended at the default accuracy, which meets any `tol`, and
+    /// finished at `tol`.
     pub fn interpolate_with_tolerance(
         times: &[f64],
         rotations: &[UnitQuaternion<f64>],
@@ -285,8 +301,8 @@ impl RotationSpline {
                 .collect();
             Self::assemble(times, velocities, PackedSegments::new(dense))
         };
-        // The joint iteration's solution, and whether it is a local minimum of `Phi`; if not
-        // `patient`, from the first attempt only.
+        // The joint iteration's solution, whether it is hard ([`is_hard`]) and, only if so,
+        // whether it is a local minimum of `Phi`; if not `patient`, from the first attempt only.
         let joint = |patient: bool| {
             if !patient {
                 problem.joint((velocities.clone(), None), IMPATIENT_DAMPING)
@@ -301,8 +317,9 @@ impl RotationSpline {
                 problem.joint((velocities.clone(), None), MIN_DAMPING)
             }
             .map(|(velocities, intervals)| {
-                let minimum = problem.is_local_minimum(&intervals);
-                (of_sweep(velocities, intervals), minimum)
+                let hard = is_hard(times, &velocities, &chords);
+                let minimum = hard && problem.is_local_minimum(&intervals);
+                (of_sweep(velocities, intervals), hard, minimum)
             })
         };
         // Chords beyond HARD_ANGLE make the data hard at once: the joint iteration's critical
@@ -311,24 +328,27 @@ impl RotationSpline {
         // where nearly every chord is hard, not even that (see HARD_MAJORITY).
         let hard = chords.iter().filter(|c| c.norm() > HARD_ANGLE).count();
         let hard_chords = hard > 0;
-        let rates = problem.rotation_vector_rates(&chords);
         let attempt = if hard as f64 > HARD_MAJORITY * n as f64 {
             None
         } else {
             joint(!hard_chords)
         };
+        if let Some((fast, false, _)) = attempt {
+            return Ok(fast);
+        }
+        // Hard data from here on, where scipy's curve is the bound and the descent's start.
+        let rates = problem.rotation_vector_rates(&chords);
         let fast = match attempt {
-            Some((fast, _)) if !fast.is_hard(&chords) => return Ok(fast),
-            // On hard data a local minimum below scipy's curve is what the descent from
-            // scipy's start would end at, or as good.
-            Some((fast, true))
+            // A local minimum below scipy's curve is what the descent from scipy's start would
+            // end at, or as good.
+            Some((fast, _, true))
                 if rates.as_ref().is_some_and(|rates| {
                     fast.energy() <= problem.rotation_vector_energy(&chords, rates)
                 }) =>
             {
                 return Ok(fast)
             }
-            fast => fast.map(|(fast, _)| fast),
+            fast => fast.map(|(fast, ..)| fast),
         };
         // Hard data: descend from scipy's curve (from the model's guess where scipy has none),
         // and keep the lower of that minimum and the joint iteration's solution. scipy's start
@@ -397,26 +417,10 @@ impl RotationSpline {
             // its windows cost more than the descents (1e4 steps of 170 to 179 degrees: 15 s,
             // to fail), so only on short ones.
             (None, Err(error)) if hard_chords && n <= WINDOW_THRESHOLD => {
-                joint(true).map(|(fast, _)| fast).ok_or(error)
+                joint(true).map(|(fast, ..)| fast).ok_or(error)
             }
             (None, Err(error)) => Err(error),
         }
-    }
-
-    /// Whether the spline is hard enough that the joint iteration may have found a critical
-    /// point above the minimum: an interval turns through more than [`HARD_ANGLE`] between its
-    /// keyframes, or its knot velocities do over its length.
-    /// `chords` are those of the keyframes ([`chords`]).
-    fn is_hard(&self, chords: &[Vector3<f64>]) -> bool {
-        (0..chords.len()).any(|k| {
-            let h = self.times[k + 1] - self.times[k];
-            let v = &self.knot_velocities;
-            chords[k]
-                .norm()
-                .max(h * v[k].norm())
-                .max(h * v[k + 1].norm())
-                > HARD_ANGLE
-        })
     }
 
     fn assemble(times: &[f64], knot_velocities: Vec<Vector3<f64>>, dense: PackedSegments) -> Self {
